@@ -1,0 +1,425 @@
+"""The paper's gaze heatmap feature (Eq. 1 and 2), online and offline.
+
+Each gaze sample falls into one cell of a G x G (2D) or G x G x Gz (3D) grid; per axis the
+cell is ``p / R * G`` (R the scene width, height or the maximum depth), floored (equal-width
+cells, the default) or rounded (``binning='round'``, the paper's Eq. 1), then clamped into
+``[0, G - 1]``. A window's feature vector is the cell counts divided by their sum (Eq. 2),
+flattened in C order of an array indexed ``[ix, iy, iz]``.
+
+:class:`SlidingHeatmap` keeps a window online and updates it in O(1) per sample (one cell
+incremented, one decremented). :func:`featurize` computes the windows of a whole
+recording offline, one per scene frame, bit-identical to the online heatmap fed the same
+samples. Pure NumPy (plus SciPy's sparse matrices); no ROS.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections import deque
+from typing import Any, Literal
+
+import numpy as np
+import scipy.sparse as sp
+
+from gaze_object_detector.errors import FeatureConfigError
+
+Binning = Literal['floor', 'round']
+BINNINGS = ('floor', 'round')
+
+
+@dataclasses.dataclass(frozen=True)
+class FeatureConfig:
+    """What a heatmap feature is: grid, window and scene geometry.
+
+    Attributes:
+        dims: 2 (x, y) or 3 (x, y, depth).
+        grid: Cells per image axis, G (the paper: 5..50).
+        grid_z: Cells along depth in 3D (default: ``grid``).
+        window: Window length T in valid gaze samples (200 Hz: T / 200 seconds).
+        window_s: If set, a time window of this many seconds of sample time replaces the
+            count window (the newest sample's time minus ``window_s``, exclusive).
+        binning: ``'floor'`` (equal-width cells) or ``'round'`` (the paper's Eq. 1).
+        width: Scene width in pixels (R for x).
+        height: Scene height in pixels (R for y).
+        depth_max: Depth in metres that maps to the last depth cell (R for z).
+    """
+
+    dims: int = 3
+    grid: int = 10
+    grid_z: int | None = None
+    window: int = 300
+    window_s: float | None = None
+    binning: str = 'floor'
+    width: int = 1088
+    height: int = 1080
+    depth_max: float = 10.0
+
+    def __post_init__(self) -> None:
+        """Validate every field; raise :class:`FeatureConfigError` naming the bad one."""
+        def bad(name: str, allowed: str) -> FeatureConfigError:
+            return FeatureConfigError(
+                f'feature config: {name}={getattr(self, name)!r} is invalid; {allowed}')
+        if self.dims not in (2, 3) or isinstance(self.dims, bool):
+            raise bad('dims', 'use 2 or 3')
+        for name in ('grid', 'window', 'width', 'height'):
+            value = getattr(self, name)
+            if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < 1:
+                raise bad(name, 'use a positive integer')
+            object.__setattr__(self, name, int(value))
+        if self.grid_z is not None:
+            if not isinstance(self.grid_z, (int, np.integer)) or self.grid_z < 1:
+                raise bad('grid_z', 'use a positive integer or None (= grid)')
+            object.__setattr__(self, 'grid_z', int(self.grid_z))
+        if self.window_s is not None and not (
+                isinstance(self.window_s, (int, float)) and math.isfinite(self.window_s)
+                and self.window_s > 0):
+            raise bad('window_s', 'use a positive number of seconds or None')
+        if self.binning not in BINNINGS:
+            raise bad('binning', f'use one of {BINNINGS}')
+        if not (isinstance(self.depth_max, (int, float)) and math.isfinite(self.depth_max)
+                and self.depth_max > 0):
+            raise bad('depth_max', 'use a positive number of metres')
+        object.__setattr__(self, 'depth_max', float(self.depth_max))
+        if self.n_cells > 2_000_000:
+            raise FeatureConfigError(f'feature config: {self.n_cells} cells is too many '
+                                     '(at most 2,000,000)')
+
+    @property
+    def gz(self) -> int:
+        """Depth cells in 3D (``grid_z`` or ``grid``); 1 in 2D."""
+        if self.dims == 2:
+            return 1
+        return self.grid_z if self.grid_z is not None else self.grid
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        """Grid shape, indexed ``[ix, iy]`` or ``[ix, iy, iz]``."""
+        return (self.grid, self.grid) if self.dims == 2 else (self.grid, self.grid, self.gz)
+
+    @property
+    def n_cells(self) -> int:
+        """Length of the flattened feature vector."""
+        return self.grid * self.grid * self.gz
+
+    @property
+    def seconds(self) -> float:
+        """Window length in seconds at 200 Hz (the paper's Sec = T / 200) or ``window_s``."""
+        return self.window_s if self.window_s is not None else self.window / 200.0
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-JSON form (inverse of :meth:`from_dict`)."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> FeatureConfig:
+        """Build from :meth:`to_dict` output; unknown keys are an error."""
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - names)
+        if unknown:
+            raise FeatureConfigError(f'feature config: unknown field(s) {unknown}; '
+                                     f'allowed: {sorted(names)}')
+        return cls(**data)
+
+    def describe(self) -> str:
+        """Short human-readable summary, e.g. ``3D grid 10x10x10, T=300 (1.5 s), floor``."""
+        grid = 'x'.join(str(s) for s in self.shape)
+        win = (f'{self.window_s:g} s' if self.window_s is not None
+               else f'T={self.window} ({self.seconds:g} s)')
+        return f'{self.dims}D grid {grid}, {win}, {self.binning}'
+
+
+def _axis_cells(values: np.ndarray, resolution: float, cells: int, binning: str) -> np.ndarray:
+    scaled = values / resolution * cells
+    if binning == 'round':
+        scaled = np.floor(scaled + 0.5)
+    else:
+        scaled = np.floor(scaled)
+    return np.clip(scaled, 0, cells - 1).astype(np.int64)
+
+
+def cell_indices(xyz: np.ndarray, config: FeatureConfig) -> np.ndarray:
+    """Flat cell index per sample (int64), -1 where the sample is invalid.
+
+    A sample is invalid when x or y is not finite, or, in 3D, when z is not finite.
+
+    Args:
+        xyz: (n, 2) or (n, 3) array of x, y pixels and z metres.
+        config: The feature configuration.
+    """
+    xyz = np.asarray(xyz, dtype=np.float64)
+    if xyz.ndim != 2 or xyz.shape[1] < config.dims:
+        raise FeatureConfigError(f'gaze array must have shape (n, {config.dims}) or more '
+                                 f'columns, got {xyz.shape}')
+    valid = np.isfinite(xyz[:, :config.dims]).all(axis=1)
+    out = np.full(len(xyz), -1, dtype=np.int64)
+    pts = xyz[valid]
+    ix = _axis_cells(pts[:, 0], config.width, config.grid, config.binning)
+    iy = _axis_cells(pts[:, 1], config.height, config.grid, config.binning)
+    flat = ix * config.grid + iy
+    if config.dims == 3:
+        iz = _axis_cells(pts[:, 2], config.depth_max, config.gz, config.binning)
+        flat = flat * config.gz + iz
+    out[valid] = flat
+    return out
+
+
+def _scalar_cell(value: float, resolution: float, cells: int, rounding: bool) -> int:
+    scaled = value / resolution * cells
+    index = math.floor(scaled + 0.5) if rounding else math.floor(scaled)
+    return 0 if index < 0 else (cells - 1 if index >= cells else index)
+
+
+class SlidingHeatmap:
+    """Online heatmap of the last T valid gaze samples (or the last S seconds).
+
+    ``push`` costs O(1): the new sample's cell is incremented, the evicted one decremented;
+    the window is never rebuilt. Invalid samples are counted and skipped.
+
+    Example:
+        >>> hm = SlidingHeatmap(FeatureConfig(dims=2, grid=4, window=2))
+        >>> hm.push(0, 10.0, 10.0); hm.push(5_000_000, 1000.0, 10.0)
+        True
+        True
+        >>> hm.features().reshape(4, 4)[0, 0]
+        0.5
+    """
+
+    def __init__(self, config: FeatureConfig) -> None:
+        """Create an empty window for ``config``."""
+        self.config = config
+        self._counts = np.zeros(config.n_cells, dtype=np.int64)
+        self._nonzero: dict[int, int] = {}
+        self._cells: deque[int] = deque()
+        self._times: deque[int] = deque()
+        self._window_ns = None if config.window_s is None else int(round(config.window_s * 1e9))
+        self._rounding = config.binning == 'round'
+        self._dense = np.zeros(config.n_cells, dtype=np.float32)
+        self.n_invalid = 0
+        self.n_pushed = 0
+
+    def __len__(self) -> int:
+        """Valid samples in the window."""
+        return len(self._cells)
+
+    @property
+    def full(self) -> bool:
+        """True once a count window holds T samples (a time window: always True if any)."""
+        if self._window_ns is not None:
+            return len(self._cells) > 0
+        return len(self._cells) >= self.config.window
+
+    @property
+    def fill(self) -> float:
+        """Share of the count window that is filled (1.0 for a non-empty time window)."""
+        if self._window_ns is not None:
+            return 1.0 if self._cells else 0.0
+        return len(self._cells) / self.config.window
+
+    @property
+    def t_first(self) -> int | None:
+        """Time (ns) of the oldest sample in the window."""
+        return self._times[0] if self._times else None
+
+    @property
+    def t_last(self) -> int | None:
+        """Time (ns) of the newest sample in the window."""
+        return self._times[-1] if self._times else None
+
+    def cell_of(self, x: float, y: float, z: float = math.nan) -> int:
+        """Flat cell of one sample, -1 if invalid (same rule as :func:`cell_indices`)."""
+        cfg = self.config
+        if not (math.isfinite(x) and math.isfinite(y)):
+            return -1
+        flat = (_scalar_cell(x, cfg.width, cfg.grid, self._rounding) * cfg.grid
+                + _scalar_cell(y, cfg.height, cfg.grid, self._rounding))
+        if cfg.dims == 3:
+            if not math.isfinite(z):
+                return -1
+            flat = flat * cfg.gz + _scalar_cell(z, cfg.depth_max, cfg.gz, self._rounding)
+        return flat
+
+    def push(self, t_ns: int, x: float, y: float, z: float = math.nan) -> bool:
+        """Add one sample; return False (and count it) if it is invalid."""
+        self.n_pushed += 1
+        cell = self.cell_of(x, y, z)
+        if cell < 0:
+            self.n_invalid += 1
+            return False
+        self._add(cell, int(t_ns))
+        if self._window_ns is None:
+            if len(self._cells) > self.config.window:
+                self._evict()
+        else:
+            horizon = int(t_ns) - self._window_ns
+            while self._times and self._times[0] <= horizon:
+                self._evict()
+        return True
+
+    def _add(self, cell: int, t_ns: int) -> None:
+        self._cells.append(cell)
+        self._times.append(t_ns)
+        self._counts[cell] += 1
+        self._nonzero[cell] = self._nonzero.get(cell, 0) + 1
+
+    def _evict(self) -> None:
+        cell = self._cells.popleft()
+        self._times.popleft()
+        self._counts[cell] -= 1
+        left = self._nonzero[cell] - 1
+        if left:
+            self._nonzero[cell] = left
+        else:
+            del self._nonzero[cell]
+
+    def reset(self) -> None:
+        """Empty the window (counters of invalid/pushed samples are kept)."""
+        for cell in self._nonzero:
+            self._counts[cell] = 0
+        self._nonzero.clear()
+        self._cells.clear()
+        self._times.clear()
+
+    def counts(self) -> np.ndarray:
+        """Cell counts (a copy), int64, flattened."""
+        return self._counts.copy()
+
+    def features(self, out: np.ndarray | None = None) -> np.ndarray:
+        """Normalised dense feature vector (float32); all zeros for an empty window.
+
+        Args:
+            out: Optional float32 array of ``n_cells`` to write into (no allocation).
+        """
+        out = self._dense if out is None else out
+        n = len(self._cells)
+        if n == 0:
+            out[:] = 0.0
+            return out
+        np.divide(self._counts, n, out=out, casting='unsafe')
+        return out
+
+    def sparse(self) -> tuple[np.ndarray, np.ndarray]:
+        """Non-zero cells: ``(indices int64 sorted, values float32)``, at most T entries."""
+        n = len(self._cells)
+        if not n:
+            return np.zeros(0, np.int64), np.zeros(0, np.float32)
+        idx = np.fromiter(sorted(self._nonzero), dtype=np.int64, count=len(self._nonzero))
+        values = (self._counts[idx] / n).astype(np.float32)
+        return idx, values
+
+    def image(self) -> np.ndarray:
+        """The window as an 8-bit image (rows = y, columns = x; depth summed), max = 255."""
+        grid = self._counts.reshape(self.config.shape)
+        if self.config.dims == 3:
+            grid = grid.sum(axis=2)
+        peak = grid.max()
+        if peak <= 0:
+            return np.zeros((self.config.grid, self.config.grid), np.uint8)
+        return np.ascontiguousarray((grid.T * (255.0 / peak)).astype(np.uint8))
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Windows:
+    """Windows of one or more recordings, one per scene frame with a full window.
+
+    Attributes:
+        X: Sparse CSR float32 (windows x cells); ``X.toarray()`` for dense.
+        t_first: Time (ns) of each window's oldest sample.
+        t_end: The scene frame's time (ns), the window's end.
+        t_last: Time (ns) of each window's newest sample (<= t_end).
+        recording: Recording id per window.
+        subject: Subject per window.
+    """
+
+    X: sp.csr_matrix
+    t_first: np.ndarray
+    t_end: np.ndarray
+    t_last: np.ndarray
+    recording: np.ndarray
+    subject: np.ndarray
+
+    def __len__(self) -> int:
+        """Number of windows."""
+        return int(self.X.shape[0])
+
+
+def featurize_arrays(gaze_t: np.ndarray, gaze_xyz: np.ndarray, frame_t: np.ndarray,
+                     config: FeatureConfig) -> tuple[sp.csr_matrix, np.ndarray, np.ndarray,
+                                                     np.ndarray]:
+    """Offline windows of one stream: one per scene frame with a full window.
+
+    The window of a frame at time ``t_f`` holds the last T valid samples with timestamp
+    <= ``t_f`` (frames with fewer are skipped), or with a time window, the valid samples
+    within ``window_s`` of the newest such sample.
+
+    Returns:
+        ``(X csr float32, t_first, t_end, t_last)`` with one row per kept frame.
+    """
+    cells = cell_indices(gaze_xyz, config)
+    valid = cells >= 0
+    v_t = np.asarray(gaze_t, dtype=np.int64)[valid]
+    v_cell = cells[valid]
+    frame_t = np.asarray(frame_t, dtype=np.int64)
+    end = np.searchsorted(v_t, frame_t, side='right')
+    if config.window_s is None:
+        start = end - config.window
+        keep = start >= 0
+    else:
+        keep = end > 0
+        newest = v_t[np.maximum(end - 1, 0)] if len(v_t) else np.zeros_like(end)
+        horizon = newest - int(round(config.window_s * 1e9))
+        start = np.searchsorted(v_t, horizon, side='right')
+    start, end, frames = start[keep], end[keep], frame_t[keep]
+    lengths = end - start
+    n_rows = len(frames)
+    if n_rows == 0:
+        empty = sp.csr_matrix((0, config.n_cells), dtype=np.float32)
+        z = np.zeros(0, np.int64)
+        return empty, z, z.copy(), z.copy()
+    # Gather each window's cells; duplicate (row, cell) pairs are summed into counts.
+    rows = np.repeat(np.arange(n_rows), lengths)
+    offsets = np.arange(lengths.sum()) - np.repeat(np.cumsum(lengths) - lengths, lengths)
+    cols = v_cell[np.repeat(start, lengths) + offsets]
+    counts = sp.coo_matrix((np.ones(len(rows), np.int64), (rows, cols)),
+                           shape=(n_rows, config.n_cells)).tocsr()
+    counts.sum_duplicates()
+    counts.sort_indices()
+    row_len = np.repeat(lengths, np.diff(counts.indptr))
+    data = (counts.data / row_len).astype(np.float32)
+    X = sp.csr_matrix((data, counts.indices, counts.indptr), shape=counts.shape)
+    return X, v_t[start], frames, v_t[end - 1]
+
+
+def featurize(recordings: Any, config: FeatureConfig) -> Windows:
+    """Offline windows of one :class:`~gaze_object_detector.recording.Recording` or many.
+
+    Raises:
+        FeatureConfigError: a recording's resolution differs from the config's.
+    """
+    if not isinstance(recordings, (list, tuple)):
+        recordings = [recordings]
+    parts = []
+    for rec in recordings:
+        if (rec.width, rec.height) != (config.width, config.height):
+            raise FeatureConfigError(
+                f'recording {rec.recording_id!r} is {rec.width}x{rec.height} but the feature '
+                f'config expects {config.width}x{config.height}')
+        X, t_first, t_end, t_last = featurize_arrays(rec.gaze_t, rec.gaze_xyz, rec.frame_t,
+                                                     config)
+        parts.append((X, t_first, t_end, t_last, rec.recording_id, rec.subject))
+    if not parts:
+        raise FeatureConfigError('featurize: no recordings given')
+    n = [p[0].shape[0] for p in parts]
+    return Windows(
+        X=sp.vstack([p[0] for p in parts], format='csr', dtype=np.float32),
+        t_first=np.concatenate([p[1] for p in parts]),
+        t_end=np.concatenate([p[2] for p in parts]),
+        t_last=np.concatenate([p[3] for p in parts]),
+        recording=np.repeat(np.array([p[4] for p in parts], dtype=object), n),
+        subject=np.repeat(np.array([p[5] for p in parts], dtype=object), n),
+    )
+
+
+def config_for(recording: Any, **kwargs: Any) -> FeatureConfig:
+    """A :class:`FeatureConfig` with the recording's resolution and the given fields."""
+    return FeatureConfig(width=recording.width, height=recording.height, **kwargs)

@@ -1,0 +1,14 @@
+#!/usr/bin/env bash
+# Set up a fresh machine: .venv/ at the repo root with ROS 2 Jazzy (ros-jazzy-* wheels),
+# the science stack and this package (editable). Idempotent. `--test` adds test tools.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+PYTHON="${PYTHON:-python3}"
+REQ=requirements.txt
+if [[ "${1:-}" == "--test" ]]; then REQ=requirements-test.txt; fi
+if [[ ! -x .venv/bin/python ]]; then
+  "$PYTHON" -m venv .venv
+fi
+.venv/bin/python -m pip install --quiet --disable-pip-version-check -r "$REQ"
+.venv/bin/python -m pip install --quiet --disable-pip-version-check --no-deps -e .
+echo "setup: .venv ready ($(.venv/bin/python --version), requirements from $REQ)"
