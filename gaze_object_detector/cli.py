@@ -11,11 +11,11 @@ parse arguments, call the library and print.
 from __future__ import annotations
 
 import argparse
+from collections.abc import Sequence
 import json
 import os
-import sys
-from collections.abc import Sequence
 from pathlib import Path
+import sys
 from typing import Any
 
 from gaze_object_detector import __version__
@@ -217,7 +217,7 @@ def _run_bench_heatmap(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The full argument parser (all sub-commands)."""
+    """Build the full argument parser (all sub-commands)."""
     parser = argparse.ArgumentParser(
         prog='gaze-object-detector',
         description='Gaze-based object detection (Weber et al., 2022) for ROS 2 Jazzy.')

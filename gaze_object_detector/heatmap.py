@@ -14,15 +14,14 @@ samples. Pure NumPy (plus SciPy's sparse matrices); no ROS.
 
 from __future__ import annotations
 
+from collections import deque
 import dataclasses
 import math
-from collections import deque
 from typing import Any, Literal
 
+from gaze_object_detector.errors import FeatureConfigError
 import numpy as np
 import scipy.sparse as sp
-
-from gaze_object_detector.errors import FeatureConfigError
 
 Binning = Literal['floor', 'round']
 BINNINGS = ('floor', 'round')
@@ -139,7 +138,7 @@ def _axis_cells(values: np.ndarray, resolution: float, cells: int, binning: str)
 
 
 def cell_indices(xyz: np.ndarray, config: FeatureConfig) -> np.ndarray:
-    """Flat cell index per sample (int64), -1 where the sample is invalid.
+    """Compute the flat cell index per sample (int64), -1 where the sample is invalid.
 
     A sample is invalid when x or y is not finite, or, in 3D, when z is not finite.
 
@@ -195,11 +194,14 @@ class SlidingHeatmap:
         self._window_ns = None if config.window_s is None else int(round(config.window_s * 1e9))
         self._rounding = config.binning == 'round'
         self._dense = np.zeros(config.n_cells, dtype=np.float32)
+        # ``_dense`` holds counts / n for n == ``_dense_n``; a full count window keeps it
+        # current in O(1) per push (n stays T), otherwise it is recomputed on demand.
+        self._dense_n = -1
         self.n_invalid = 0
         self.n_pushed = 0
 
     def __len__(self) -> int:
-        """Valid samples in the window."""
+        """Return the number of valid samples in the window."""
         return len(self._cells)
 
     @property
@@ -248,9 +250,17 @@ class SlidingHeatmap:
             return False
         self._add(cell, int(t_ns))
         if self._window_ns is None:
-            if len(self._cells) > self.config.window:
-                self._evict()
+            window = self.config.window
+            if len(self._cells) > window:
+                evicted = self._evict()
+                if self._dense_n == window:
+                    counts, dense = self._counts, self._dense
+                    dense[cell] = int(counts[cell]) / window
+                    dense[evicted] = int(counts[evicted]) / window
+            else:
+                self._dense_n = -1
         else:
+            self._dense_n = -1
             horizon = int(t_ns) - self._window_ns
             while self._times and self._times[0] <= horizon:
                 self._evict()
@@ -262,7 +272,7 @@ class SlidingHeatmap:
         self._counts[cell] += 1
         self._nonzero[cell] = self._nonzero.get(cell, 0) + 1
 
-    def _evict(self) -> None:
+    def _evict(self) -> int:
         cell = self._cells.popleft()
         self._times.popleft()
         self._counts[cell] -= 1
@@ -271,6 +281,7 @@ class SlidingHeatmap:
             self._nonzero[cell] = left
         else:
             del self._nonzero[cell]
+        return cell
 
     def reset(self) -> None:
         """Empty the window (counters of invalid/pushed samples are kept)."""
@@ -279,24 +290,36 @@ class SlidingHeatmap:
         self._nonzero.clear()
         self._cells.clear()
         self._times.clear()
+        self._dense_n = -1
 
     def counts(self) -> np.ndarray:
-        """Cell counts (a copy), int64, flattened."""
+        """Return a copy of the cell counts, int64, flattened."""
         return self._counts.copy()
 
     def features(self, out: np.ndarray | None = None) -> np.ndarray:
         """Normalised dense feature vector (float32); all zeros for an empty window.
 
+        Without ``out`` the returned array is the heatmap's own buffer: it is valid until
+        the next ``push`` or ``reset`` (copy it to keep it). A full count window keeps that
+        buffer current in O(1) per push, so this is cheap even for 125,000 cells.
+
         Args:
             out: Optional float32 array of ``n_cells`` to write into (no allocation).
         """
-        out = self._dense if out is None else out
         n = len(self._cells)
-        if n == 0:
-            out[:] = 0.0
+        if out is not None:
+            if n == 0:
+                out[:] = 0.0
+            else:
+                np.divide(self._counts, n, out=out, casting='unsafe')
             return out
-        np.divide(self._counts, n, out=out, casting='unsafe')
-        return out
+        if self._dense_n != n:
+            if n == 0:
+                self._dense[:] = 0.0
+            else:
+                np.divide(self._counts, n, out=self._dense, casting='unsafe')
+            self._dense_n = n
+        return self._dense
 
     def sparse(self) -> tuple[np.ndarray, np.ndarray]:
         """Non-zero cells: ``(indices int64 sorted, values float32)``, at most T entries."""
@@ -308,7 +331,7 @@ class SlidingHeatmap:
         return idx, values
 
     def image(self) -> np.ndarray:
-        """The window as an 8-bit image (rows = y, columns = x; depth summed), max = 255."""
+        """Render the window as 8-bit grey levels (rows y, columns x; depth summed)."""
         grid = self._counts.reshape(self.config.shape)
         if self.config.dims == 3:
             grid = grid.sum(axis=2)
@@ -339,14 +362,14 @@ class Windows:
     subject: np.ndarray
 
     def __len__(self) -> int:
-        """Number of windows."""
+        """Return the number of windows."""
         return int(self.X.shape[0])
 
 
 def featurize_arrays(gaze_t: np.ndarray, gaze_xyz: np.ndarray, frame_t: np.ndarray,
                      config: FeatureConfig) -> tuple[sp.csr_matrix, np.ndarray, np.ndarray,
                                                      np.ndarray]:
-    """Offline windows of one stream: one per scene frame with a full window.
+    """Compute the offline windows of one stream: one per scene frame with a full window.
 
     The window of a frame at time ``t_f`` holds the last T valid samples with timestamp
     <= ``t_f`` (frames with fewer are skipped), or with a time window, the valid samples
@@ -391,7 +414,7 @@ def featurize_arrays(gaze_t: np.ndarray, gaze_xyz: np.ndarray, frame_t: np.ndarr
 
 
 def featurize(recordings: Any, config: FeatureConfig) -> Windows:
-    """Offline windows of one :class:`~gaze_object_detector.recording.Recording` or many.
+    """Compute the offline windows of one or more recordings.
 
     Raises:
         FeatureConfigError: a recording's resolution differs from the config's.
@@ -421,5 +444,5 @@ def featurize(recordings: Any, config: FeatureConfig) -> Windows:
 
 
 def config_for(recording: Any, **kwargs: Any) -> FeatureConfig:
-    """A :class:`FeatureConfig` with the recording's resolution and the given fields."""
+    """Make a :class:`FeatureConfig` with the recording's resolution and the given fields."""
     return FeatureConfig(width=recording.width, height=recording.height, **kwargs)

@@ -22,21 +22,20 @@ Importers map Pupil Labs exports (Pupil Cloud's Invisible/Neon CSVs, Pupil Core'
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterable, Sequence
 import csv
 import dataclasses
 import json
 import math
 import os
+from pathlib import Path
 import re
 import shutil
 import tempfile
-from collections.abc import Callable, Iterable, Sequence
-from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from gaze_object_detector.errors import RecordingError
+import numpy as np
 
 GAZE_FILE = 'gaze.csv'
 BOXES_FILE = 'boxes.csv'
@@ -327,7 +326,7 @@ def _scene_frames(meta: dict[str, Any], meta_path: Path, gaze_t: np.ndarray) -> 
 
 
 def list_recordings(dataset: Path | str) -> list[str]:
-    """Recording ids (sub-folders holding ``recording.json``) of a dataset, sorted."""
+    """List the recording ids (sub-folders holding ``recording.json``), sorted."""
     dataset = Path(dataset)
     if not dataset.is_dir():
         raise RecordingError(f'{dataset}: dataset folder not found')
@@ -591,7 +590,7 @@ def read_box_annotations(path: Path | str, frame_t: np.ndarray, frame_col: str |
 
 def with_boxes(recording: Recording, box_t: np.ndarray, boxes: np.ndarray,
                labels: Sequence[str]) -> Recording:
-    """A copy of ``recording`` with the given box annotations."""
+    """Return a copy of ``recording`` with the given box annotations."""
     return dataclasses.replace(recording, box_t=box_t, boxes=boxes, box_labels=tuple(labels))
 
 

@@ -1,0 +1,264 @@
+"""Dataset-level tools: statistics (``inspect``), feature export (``features``), heatmap bench.
+
+Pure NumPy on top of :mod:`recording`, :mod:`heatmap` and :mod:`labels`; no ROS.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+import math
+import os
+from pathlib import Path
+import tempfile
+import time
+from typing import Any
+
+from gaze_object_detector.errors import FeatureConfigError, RecordingError
+from gaze_object_detector.heatmap import FeatureConfig, SlidingHeatmap
+from gaze_object_detector.labels import labelled_windows
+from gaze_object_detector.recording import list_recordings, read_recording, Recording
+import numpy as np
+from tqdm import tqdm
+
+#: The paper's box statistics (pixels) for comparison in ``inspect``.
+PAPER_BOX_STATS = {
+    'width': {'min': 16, 'max': 1056, 'mean': 177, 'std': 154},
+    'height': {'min': 18, 'max': 955, 'mean': 227, 'std': 185},
+}
+PAPER_OBJECT_SHARE = 27946 / 102620
+
+
+def _summary(values: np.ndarray) -> dict[str, float]:
+    if values.size == 0:
+        return {'min': math.nan, 'max': math.nan, 'mean': math.nan, 'std': math.nan}
+    return {'min': float(values.min()), 'max': float(values.max()),
+            'mean': float(values.mean()), 'std': float(values.std(ddof=1))
+            if values.size > 1 else 0.0}
+
+
+def recording_stats(rec: Recording) -> dict[str, Any]:
+    """Statistics of one recording (see :func:`dataset_stats`)."""
+    n = len(rec.gaze_t)
+    valid = rec.valid
+    rate = (n - 1) / rec.duration_s if rec.duration_s > 0 else math.nan
+    has_depth = np.isfinite(rec.gaze_xyz[:, 2]) & valid
+    frames_with_box = int(rec.frame_has_box().sum())
+    return {
+        'recording': rec.recording_id, 'subject': rec.subject,
+        'width': rec.width, 'height': rec.height,
+        'duration_s': rec.duration_s, 'gaze_samples': n, 'gaze_rate_hz': rate,
+        'invalid_share': float(1.0 - valid.mean()) if n else math.nan,
+        'depth_share': float(has_depth.mean()) if n else math.nan,
+        'scene_frames': int(len(rec.frame_t)), 'frames_with_object': frames_with_box,
+        'boxes': int(len(rec.box_t)),
+        'object_share': frames_with_box / len(rec.frame_t) if len(rec.frame_t) else math.nan,
+    }
+
+
+def dataset_stats(dataset: Path | str, progress: bool = True) -> dict[str, Any]:
+    """Statistics of a dataset in the native layout.
+
+    Returns:
+        A JSON-serialisable dict: per-recording rows, totals (duration, gaze rate,
+        invalid-sample share, share of scene frames with an object) and box width/height
+        min/max/mean/std in pixels, beside the paper's figures.
+    """
+    ids = list_recordings(dataset)
+    rows = []
+    widths, heights = [], []
+    for rid in tqdm(ids, desc='inspect', unit='rec', disable=None if progress else True,
+                    leave=False):
+        rec = read_recording(Path(dataset) / rid)
+        rows.append(recording_stats(rec))
+        widths.append(rec.boxes[:, 2] - rec.boxes[:, 0])
+        heights.append(rec.boxes[:, 3] - rec.boxes[:, 1])
+    samples = sum(r['gaze_samples'] for r in rows)
+    frames = sum(r['scene_frames'] for r in rows)
+    with_obj = sum(r['frames_with_object'] for r in rows)
+    duration = sum(r['duration_s'] for r in rows)
+    invalid = sum(r['invalid_share'] * r['gaze_samples'] for r in rows if r['gaze_samples'])
+    return {
+        'dataset': str(dataset),
+        'recordings': rows,
+        'total': {
+            'recordings': len(rows), 'subjects': len({r['subject'] for r in rows}),
+            'duration_s': duration, 'gaze_samples': samples,
+            'gaze_rate_hz': samples / duration if duration else math.nan,
+            'invalid_share': invalid / samples if samples else math.nan,
+            'scene_frames': frames, 'frames_with_object': with_obj,
+            'object_share': with_obj / frames if frames else math.nan,
+        },
+        'box_px': {'width': _summary(np.concatenate(widths)),
+                   'height': _summary(np.concatenate(heights))},
+        'paper': {'box_px': PAPER_BOX_STATS, 'object_share': PAPER_OBJECT_SHARE,
+                  'scene_frames': 102620, 'frames_with_object': 27946},
+    }
+
+
+def format_stats(stats: dict[str, Any]) -> str:
+    """Human-readable tables of :func:`dataset_stats` output."""
+    lines = [f"dataset {stats['dataset']}", '',
+             '| recording | subject | duration s | gaze Hz | invalid % | frames | '
+             'with object % |', '|---|---|---:|---:|---:|---:|---:|']
+    for r in stats['recordings']:
+        lines.append(f"| {r['recording']} | {r['subject']} | {r['duration_s']:.1f} | "
+                     f"{r['gaze_rate_hz']:.1f} | {100 * r['invalid_share']:.1f} | "
+                     f"{r['scene_frames']} | {100 * r['object_share']:.1f} |")
+    t = stats['total']
+    lines += ['', f"total: {t['recordings']} recordings, {t['subjects']} subjects, "
+              f"{t['duration_s'] / 60:.1f} min, {t['gaze_samples']} gaze samples at "
+              f"{t['gaze_rate_hz']:.1f} Hz, {100 * t['invalid_share']:.1f}% invalid, "
+              f"{t['scene_frames']} scene frames, {t['frames_with_object']} with an object "
+              f"({100 * t['object_share']:.1f}%; paper "
+              f"{100 * stats['paper']['object_share']:.1f}%)", '',
+              '| box (px) | min | max | mean | std | paper min | paper max | paper mean | '
+              'paper std |', '|---|---:|---:|---:|---:|---:|---:|---:|---:|']
+    for axis in ('width', 'height'):
+        s, p = stats['box_px'][axis], stats['paper']['box_px'][axis]
+        lines.append(f"| {axis} | {s['min']:.0f} | {s['max']:.0f} | {s['mean']:.1f} | "
+                     f"{s['std']:.1f} | {p['min']} | {p['max']} | {p['mean']} | {p['std']} |")
+    return '\n'.join(lines)
+
+
+def write_features(dataset: Path | str, out: Path | str,
+                   make_config: Callable[[int, int], FeatureConfig],
+                   sparse: bool = False, progress: bool = True) -> str:
+    """Compute labelled windows of every recording and save them as one ``.npz``.
+
+    Arrays: ``X`` (float32, windows x cells; or CSR parts ``X_data``, ``X_indices``,
+    ``X_indptr``, ``X_shape`` with ``sparse``), ``label`` (int8), ``box`` (windows x 4,
+    normalised cx, cy, w, h; NaN where label is 0), ``t_first``, ``t_end`` (int64 ns),
+    ``recording``, ``subject`` (str), ``config`` (JSON of the feature config). Written to a
+    temporary file and renamed, so ``out`` is complete or absent.
+
+    Returns:
+        A one-line summary.
+    """
+    import json
+
+    out = Path(out)
+    ids = list_recordings(dataset)
+    parts = []
+    config = None
+    for rid in tqdm(ids, desc='features', unit='rec', disable=None if progress else True):
+        rec = read_recording(Path(dataset) / rid)
+        cfg = make_config(rec.width, rec.height)
+        if config is not None and cfg != config:
+            raise FeatureConfigError(f'{Path(dataset) / rid}: resolution {rec.width}x'
+                                     f'{rec.height} differs from earlier recordings '
+                                     f'({config.width}x{config.height})')
+        config = cfg
+        parts.append(labelled_windows([rec], cfg))
+    assert config is not None
+    import scipy.sparse as sp
+
+    X = sp.vstack([p[0].X for p in parts], format='csr', dtype=np.float32)
+    label = np.concatenate([p[1] for p in parts])
+    if len(label) == 0:
+        hint = ''
+        if config.dims == 3:
+            hint = ('; 3D features need depth (z) and these recordings have '
+                    f"{'none' if not any(p[0].X.shape[0] for p in parts) else 'too little'}"
+                    ': try --dims 2')
+        raise RecordingError(f'{dataset}: no scene frame has a full window '
+                             f'({config.describe()}){hint}')
+    arrays: dict[str, Any] = {
+        'label': label, 'box': np.concatenate([p[2] for p in parts]).astype(np.float64),
+        't_first': np.concatenate([p[0].t_first for p in parts]),
+        't_end': np.concatenate([p[0].t_end for p in parts]),
+        'recording': np.concatenate([p[0].recording for p in parts]).astype(str),
+        'subject': np.concatenate([p[0].subject for p in parts]).astype(str),
+        'config': np.array(json.dumps(config.to_dict())),
+    }
+    if sparse:
+        arrays.update(X_data=X.data, X_indices=X.indices, X_indptr=X.indptr,
+                      X_shape=np.array(X.shape))
+    else:
+        dense_bytes = X.shape[0] * X.shape[1] * 4
+        if dense_bytes > 4 * 2**30:
+            raise FeatureConfigError(f'dense X would take {dense_bytes / 2**30:.1f} GiB '
+                                     f'({X.shape[0]} windows x {X.shape[1]} cells); use '
+                                     '--sparse')
+        arrays['X'] = X.toarray()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f'.{out.name}.', suffix='.tmp', dir=out.parent)
+    try:
+        with os.fdopen(fd, 'wb') as handle:
+            np.savez_compressed(handle, **arrays)
+        os.replace(tmp, out)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return (f'{X.shape[0]} windows x {X.shape[1]} cells ({config.describe()}), '
+            f'{int(label.sum())} with an object -> {out}')
+
+
+def _random_stream(n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    t = np.cumsum(rng.integers(4_000_000, 6_000_000, n)).astype(np.int64)
+    xyz = np.column_stack([rng.uniform(0, 1088, n), rng.uniform(0, 1080, n),
+                           rng.uniform(0.3, 10, n)])
+    return t, xyz
+
+
+def bench_heatmap(n_samples: int = 20000, seed: int = 0) -> str:
+    """Cost of one online update vs rebuilding the window, and batch featurizer speed.
+
+    Returns:
+        A Markdown table; ratios are against the rebuild measured in the same run.
+    """
+    from gaze_object_detector.heatmap import cell_indices, featurize_arrays
+
+    t, xyz = _random_stream(n_samples, seed)
+    lines = ['| config | push (us) | push + features (us) | rebuild (us) | '
+             'rebuild / (push + features) | batch windows/s |',
+             '|---|---:|---:|---:|---:|---:|']
+    for dims, grid, window in ((2, 10, 100), (2, 10, 500), (3, 10, 100), (3, 10, 500),
+                               (3, 50, 100), (3, 50, 500)):
+        cfg = FeatureConfig(dims=dims, grid=grid, window=window)
+        hm = SlidingHeatmap(cfg)
+        for i in range(window):
+            hm.push(int(t[i]), *xyz[i])
+        m = min(n_samples - window, 5000) // 2
+        samples = [(int(a), float(b), float(c), float(d))
+                   for a, (b, c, d) in zip(t.tolist(), xyz.tolist())]
+        start = time.perf_counter()
+        for i in range(window, window + m):
+            hm.push(*samples[i])
+        push = (time.perf_counter() - start) / m * 1e6
+        start = time.perf_counter()
+        for i in range(window + m, window + 2 * m):
+            hm.push(*samples[i])
+            hm.features()
+        online = (time.perf_counter() - start) / m * 1e6
+        reps = min(m, 500)
+        start = time.perf_counter()
+        for i in range(window, window + reps):
+            cells = cell_indices(xyz[i - window + 1:i + 1], cfg)
+            counts = np.bincount(cells, minlength=cfg.n_cells)
+            _ = (counts / window).astype(np.float32)
+        rebuild = (time.perf_counter() - start) / reps * 1e6
+        frames = t[window::7]
+        start = time.perf_counter()
+        X, *_ = featurize_arrays(t, xyz, frames, cfg)
+        batch = X.shape[0] / (time.perf_counter() - start)
+        lines.append(f'| {cfg.describe()} | {push:.2f} | {online:.2f} | {rebuild:.1f} | '
+                     f'{rebuild / online:.1f}x | {batch:,.0f} |')
+    lines.append('')
+    lines.append('push = one in-place update (increment one cell, decrement the evicted '
+                 'one); push + features = that plus the dense normalised vector the node '
+                 'evaluates; rebuild = the window recomputed from its samples with NumPy '
+                 '(cell indices, bincount, normalise), the cheapest non-incremental way.')
+    cfg = FeatureConfig(dims=3, grid=50, window=500)
+    hm = SlidingHeatmap(cfg)
+    start = time.perf_counter()
+    for i in range(n_samples):
+        hm.push(int(t[i]), xyz[i, 0], xyz[i, 1], xyz[i, 2])
+    push = (time.perf_counter() - start) / n_samples * 1e6
+    start = time.perf_counter()
+    for _ in range(1000):
+        hm.sparse()
+    sparse_us = (time.perf_counter() - start) / 1000 * 1e6
+    lines.append(f'push alone ({cfg.describe()}): {push:.2f} us; sparse() of a full window: '
+                 f'{sparse_us:.1f} us')
+    return '\n'.join(lines)
