@@ -9,7 +9,14 @@ height divided by the scene width/height. Pure NumPy.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
+from gaze_object_detector.heatmap import FeatureConfig, featurize_arrays, Windows
 import numpy as np
+import scipy.sparse as sp
+
+if TYPE_CHECKING:
+    from gaze_object_detector.recording import Recording
 
 
 def boxes_to_cxcywh(boxes: np.ndarray, width: int, height: int) -> np.ndarray:
@@ -75,23 +82,21 @@ def window_labels(t_first: np.ndarray, t_end: np.ndarray, box_t: np.ndarray,
     return label, target
 
 
-def recording_labels(recording: object, t_first: np.ndarray,
+def recording_labels(recording: Recording, t_first: np.ndarray,
                      t_end: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`window_labels` with the boxes and resolution of a Recording."""
-    return window_labels(t_first, t_end, recording.box_t, recording.boxes,  # type: ignore
-                         recording.width, recording.height)  # type: ignore[attr-defined]
+    """Label windows with the boxes and resolution of a recording (:func:`window_labels`)."""
+    return window_labels(t_first, t_end, recording.box_t, recording.boxes,
+                         recording.width, recording.height)
 
 
-def labelled_windows(recordings: list, config: object) -> tuple:
-    """Offline windows of recordings with their labels.
+def labelled_windows(recordings: list[Recording],
+                     config: FeatureConfig) -> tuple[Windows, np.ndarray, np.ndarray]:
+    """Compute the offline windows of recordings with their labels.
 
     Returns:
         ``(windows, label, box)``: a :class:`~gaze_object_detector.heatmap.Windows`, the
         int8 labels and the normalised ``(cx, cy, w, h)`` targets (NaN where label is 0).
     """
-    from gaze_object_detector.heatmap import featurize_arrays, Windows
-    import scipy.sparse as sp
-
     parts = []
     for rec in recordings:
         X, t_first, t_end, t_last = featurize_arrays(rec.gaze_t, rec.gaze_xyz, rec.frame_t,

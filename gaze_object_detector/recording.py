@@ -203,7 +203,7 @@ def read_gaze_csv(path: Path | str, time_col: str = 'timestamp_ns',
     """
     path = Path(path)
     handle, reader, fields = _open_csv(path, [time_col, x_col, y_col])
-    has_z = z_col is not None and z_col in fields
+    z_name = z_col if z_col is not None and z_col in fields else None
     times: list[int] = []
     lines: list[int] = []
     values: list[tuple[float, float, float]] = []
@@ -214,7 +214,8 @@ def read_gaze_csv(path: Path | str, time_col: str = 'timestamp_ns',
             lines.append(line)
             x = _parse_float(row[x_col] or '', path, line, x_col)
             y = _parse_float(row[y_col] or '', path, line, y_col)
-            z = _parse_float(row[z_col] or '', path, line, z_col) if has_z else math.nan
+            z = (_parse_float(row[z_name] or '', path, line, z_name) if z_name is not None
+                 else math.nan)
             values.append((x, y, z))
     _check_order(times, lines, path, time_col)
     xyz = np.array(values, dtype=np.float64).reshape(-1, 3)
