@@ -375,6 +375,9 @@ def write_recording(recording: Recording, dataset: Path | str, overwrite: bool =
     tmp = Path(tempfile.mkdtemp(prefix=f'.{recording.recording_id}.', suffix='.tmp',
                                 dir=dataset))
     try:
+        mask = os.umask(0)
+        os.umask(mask)
+        os.chmod(tmp, 0o777 & ~mask)  # mkdtemp makes 0700; the result is an ordinary folder
         with (tmp / GAZE_FILE).open('w', encoding='utf-8', newline='') as out:
             out.write(','.join(GAZE_COLUMNS) + '\n')
             rows = (f'{t},{_fmt(x)},{_fmt(y)},{_fmt(z)}\n'
