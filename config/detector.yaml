@@ -1,0 +1,30 @@
+# Parameters of the gaze object detector node (gaze_object_detector/node.py).
+# Use: ros2 run gaze_object_detector detector --ros-args --params-file detector.yaml
+#  or: ros2 launch gaze_object_detector detector.launch.py params_file:=detector.yaml
+# Floating-point parameters must be written with a decimal point (1.0, not 1).
+/**/gaze_object_detector:
+  ros__parameters:
+    # Model bundle (.npz with its .sha256 beside it, written by the training command);
+    # '' = the shipped default bundle (share/gaze_object_detector/models/gaze_3d.npz).
+    # Read-only.
+    model_path: ''
+    # Scene image size in pixels. Omitted = the size the bundle was trained at; set them if
+    # your scene camera differs (gaze is then binned relative to this size). Read-only.
+    # image_width: 1088
+    # image_height: 1080
+    # Evaluations per second of gaze-message time; 0.0 = at every valid gaze sample.
+    eval_rate_hz: 0.0
+    # Minimum filled share of the window (0.0..1.0) before the first evaluation.
+    min_fill: 1.0
+    # A gap or backwards jump in message time longer than this (seconds) resets the window;
+    # 0.0 = the window's length (T / 200 s). Smaller backwards steps drop the late sample.
+    reset_gap_s: 0.0
+    # QoS of the gaze subscription: false = best effort (sensor data), true = reliable.
+    # Read-only.
+    reliable: false
+    # History depth of the gaze subscription and the publishers. Read-only.
+    qos_depth: 10
+    # Publish the window as a mono8 image on gaze_heatmap (for rqt_image_view).
+    publish_heatmap: false
+    # Evaluate and publish; also switchable with the enable service (std_srvs/SetBool).
+    enabled: true

@@ -1,0 +1,683 @@
+"""Rosbag2 bags of recordings: convert, read back, replay.
+
+The only module that imports ``rosbags``. A recording becomes one rosbag2 bag (format
+version 9, as ROS 2 Jazzy writes it; storage ``mcap`` or ``sqlite3``) at
+``OUT/<recording_id>/`` with three topics:
+
+- ``/gaze`` (``geometry_msgs/msg/PointStamped``, frame ``scene_camera``): one message per
+  gaze sample, stamped (header and bag time) with the sample time; ``x``, ``y`` in scene
+  pixels, ``z`` depth in metres; invalid samples are kept, as NaN.
+- ``/gaze_object/ground_truth/detected`` (``std_msgs/msg/Bool``): one per scene frame, at
+  the frame time, true when an annotated box shares the frame's timestamp.
+- ``/gaze_object/ground_truth/bbox`` (``geometry_msgs/msg/PolygonStamped``): one per
+  annotated box, at its time; corners (x1, y1), (x2, y1), (x2, y2), (x1, y2) in pixels.
+
+What the topics cannot hold (recording id, width, height, subject, box labels, further
+metadata; exact float64 box corners when float32 ``Point32`` would round them) is stored
+as JSON in the bag's ``custom_data`` (key :data:`CUSTOM_KEY`), so bag -> native layout
+round trips exactly (:func:`read_bag_recording`). A bag is written into a hidden
+temporary sibling folder and renamed into place when closed: an interrupted conversion
+never leaves a complete-looking bag.
+
+Replay (:class:`BagPlayer`, ``replay`` command) reads with rosbags and publishes the raw
+CDR bytes with rclpy (no rosbag2 needed), on the recorded QoS, scheduled against a
+monotonic start time so timing does not drift; optionally ``/clock`` for
+``use_sim_time``. rclpy is imported only by the replay functions.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Sequence
+import dataclasses
+from functools import lru_cache
+import itertools
+import json
+import math
+import os
+from pathlib import Path
+import shutil
+import struct
+import sys
+import tempfile
+import time
+from typing import Any, Literal
+
+from gaze_object_detector import recording as rec_mod
+from gaze_object_detector.errors import BagError, RecordingError
+from gaze_object_detector.recording import Recording
+import numpy as np
+from rosbags.interfaces import (
+    Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime)
+from rosbags.rosbag2 import Reader, ReaderError, StoragePlugin, Writer, WriterError
+from rosbags.typesys import get_typestore, Stores
+
+GAZE_TOPIC = '/gaze'
+GT_DETECTED_TOPIC = '/gaze_object/ground_truth/detected'
+GT_BBOX_TOPIC = '/gaze_object/ground_truth/bbox'
+FRAME_ID = 'scene_camera'
+CUSTOM_KEY = 'gaze_object_detector.recording'
+BAG_VERSION: Literal[9] = 9
+STORAGES = ('mcap', 'sqlite3')
+POINT_STAMPED = 'geometry_msgs/msg/PointStamped'
+BOOL = 'std_msgs/msg/Bool'
+POLYGON_STAMPED = 'geometry_msgs/msg/PolygonStamped'
+_PLUGINS = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
+_INFINITE = QosTime(9223372036, 854775807)  # RMW_DURATION_INFINITE, as Jazzy records it
+_CHUNK = 5000  # messages between progress updates
+
+
+def _recorded_qos(depth: int) -> Qos:
+    """Return a reliable, volatile, keep-last offer (what Jazzy records by default)."""
+    return Qos(QosHistory.KEEP_LAST, depth, QosReliability.RELIABLE, QosDurability.VOLATILE,
+               _INFINITE, _INFINITE, QosLiveliness.AUTOMATIC, _INFINITE, False)
+
+
+#: Topic -> (message type, recorded QoS).
+TOPICS: dict[str, tuple[str, Qos]] = {
+    GAZE_TOPIC: (POINT_STAMPED, _recorded_qos(100)),
+    GT_DETECTED_TOPIC: (BOOL, _recorded_qos(10)),
+    GT_BBOX_TOPIC: (POLYGON_STAMPED, _recorded_qos(10)),
+}
+
+
+@lru_cache(maxsize=1)
+def typestore() -> Any:
+    """Return the ROS 2 Jazzy typestore of rosbags (cached)."""
+    return get_typestore(Stores.ROS2_JAZZY)
+
+
+def _stamp(t_ns: int, where: str) -> Any:
+    if not 0 <= t_ns < 2**31 * 10**9:
+        raise BagError(f'{where}: timestamp {t_ns} ns is outside what a rosbag2 bag and a '
+                       'builtin_interfaces/Time can hold (0 <= t < 2^31 s)')
+    return typestore().types['builtin_interfaces/msg/Time'](t_ns // 10**9, t_ns % 10**9)
+
+
+def header_stamp_ns(raw: bytes) -> int:
+    """Return the header stamp (ns) of a little-endian CDR message starting with a Header."""
+    sec, nsec = struct.unpack_from('<iI', raw, 4)
+    return sec * 10**9 + nsec
+
+
+# ---------------------------------------------------------------------------- writing
+
+
+def _rle(labels: Sequence[str]) -> list[list[Any]]:
+    runs: list[list[Any]] = []
+    for label in labels:
+        if runs and runs[-1][0] == label:
+            runs[-1][1] += 1
+        else:
+            runs.append([label, 1])
+    return runs
+
+
+def _custom_data(rec: Recording) -> str:
+    data: dict[str, Any] = {
+        'format': 1, 'recording_id': rec.recording_id, 'width': rec.width,
+        'height': rec.height, 'subject': rec.subject, 'box_labels_rle': _rle(rec.box_labels),
+        'meta': rec.meta,
+    }
+    if not np.array_equal(rec.boxes.astype(np.float32).astype(np.float64), rec.boxes):
+        data['boxes_exact'] = rec.boxes.tolist()
+    return json.dumps(data, separators=(',', ':'), allow_nan=False)
+
+
+def _events(rec: Recording) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(time, kind 0 gaze / 1 frame / 2 box, index) of every message, in time order."""
+    times = np.concatenate([rec.gaze_t, rec.frame_t, rec.box_t])
+    kinds = np.concatenate([np.zeros(len(rec.gaze_t), np.int8), np.ones(len(rec.frame_t),
+                            np.int8), np.full(len(rec.box_t), 2, np.int8)])
+    index = np.concatenate([np.arange(len(rec.gaze_t)), np.arange(len(rec.frame_t)),
+                            np.arange(len(rec.box_t))])
+    order = np.lexsort((kinds, times))
+    return times[order], kinds[order], index[order]
+
+
+def _write_messages(writer: Writer, rec: Recording,
+                    progress: Callable[[int], None] | None) -> None:
+    store = typestore()
+    types = store.types
+    conns = {topic: writer.add_connection(topic, msgtype, typestore=store,
+                                          offered_qos_profiles=[qos])
+             for topic, (msgtype, qos) in TOPICS.items()}
+    header, point, point32 = (types['std_msgs/msg/Header'], types['geometry_msgs/msg/Point'],
+                              types['geometry_msgs/msg/Point32'])
+    gaze_cls, bool_cls = types[POINT_STAMPED], types[BOOL]
+    poly_cls, polygon = types[POLYGON_STAMPED], types['geometry_msgs/msg/Polygon']
+    serialize = store.serialize_cdr
+    has_box = rec.frame_has_box()
+    xyz = rec.gaze_xyz.tolist()
+    boxes = rec.boxes.tolist()
+    where = f'recording {rec.recording_id!r}'
+    times, kinds, index = _events(rec)
+    if len(times) and times[0] < 0:
+        _stamp(int(times[0]), where)
+    conn_gaze, conn_det, conn_box = conns[GAZE_TOPIC], conns[GT_DETECTED_TOPIC], conns[
+        GT_BBOX_TOPIC]
+    done = 0
+    for t, kind, i in zip(times.tolist(), kinds.tolist(), index.tolist()):
+        if kind == 0:
+            x, y, z = xyz[i]
+            data = serialize(gaze_cls(header(_stamp(t, where), FRAME_ID), point(x, y, z)),
+                             POINT_STAMPED)
+            writer.write(conn_gaze, t, data)
+        elif kind == 1:
+            writer.write(conn_det, t, serialize(bool_cls(bool(has_box[i])), BOOL))
+        else:
+            x1, y1, x2, y2 = boxes[i]
+            corners = [point32(x1, y1, 0.0), point32(x2, y1, 0.0), point32(x2, y2, 0.0),
+                       point32(x1, y2, 0.0)]
+            msg = poly_cls(header(_stamp(t, where), FRAME_ID), polygon(corners))
+            writer.write(conn_box, t, serialize(msg, POLYGON_STAMPED))
+        done += 1
+        if progress is not None and done % _CHUNK == 0:
+            progress(_CHUNK)
+    if progress is not None and done % _CHUNK:
+        progress(done % _CHUNK)
+
+
+def message_count(rec: Recording) -> int:
+    """Return the number of messages the bag of ``rec`` holds."""
+    return len(rec.gaze_t) + len(rec.frame_t) + len(rec.box_t)
+
+
+def write_bag(rec: Recording, out: Path | str, storage: str = 'mcap', force: bool = False,
+              progress: Callable[[int], None] | None = None) -> Path:
+    """Write ``rec`` as the bag ``out/<recording_id>/``, atomically.
+
+    Args:
+        rec: The recording.
+        out: Folder that receives the bag folder.
+        storage: ``'mcap'`` or ``'sqlite3'``.
+        force: Replace an existing bag of that name.
+        progress: Called with the number of messages written since the last call.
+
+    Raises:
+        BagError: unknown storage, the bag exists (without ``force``), a timestamp that
+            cannot be stored, or a write failure.
+    """
+    if storage not in _PLUGINS:
+        raise BagError(f'storage {storage!r} is not supported; use one of {list(STORAGES)}')
+    out = Path(out)
+    target = out / rec.recording_id
+    if target.exists() and not force:
+        raise BagError(f'{target}: already exists (use force/--force to replace it)')
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f'.{rec.recording_id}.', suffix='.partial',
+                                    dir=out))
+    except OSError as err:
+        raise BagError(f'{out}: cannot create the output folder: {err.strerror}') from err
+    try:
+        writer = Writer(tmp / rec.recording_id, version=BAG_VERSION,
+                        storage_plugin=_PLUGINS[storage])
+        writer.set_custom_data(CUSTOM_KEY, _custom_data(rec))
+        with writer:
+            _write_messages(writer, rec, progress)
+        if target.exists():
+            trash = Path(tempfile.mkdtemp(prefix=f'.{rec.recording_id}.', suffix='.old',
+                                          dir=out))
+            os.rename(target, trash / 'old')
+            os.rename(tmp / rec.recording_id, target)
+            shutil.rmtree(trash, ignore_errors=True)
+        else:
+            os.rename(tmp / rec.recording_id, target)
+    except (WriterError, OSError) as err:
+        raise BagError(f'{target}: cannot write the bag: {err}') from err
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return target
+
+
+def convert_recordings(recordings: Iterable[Recording], out: Path | str, storage: str = 'mcap',
+                       force: bool = False, progress: bool = True,
+                       on_progress: Callable[[str, int], None] | None = None,
+                       total: int | None = None) -> list[Path]:
+    """Write one bag per recording into ``out``; see :func:`write_bag`.
+
+    Existing bags are refused before anything is written (unless ``force``) when
+    ``recordings`` is a sequence. ``on_progress(recording_id, n_new_messages)`` is called
+    while writing (an exception raised there aborts the conversion cleanly).
+    """
+    out = Path(out)
+    if isinstance(recordings, Sequence):
+        existing = [str(out / r.recording_id) for r in recordings
+                    if (out / r.recording_id).exists()]
+        if existing and not force:
+            raise BagError(f'{existing[0]}: already exists (use force/--force to replace '
+                           f'it); {len(existing)} of {len(recordings)} bags exist')
+        if total is None:
+            total = sum(message_count(r) for r in recordings)
+    from tqdm import tqdm
+
+    paths: list[Path] = []
+    with tqdm(total=total, unit='msg', unit_scale=True, disable=not progress,
+              desc='convert', file=sys.stderr) as bar:
+        for rec in recordings:
+            bar.set_postfix_str(rec.recording_id)
+
+            def hook(n: int, rid: str = rec.recording_id) -> None:
+                bar.update(n)
+                if on_progress is not None:
+                    on_progress(rid, n)
+            paths.append(write_bag(rec, out, storage=storage, force=force, progress=hook))
+    return paths
+
+
+def convert_dataset(dataset: Path | str, out: Path | str, storage: str = 'mcap',
+                    recordings: Iterable[str] | None = None, force: bool = False,
+                    progress: bool = True) -> list[Path]:
+    """Convert a dataset in the native layout into one bag per recording.
+
+    Raises:
+        RecordingError: the dataset cannot be read.
+        BagError: a bag exists (without ``force``) or cannot be written.
+    """
+    return convert_recordings(rec_mod.read_dataset(dataset, recordings), out, storage=storage,
+                              force=force, progress=progress)
+
+
+# ---------------------------------------------------------------------------- reading
+
+
+def find_bags(path: Path | str) -> list[Path]:
+    """``path`` if it is a bag folder (holds ``metadata.yaml``), else its bag sub-folders.
+
+    Raises:
+        BagError: no bag there.
+    """
+    path = Path(path)
+    if (path / 'metadata.yaml').is_file():
+        return [path]
+    if path.is_dir():
+        bags = sorted(p for p in path.iterdir()
+                      if not p.name.startswith('.') and (p / 'metadata.yaml').is_file())
+        if bags:
+            return bags
+    raise BagError(f'{path}: not a rosbag2 bag (no metadata.yaml) nor a folder of bags')
+
+
+def _open_reader(path: Path) -> Reader:
+    if not (path / 'metadata.yaml').is_file():
+        raise BagError(f'{path}: not a rosbag2 bag (no metadata.yaml)')
+    try:
+        reader = Reader(path)
+        reader.open()
+    except (ReaderError, OSError, KeyError, ValueError) as err:
+        raise BagError(f'{path}: cannot open the bag: {err}') from err
+    return reader
+
+
+def _custom(reader: Reader) -> dict[str, str]:
+    metadata = getattr(reader.storage, 'metadata', None)
+    return dict(getattr(metadata, 'custom', None) or {})
+
+
+def _decode_gaze(raws: list[bytes], path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """Header stamps and points of PointStamped messages (bulk path for our layout)."""
+    n = len(raws)
+    template = len(raws[0]) if raws else 0
+    fixed = typestore().serialize_cdr(
+        typestore().types[POINT_STAMPED](
+            typestore().types['std_msgs/msg/Header'](_stamp(0, ''), FRAME_ID),
+            typestore().types['geometry_msgs/msg/Point'](0.0, 0.0, 0.0)), POINT_STAMPED)
+    if n and template == len(fixed) and all(len(r) == template for r in raws):
+        buf = np.frombuffer(b''.join(raws), np.uint8).reshape(n, template)
+        if (buf[:, 12:template - 24] == np.frombuffer(bytes(fixed[12:-24]), np.uint8)).all() \
+                and (buf[:, :4] == np.frombuffer(bytes(fixed[:4]), np.uint8)).all():
+            sec = buf[:, 4:8].copy().view('<i4').ravel().astype(np.int64)
+            nsec = buf[:, 8:12].copy().view('<u4').ravel().astype(np.int64)
+            xyz = buf[:, template - 24:].copy().view('<f8').reshape(n, 3).astype(np.float64)
+            return sec * 10**9 + nsec, xyz
+    t = np.zeros(n, np.int64)
+    xyz = np.zeros((n, 3))
+    for i, raw in enumerate(raws):
+        try:
+            msg = typestore().deserialize_cdr(raw, POINT_STAMPED)
+        except Exception as err:  # noqa: BLE001 - rosbags raises assorted errors
+            raise BagError(f'{path}: {GAZE_TOPIC} message {i} cannot be decoded: {err}') \
+                from err
+        t[i] = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+        xyz[i] = (msg.point.x, msg.point.y, msg.point.z)
+    return t, xyz
+
+
+def _recording_info(reader: Reader, path: Path) -> dict[str, Any]:
+    info = _custom(reader).get(CUSTOM_KEY)
+    if info is None:
+        raise BagError(f'{path}: no {CUSTOM_KEY!r} custom data; was it written by '
+                       '`gaze-object-detector convert`?')
+    try:
+        meta = json.loads(info)
+    except json.JSONDecodeError as err:
+        raise BagError(f'{path}: custom data {CUSTOM_KEY!r} is not JSON: {err}') from err
+    if not isinstance(meta, dict):
+        raise BagError(f'{path}: custom data {CUSTOM_KEY!r} is not a JSON object')
+    return meta
+
+
+def bag_recording_info(path: Path | str) -> dict[str, Any] | None:
+    """Return the recording fields a bag of this package stores (None for other bags)."""
+    path = Path(path)
+    reader = _open_reader(path)
+    try:
+        return _recording_info(reader, path) if CUSTOM_KEY in _custom(reader) else None
+    finally:
+        reader.close()
+
+
+def read_bag_recording(path: Path | str) -> Recording:
+    """Rebuild the :class:`Recording` a bag was converted from (bag -> native layout).
+
+    Gaze times are the header stamps of ``/gaze``; scene frames the times of the
+    ground-truth ``detected`` messages; boxes the ground-truth ``bbox`` polygons.
+
+    Raises:
+        BagError: not a bag of this package (missing topics or custom data).
+    """
+    path = Path(path)
+    reader = _open_reader(path)
+    try:
+        meta = _recording_info(reader, path)
+        raws: dict[str, list[bytes]] = {t: [] for t in TOPICS}
+        stamps: dict[str, list[int]] = {t: [] for t in TOPICS}
+        wanted = [c for c in reader.connections if c.topic in TOPICS]
+        for conn in wanted:
+            if conn.msgtype != TOPICS[conn.topic][0]:
+                raise BagError(f'{path}: topic {conn.topic} has type {conn.msgtype}, '
+                               f'expected {TOPICS[conn.topic][0]}')
+        try:
+            for conn, t, raw in reader.messages(connections=wanted):
+                raws[conn.topic].append(bytes(raw))
+                stamps[conn.topic].append(t)
+        except (ReaderError, OSError) as err:
+            raise BagError(f'{path}: cannot read the bag: {err}') from err
+    finally:
+        reader.close()
+    gaze_t, gaze_xyz = _decode_gaze(raws[GAZE_TOPIC], path)
+    frame_t = np.asarray(stamps[GT_DETECTED_TOPIC], np.int64)
+    box_t = np.zeros(len(raws[GT_BBOX_TOPIC]), np.int64)
+    boxes = np.zeros((len(box_t), 4))
+    for i, raw in enumerate(raws[GT_BBOX_TOPIC]):
+        msg = typestore().deserialize_cdr(raw, POLYGON_STAMPED)
+        box_t[i] = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+        p = msg.polygon.points
+        boxes[i] = (p[0].x, p[0].y, p[2].x, p[2].y)
+    if 'boxes_exact' in meta:
+        boxes = np.asarray(meta['boxes_exact'], np.float64).reshape(-1, 4)
+    labels = [label for label, count in meta.get('box_labels_rle', []) for _ in range(count)]
+    try:
+        return Recording(
+            recording_id=meta['recording_id'], width=meta['width'], height=meta['height'],
+            subject=meta['subject'], gaze_t=gaze_t, gaze_xyz=gaze_xyz, frame_t=frame_t,
+            box_t=box_t, boxes=boxes, box_labels=tuple(labels), meta=meta.get('meta', {}))
+    except (RecordingError, KeyError) as err:
+        raise BagError(f'{path}: custom data and topics do not form a recording: {err}') \
+            from err
+
+
+def bags_to_dataset(bags: Path | str, dataset: Path | str, force: bool = False) -> list[Path]:
+    """Write the recordings of a bag (or a folder of bags) into a native-layout dataset."""
+    return [rec_mod.write_recording(read_bag_recording(p), dataset, overwrite=force)
+            for p in find_bags(bags)]
+
+
+# ---------------------------------------------------------------------------- replay
+
+
+@dataclasses.dataclass
+class ReplayStats:
+    """What a replay published."""
+
+    messages: int = 0
+    per_topic: dict[str, int] = dataclasses.field(default_factory=dict)
+    clock_messages: int = 0
+    bag_span_s: float = 0.0
+    wall_s: float = 0.0
+    loops: int = 0
+    interrupted: bool = False
+
+    @property
+    def speed(self) -> float:
+        """Bag time replayed per wall-clock second (how many times real time)."""
+        return self.bag_span_s / self.wall_s if self.wall_s > 0 else math.inf
+
+
+def _message_class(msgtype: str, path: Path) -> type:
+    import importlib
+
+    pkg, _, name = msgtype.rpartition('/')
+    module = pkg.replace('/', '.')
+    try:
+        return getattr(importlib.import_module(module), name)
+    except (ImportError, AttributeError) as err:
+        raise BagError(f'{path}: message type {msgtype!r} is not installed for rclpy '
+                       f'(cannot import {module}.{name})') from err
+
+
+def _rclpy_qos(offers: Sequence[Qos], depth: int | None = None) -> Any:
+    """Return a publisher QoS that serves every recorded offer (as rosbag2 play does)."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    reliable = all(q.reliability != QosReliability.BEST_EFFORT for q in offers)
+    latched = bool(offers) and all(q.durability == QosDurability.TRANSIENT_LOCAL for q in offers)
+    if depth is None:
+        depth = max([q.depth for q in offers if q.history == QosHistory.KEEP_LAST] + [10])
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+
+
+def _sleep_until(due_ns: int) -> None:
+    while True:
+        remaining = due_ns - time.perf_counter_ns()
+        if remaining <= 0:
+            return
+        # Sleep most of the way, then re-check: wake-up overshoot stays small.
+        time.sleep(remaining / 1e9 if remaining > 2_000_000 else remaining / 2e9)
+
+
+class BagPlayer:
+    """Publish a bag's messages with their recorded timing on an rclpy node.
+
+    Args:
+        bag: Bag folder.
+        node: The rclpy node that owns the publishers.
+        topics: Only these topics (default: all).
+        rate: Speed factor (``math.inf``: as fast as possible, no sleeping).
+        start_s: Skip the first seconds of the bag.
+        clock: Publish ``/clock`` (rosgraph_msgs/Clock) with each message's bag time.
+        qos: An rclpy ``QoSProfile`` for every topic instead of the recorded QoS.
+        depth: History depth of every publisher instead of the recorded one (a deep
+            queue lets a slow reliable subscriber catch up when replaying fast; with
+            ``rate`` inf the default is the largest topic's message count).
+
+    Raises:
+        BagError: not a bag, unknown topics, message types rclpy cannot import.
+    """
+
+    def __init__(self, bag: Path | str, node: Any, topics: Sequence[str] | None = None,
+                 rate: float = 1.0, start_s: float = 0.0, clock: bool = False,
+                 qos: Any = None, depth: int | None = None) -> None:
+        """Open the bag and create one publisher per topic."""
+        if not rate > 0:
+            raise BagError(f'replay rate must be > 0, got {rate!r}')
+        if not start_s >= 0:
+            raise BagError(f'replay start must be >= 0 s, got {start_s!r}')
+        self.path = Path(bag)
+        self.rate = float(rate)
+        self.node = node
+        self._reader = _open_reader(self.path)
+        available = sorted({c.topic for c in self._reader.connections})
+        wanted = list(topics) if topics else available
+        unknown = [t for t in wanted if t not in available]
+        if unknown:
+            self._reader.close()
+            raise BagError(f'{self.path}: no topic(s) {unknown} in the bag; it has {available}')
+        self.connections = [c for c in self._reader.connections if c.topic in wanted]
+        self.start_ns = self._reader.start_time + int(round(start_s * 1e9))
+        self.end_ns = max(self._reader.end_time - 1, self.start_ns)
+        if depth is None and not math.isfinite(self.rate):
+            # No sleeping: a history that holds the bag, so nothing is overwritten unsent.
+            depth = max([c.msgcount for c in self.connections] + [10])
+        self.publishers: dict[str, Any] = {}
+        for topic in wanted:
+            conns = [c for c in self.connections if c.topic == topic]
+            offers = [q for c in conns for q in getattr(c.ext, 'offered_qos_profiles', [])]
+            cls = _message_class(conns[0].msgtype, self.path)
+            self.publishers[topic] = node.create_publisher(
+                cls, topic, qos if qos is not None else _rclpy_qos(offers, depth))
+        self._clock_pub = None
+        if clock:
+            from rclpy.qos import QoSProfile
+            from rosgraph_msgs.msg import Clock
+
+            self._clock_cls = Clock
+            self._clock_pub = node.create_publisher(Clock, '/clock', QoSProfile(depth=10))
+
+    def close(self) -> None:
+        """Close the bag and destroy the publishers."""
+        for pub in self.publishers.values():
+            self.node.destroy_publisher(pub)
+        if self._clock_pub is not None:
+            self.node.destroy_publisher(self._clock_pub)
+        self.publishers = {}
+        self._clock_pub = None
+        if self._reader.is_open:
+            self._reader.close()
+
+    def __enter__(self) -> BagPlayer:
+        """Use as a context manager."""
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        """Close on exit."""
+        self.close()
+
+    def wait_for_subscribers(self, count: int = 1, timeout_s: float = 5.0,
+                             topics: Sequence[str] | None = None) -> bool:
+        """Wait until each (given) topic has ``count`` matched subscriptions."""
+        deadline = time.monotonic() + timeout_s
+        names = list(topics) if topics else list(self.publishers)
+        while time.monotonic() < deadline:
+            if all(self.publishers[t].get_subscription_count() >= count for t in names):
+                return True
+            time.sleep(0.01)
+        return False
+
+    def _publish_clock(self, t_ns: int) -> None:
+        assert self._clock_pub is not None
+        msg = self._clock_cls()
+        msg.clock.sec, msg.clock.nanosec = t_ns // 10**9, t_ns % 10**9
+        self._clock_pub.publish(msg)
+
+    def play(self, loop: bool = False, progress: bool = False,
+             on_publish: Callable[[str, int, bytes, int], None] | None = None,
+             should_stop: Callable[[], bool] | None = None) -> ReplayStats:
+        """Publish the messages; return what was published.
+
+        Each message is due at ``start + (t - t_first) / rate`` on a monotonic clock (no
+        accumulated drift); with ``rate`` inf there is no sleeping.
+        ``on_publish(topic, bag_time_ns, raw, wall_ns)`` is called after each publish.
+        Ctrl-C (KeyboardInterrupt) ends the replay with ``interrupted`` set.
+        """
+        stats = ReplayStats(per_topic=dict.fromkeys(self.publishers, 0))
+        span_ns = self.end_ns - self.start_ns
+        wall0 = time.perf_counter_ns()
+        next_line = 0.0
+        t = self.start_ns
+        try:
+            while True:
+                last_clock = None
+                t = self.start_ns
+                messages = self._reader.messages(self.connections, start=self.start_ns)
+                first = next(messages, None)  # reading starts now, not on the clock
+                loop_start = time.perf_counter_ns()
+                if first is None:
+                    break
+                for conn, t, raw in itertools.chain([first], messages):
+                    if math.isfinite(self.rate):
+                        _sleep_until(loop_start + int((t - self.start_ns) / self.rate))
+                    if self._clock_pub is not None and t != last_clock:
+                        self._publish_clock(t)
+                        last_clock = t
+                        stats.clock_messages += 1
+                    data = raw if isinstance(raw, bytes) else bytes(raw)
+                    self.publishers[conn.topic].publish(data)
+                    stats.messages += 1
+                    stats.per_topic[conn.topic] += 1
+                    if on_publish is not None:
+                        on_publish(conn.topic, t, data, time.perf_counter_ns())
+                    if progress and time.monotonic() >= next_line:
+                        next_line = time.monotonic() + 0.5
+                        done = (t - self.start_ns) / 1e9
+                        print(f'\rreplay {done:8.1f} / {span_ns / 1e9:.1f} s '
+                              f'({100 * done / max(span_ns / 1e9, 1e-9):5.1f}%)  '
+                              f'{stats.messages} msgs', end='', file=sys.stderr, flush=True)
+                    if should_stop is not None and should_stop():
+                        stats.interrupted = True
+                        break
+                if stats.interrupted:
+                    break
+                stats.loops += 1
+                stats.bag_span_s += span_ns / 1e9
+                if not loop:
+                    break
+        except KeyboardInterrupt:
+            stats.interrupted = True
+        if stats.interrupted:
+            stats.bag_span_s += (t - self.start_ns) / 1e9
+        stats.wall_s = (time.perf_counter_ns() - wall0) / 1e9
+        if progress:
+            print(f'\rreplay: {stats.messages} messages in {stats.wall_s:.1f} s '
+                  f'({stats.speed:.1f}x real time){" - interrupted" if stats.interrupted else ""}'
+                  + ' ' * 10, file=sys.stderr)
+        return stats
+
+
+def replay(bag: Path | str, rate: float = 1.0, loop: bool = False, clock: bool = False,
+           start_s: float = 0.0, topics: Sequence[str] | None = None, delay_s: float = 0.5,
+           progress: bool = True, ros_args: Sequence[str] = (),
+           depth: int | None = None) -> ReplayStats:
+    """Replay a bag on its own node (``gaze_bag_replay``) in a private rclpy context.
+
+    Args:
+        bag: Bag folder.
+        rate: Speed factor; ``math.inf`` (or 0) = as fast as possible.
+        loop: Replay again and again until Ctrl-C.
+        clock: Publish ``/clock``.
+        start_s: Skip the first seconds.
+        topics: Only these topics.
+        delay_s: Wait up to this long for every topic to have a subscriber first.
+        progress: Print a progress line on stderr.
+        ros_args: ROS arguments (``--ros-args ...``) for the node.
+        depth: Publisher history depth instead of the recorded one.
+    """
+    import rclpy
+    from rclpy.context import Context
+
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    context = Context()
+    rclpy.init(args=['replay', *ros_args], context=context)
+    node = None
+    try:
+        node = rclpy.create_node('gaze_bag_replay', context=context)
+        with BagPlayer(bag, node, topics=topics, rate=math.inf if rate == 0 else rate,
+                       start_s=start_s, clock=clock, depth=depth) as player:
+            if delay_s > 0 and player.wait_for_subscribers(1, delay_s):
+                time.sleep(0.1)  # let the subscribers' side of discovery finish too
+            return player.play(loop=loop, progress=progress)
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+
+def replay_main(args: Sequence[str] | None = None) -> None:
+    """Console script ``replay`` (``ros2 run gaze_object_detector replay BAG ...``)."""
+    from gaze_object_detector.cli import main
+
+    argv = list(sys.argv[1:] if args is None else args)
+    sys.exit(main(['replay', *argv]))

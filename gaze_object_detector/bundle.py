@@ -1,0 +1,332 @@
+"""Model bundles: one pickle-free file with classifier, regressor and metadata.
+
+A bundle is an ``.npz`` archive (``numpy.load(allow_pickle=False)``): the exported arrays of
+both models (:func:`gaze_object_detector.models.export_model`) and a JSON metadata entry
+(feature config, training summary, library versions, cross-validation figures). Its
+SHA-256 is written beside it in ``<bundle>.sha256`` (``sha256sum -c`` format) and checked
+before anything is parsed. The package evaluates the arrays with its own NumPy code (the
+lean predict, :mod:`gaze_object_detector.lean`), so loading needs neither scikit-learn nor
+pickle and works the same with NumPy 1.26 / scikit-learn 1.4 (Ubuntu 24.04's rosdep
+versions) as with the pinned ones. No ROS (``ament_index_python`` only to find share/).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from pathlib import Path
+import tempfile
+from typing import Any
+import zipfile
+
+from gaze_object_detector.errors import BundleError, FeatureConfigError, GazeDetectorError
+from gaze_object_detector.heatmap import FeatureConfig
+from gaze_object_detector.lean import lean_model
+import numpy as np
+
+
+FORMAT = 'gaze-object-detector-bundle'
+FORMAT_VERSION = 1
+_META_KEY = '__metadata__'
+
+
+def _sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, 'rb') as fh:
+        for block in iter(lambda: fh.read(1 << 20), b''):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def sidecar_path(path: Path | str) -> Path:
+    """Return the checksum file beside a bundle: ``<bundle>.sha256``."""
+    path = Path(path)
+    return path.with_name(path.name + '.sha256')
+
+
+class Bundle:
+    """A trained classifier and regressor with the feature config they expect.
+
+    Attributes:
+        config: The :class:`~gaze_object_detector.heatmap.FeatureConfig` of the windows.
+        metadata: JSON-able metadata (methods, training data, versions, CV figures).
+        path: File the bundle was loaded from or saved to (None if only in memory).
+        estimators: The scikit-learn pipelines when freshly trained (never saved).
+    """
+
+    def __init__(self, config: FeatureConfig, classifier: dict[str, Any],
+                 regressor: dict[str, Any], metadata: dict[str, Any] | None = None,
+                 path: Path | None = None) -> None:
+        """Build from exported models (``models.export_model`` output)."""
+        self.config = config
+        self.metadata = dict(metadata or {})
+        self.path = path
+        self.estimators: tuple[Any, Any] | None = None
+        self.classifier_model = classifier
+        self.regressor_model = regressor
+        n = config.n_cells
+        try:
+            self._clf = lean_model(classifier, n)
+            self._reg = lean_model(regressor, n)
+        except (KeyError, ValueError, IndexError, TypeError) as err:
+            raise BundleError(f'bundle {path or "(in memory)"}: model arrays do not fit the '
+                              f'feature config ({config.describe()}, {n} cells): {err}') from err
+        self._shared_moments = all(getattr(m, 'moments', False) for m in (self._clf, self._reg))
+        if not self._clf.classifier or self._reg.classifier or self._reg.n_out != 4:
+            raise BundleError(f'bundle {path or "(in memory)"}: needs a classifier and a '
+                              'regressor of 4 box targets')
+
+    def predict(self, X: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Score, detection and normalised ``(cx, cy, w, h)`` of many windows.
+
+        Args:
+            X: Dense ``(n, n_cells)`` array or a SciPy CSR matrix.
+        """
+        X = self._rows(X)
+        score, detected = self._clf.predict_batch(X)
+        box = self._reg.predict_batch(X)
+        return score, detected, box
+
+    def predict_one(self, features: np.ndarray) -> tuple[float, bool, np.ndarray]:
+        """Score, detection and normalised box of one dense feature vector."""
+        features = np.asarray(features).ravel()
+        if features.shape[0] != self.config.n_cells:
+            raise FeatureConfigError(f'feature vector has {features.shape[0]} cells; the bundle '
+                                     f'expects {self.config.n_cells} ({self.config.describe()})')
+        idx = np.flatnonzero(features)
+        return self.predict_sparse_one(idx, features[idx])
+
+    def predict_sparse_one(self, idx: np.ndarray,
+                           val: np.ndarray) -> tuple[float, bool, np.ndarray]:
+        """Score, detection and normalised box of one window given by its non-zero cells.
+
+        Args:
+            idx: Sorted cell indices (``SlidingHeatmap.sparse()``), int.
+            val: Their values.
+        """
+        idx = np.asarray(idx, dtype=np.intp)
+        val = np.asarray(val, dtype=np.float64)
+        if self._shared_moments:  # both models read the same moments: compute them once
+            x = self._clf.moment_features(idx, val)  # type: ignore[union-attr]
+            score, detected = self._clf.predict_features(x)  # type: ignore[union-attr]
+            return score, detected, self._reg.predict_features(x)  # type: ignore[union-attr]
+        score, detected = self._clf.predict_sparse(idx, val)
+        return score, detected, self._reg.predict_sparse(idx, val)
+
+    def _rows(self, X: Any) -> Any:
+        import scipy.sparse as sp
+
+        X = sp.csr_matrix(X, dtype=np.float64) if sp.issparse(X) else np.atleast_2d(
+            np.asarray(X, dtype=np.float64))
+        if X.shape[1] != self.config.n_cells:
+            raise FeatureConfigError(f'features have {X.shape[1]} cells; the bundle expects '
+                                     f'{self.config.n_cells} ({self.config.describe()})')
+        return X
+
+    @property
+    def memory_bytes(self) -> int:
+        """Bytes held by the exported model arrays."""
+        return self._clf.nbytes + self._reg.nbytes
+
+    def describe(self) -> str:
+        """Human-readable summary (methods, features, training data, CV, versions)."""
+        meta = self.metadata
+        clf, reg = meta.get('classifier', {}), meta.get('regressor', {})
+        lines = [f'bundle: {self.path or "(in memory)"}',
+                 f'features: {self.config.describe()} ({self.config.n_cells} cells, '
+                 f'{self.config.width}x{self.config.height} px, depth max '
+                 f'{self.config.depth_max:g} m)',
+                 f'classifier: {clf.get("method")} ({clf.get("preset")}) '
+                 f'[{self._clf.summary()}]',
+                 f'regressor: {reg.get("method")} ({reg.get("preset")}) [{self._reg.summary()}]',
+                 f'model arrays: {self.memory_bytes / 1e6:.2f} MB']
+        train = meta.get('training', {})
+        if train:
+            lines.append(f'trained on: {len(train.get("recordings", []))} recordings, '
+                         f'{train.get("windows")} windows ({train.get("positive")} with an '
+                         f'object), simulated={train.get("simulated")}')
+        if meta.get('command'):
+            lines.append(f'command: {meta["command"]}')
+        for name, cv in meta.get('cv', {}).items():
+            figures = ', '.join(f'{k}={v:.4g}' if isinstance(v, float) else f'{k}={v}'
+                                for k, v in cv.items())
+            lines.append(f'cv {name}: {figures}')
+        if meta.get('versions'):
+            lines.append('versions: ' + ', '.join(f'{k} {v}' for k, v in
+                                                  meta['versions'].items()))
+        return '\n'.join(lines)
+
+
+def _flat_arrays(bundle: Bundle) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    arrays: dict[str, np.ndarray] = {}
+    models = {}
+    for role, model in (('classifier', bundle.classifier_model),
+                        ('regressor', bundle.regressor_model)):
+        for name, arr in model['arrays'].items():
+            arrays[f'{role}__{name}'] = np.ascontiguousarray(arr)
+        models[role] = {'kind': model['kind'], 'classifier': bool(model['classifier']),
+                        'params': model.get('params', {}), 'arrays': sorted(model['arrays'])}
+    return arrays, models
+
+
+def save_bundle(bundle: Bundle, path: Path | str) -> Path:
+    """Write ``bundle`` to ``path`` (``.npz``) and its checksum to ``<path>.sha256``.
+
+    Both files are written to temporary names and renamed when complete.
+    """
+    path = Path(path)
+    if path.suffix != '.npz':
+        raise BundleError(f'bundle file {path} must end in .npz')
+    path.parent.mkdir(parents=True, exist_ok=True)
+    arrays, models = _flat_arrays(bundle)
+    meta = dict(bundle.metadata)
+    meta.update({'format': FORMAT, 'format_version': FORMAT_VERSION,
+                 'feature_config': bundle.config.to_dict(), 'models': models})
+    payload = json.dumps(meta, sort_keys=True, default=_json_default).encode()
+    arrays[_META_KEY] = np.frombuffer(payload, dtype=np.uint8)
+    fd, tmp = tempfile.mkstemp(prefix=f'.{path.name}.', suffix='.tmp', dir=path.parent)
+    side = sidecar_path(path)
+    side_tmp = side.with_name(f'.{side.name}.tmp')
+    try:
+        with os.fdopen(fd, 'wb') as fh:
+            np.savez_compressed(fh, **arrays)  # type: ignore[arg-type]
+            fh.flush()
+            os.fsync(fh.fileno())
+        apply_default_mode(Path(tmp))
+        digest = _sha256(Path(tmp))
+        side_tmp.write_text(f'{digest}  {path.name}\n')
+        os.replace(tmp, path)
+        os.replace(side_tmp, side)
+    except BaseException:
+        for leftover in (Path(tmp), side_tmp):
+            leftover.unlink(missing_ok=True)
+        raise
+    bundle.path = path
+    bundle.metadata = {k: v for k, v in meta.items() if k != 'models'}
+    return path
+
+
+def apply_default_mode(path: Path) -> None:
+    """Give a file made by mkstemp (mode 0600) the mode a new file gets under the umask."""
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(path, 0o666 & ~umask)
+
+
+def _json_default(obj: Any) -> Any:
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, Path):
+        return str(obj)
+    raise TypeError(f'{type(obj).__name__} is not JSON serialisable')
+
+
+def verify_bundle(path: Path | str) -> str:
+    """Check the file against ``<path>.sha256``; return the digest.
+
+    Raises:
+        BundleError: the file or its checksum is missing, or they do not match.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise BundleError(f'bundle not found: {path} (train one with `gaze-object-detector '
+                          'train DATASET ... --out FILE.npz`, or use the shipped models/)')
+    side = sidecar_path(path)
+    if not side.is_file():
+        raise BundleError(f'bundle {path}: checksum file {side.name} is missing; if you trust '
+                          f'the file, create it with `sha256sum {path.name} > {side.name}`')
+    try:
+        expected = side.read_text().split()[0].strip().lower()
+    except (OSError, IndexError, UnicodeDecodeError) as err:
+        raise BundleError(f'bundle {path}: cannot read checksum file {side}: {err}') from err
+    actual = _sha256(path)
+    if actual != expected:
+        raise BundleError(f'bundle {path}: SHA-256 mismatch (file {actual[:12]}..., '
+                          f'{side.name} says {expected[:12]}...): the file is truncated or '
+                          'altered; copy it again or retrain')
+    return actual
+
+
+def load_bundle(path: Path | str, config: FeatureConfig | None = None,
+                verify: bool = True) -> Bundle:
+    """Load and validate a bundle.
+
+    Args:
+        path: The ``.npz`` bundle file.
+        config: If given, the bundle's feature config must equal it.
+        verify: Check the SHA-256 sidecar first (default True).
+
+    Raises:
+        BundleError: missing, not a bundle, truncated or altered (SHA-256 mismatch), an
+            unsupported format version, or an incompatible feature config.
+    """
+    path = Path(path)
+    if verify:
+        verify_bundle(path)
+    elif not path.is_file():
+        raise BundleError(f'bundle not found: {path}')
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            data = {name: npz[name] for name in npz.files}
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as err:
+        raise BundleError(f'bundle {path}: not a model bundle (.npz archive): {err}') from err
+    if _META_KEY not in data:
+        raise BundleError(f'bundle {path}: not a model bundle (no {_META_KEY} entry)')
+    try:
+        meta = json.loads(data.pop(_META_KEY).tobytes().decode())
+    except (UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise BundleError(f'bundle {path}: metadata is not valid JSON: {err}') from err
+    if not isinstance(meta, dict) or meta.get('format') != FORMAT:
+        raise BundleError(f'bundle {path}: not a {FORMAT} file')
+    version = meta.get('format_version')
+    if not isinstance(version, int) or version > FORMAT_VERSION:
+        raise BundleError(f'bundle {path}: format version {version!r} is newer than this '
+                          f'package reads ({FORMAT_VERSION}); upgrade gaze_object_detector')
+    try:
+        bundle_config = FeatureConfig.from_dict(meta.get('feature_config', {}))
+    except (FeatureConfigError, TypeError) as err:
+        raise BundleError(f'bundle {path}: incompatible feature config: {err}') from err
+    if config is not None and config != bundle_config:
+        diff = {k: (v, getattr(config, k)) for k, v in bundle_config.to_dict().items()
+                if getattr(config, k) != v}
+        raise BundleError(f'bundle {path}: feature config differs from the expected one '
+                          f'(field: bundle vs expected): {diff}')
+    models = {}
+    for role in ('classifier', 'regressor'):
+        spec = meta.get('models', {}).get(role)
+        if not isinstance(spec, dict):
+            raise BundleError(f'bundle {path}: no {role} in the metadata')
+        missing = [n for n in spec.get('arrays', []) if f'{role}__{n}' not in data]
+        if missing:
+            raise BundleError(f'bundle {path}: {role} arrays missing: {missing}')
+        models[role] = {'kind': spec.get('kind'), 'classifier': spec.get('classifier'),
+                        'params': spec.get('params', {}),
+                        'arrays': {n: data[f'{role}__{n}'] for n in spec.get('arrays', [])}}
+    meta.pop('models', None)
+    try:
+        return Bundle(bundle_config, models['classifier'], models['regressor'], meta, path)
+    except GazeDetectorError as err:
+        raise BundleError(f'bundle {path}: {err}') from err
+
+
+def default_bundle_path(dims: int = 3) -> Path:
+    """Return the shipped bundle for 2D or 3D heatmaps.
+
+    Installed by colcon: ``share/gaze_object_detector/models/``; otherwise the source
+    tree's ``models/``.
+    """
+    if dims not in (2, 3):
+        raise BundleError(f'no default bundle for dims={dims!r}; use 2 or 3')
+    name = f'gaze_{dims}d.npz'
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        shared = Path(get_package_share_directory('gaze_object_detector')) / 'models' / name
+        if shared.is_file():
+            return shared
+    except (ImportError, LookupError, ValueError, OSError):
+        pass  # not installed by colcon (or no ament environment): use the source tree
+    return Path(__file__).resolve().parents[1] / 'models' / name

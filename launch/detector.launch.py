@@ -1,0 +1,40 @@
+"""Launch the gaze object detector with a parameters file.
+
+Usage::
+
+    ros2 launch gaze_object_detector detector.launch.py
+    ros2 launch gaze_object_detector detector.launch.py params_file:=/path/to/my.yaml \
+        gaze_topic:=/eye_tracker/gaze namespace:=person1
+"""
+
+import os
+
+from ament_index_python.packages import get_package_share_directory
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument
+from launch.substitutions import LaunchConfiguration
+from launch_ros.actions import Node
+
+
+def generate_launch_description():
+    """Launch the detector node with params_file, namespace and gaze_topic arguments."""
+    default_params = os.path.join(get_package_share_directory('gaze_object_detector'),
+                                  'config', 'detector.yaml')
+    return LaunchDescription([
+        DeclareLaunchArgument('params_file', default_value=default_params,
+                              description='YAML file with the detector parameters'),
+        DeclareLaunchArgument('namespace', default_value='',
+                              description='namespace of the node and its topics'),
+        DeclareLaunchArgument('gaze_topic', default_value='gaze',
+                              description='gaze input topic (geometry_msgs/PointStamped)'),
+        Node(
+            package='gaze_object_detector',
+            executable='detector',
+            name='gaze_object_detector',
+            namespace=LaunchConfiguration('namespace'),
+            parameters=[LaunchConfiguration('params_file')],
+            remappings=[('gaze', LaunchConfiguration('gaze_topic'))],
+            output='screen',
+            emulate_tty=True,
+        ),
+    ])

@@ -1,0 +1,188 @@
+"""Bundles: round trip, every bad-file case raises BundleError, the shipped models load."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+import zipfile
+
+from gaze_object_detector import bundle as bd
+from gaze_object_detector.errors import BundleError, FeatureConfigError
+from gaze_object_detector.heatmap import FeatureConfig, SlidingHeatmap
+from gaze_object_detector.labels import labelled_windows
+from gaze_object_detector.models import fit_bundle
+from gaze_object_detector.simulate import simulate_recordings
+import numpy as np
+import pytest
+
+
+@pytest.fixture(scope='module')
+def recs() -> list:
+    """Three simulated 30 s recordings."""
+    return simulate_recordings(3, minutes=0.5, subjects=2, seed=11)
+
+
+@pytest.fixture(scope='module')
+def saved(recs, tmp_path_factory) -> tuple:
+    """Save a bagged-trees + KNN bundle; return it and its path."""
+    config = FeatureConfig(dims=3, grid=6, window=150)
+    bundle = fit_bundle(recs[:2], config, 'tree', 'knn', metadata={'note': 'test'})
+    path = bd.save_bundle(bundle, tmp_path_factory.mktemp('b') / 'model.npz')
+    return bundle, path
+
+
+def test_round_trip_predicts_the_same(saved, recs) -> None:
+    bundle, path = saved
+    loaded = bd.load_bundle(path)
+    assert loaded.config == bundle.config and loaded.path == path
+    assert loaded.metadata['note'] == 'test'
+    assert loaded.metadata['training']['simulated'] is True
+    assert loaded.metadata['feature_config'] == bundle.config.to_dict()
+    win, _label, _box = labelled_windows(recs[2:], bundle.config)
+    a, b = bundle.predict(win.X), loaded.predict(win.X)
+    for x, y in zip(a, b):
+        np.testing.assert_array_equal(x, y)
+    clf, _reg = bundle.estimators  # KNN ties: see test_models
+    np.testing.assert_array_equal(b[1], clf.predict(win.X) == 1)
+    dense = win.X[5].toarray().ravel()
+    one = loaded.predict_one(dense)
+    sparse = loaded.predict_sparse_one(win.X[5].indices, win.X[5].data)
+    assert one[0] == sparse[0] == b[0][5] and one[1] == sparse[1] == b[1][5]
+    np.testing.assert_array_equal(one[2], b[2][5])
+    text = loaded.describe()
+    assert 'knn' in text and 'forest' in text and 'simulated=True' in text
+    # No temporary files are left beside the bundle.
+    assert sorted(p.name for p in path.parent.iterdir()) == ['model.npz', 'model.npz.sha256']
+    digest = path.with_name('model.npz.sha256').read_text().split()
+    assert digest[1] == 'model.npz' and len(digest[0]) == 64
+
+
+def test_online_heatmap_feeds_predict_sparse_one(saved, recs) -> None:
+    bundle, path = saved
+    loaded = bd.load_bundle(path)
+    rec = recs[2]
+    hm = SlidingHeatmap(loaded.config)
+    for t, (x, y, z) in zip(rec.gaze_t[:400], rec.gaze_xyz[:400]):
+        hm.push(int(t), x, y, z)
+    idx, val = hm.sparse()
+    score, detected, box = loaded.predict_sparse_one(idx, val)
+    ref = bundle.predict(hm.features()[None, :])
+    assert score == ref[0][0] and detected == ref[1][0]
+    np.testing.assert_array_equal(box, ref[2][0])
+    with pytest.raises(FeatureConfigError, match='cells'):
+        loaded.predict_one(np.zeros(7, np.float32))
+
+
+def _copy(path: Path, tmp: Path, data: bytes | None = None) -> Path:
+    out = tmp / 'copy.npz'
+    out.write_bytes(path.read_bytes() if data is None else data)
+    bd.sidecar_path(out).write_text(bd.sidecar_path(path).read_text())
+    return out
+
+
+def _reseal(path: Path) -> None:
+    bd.sidecar_path(path).write_text(f'{bd._sha256(path)}  {path.name}\n')
+
+
+def test_missing_file_and_missing_checksum(saved, tmp_path) -> None:
+    with pytest.raises(BundleError, match='bundle not found'):
+        bd.load_bundle(tmp_path / 'nothing.npz')
+    out = _copy(saved[1], tmp_path)
+    bd.sidecar_path(out).unlink()
+    with pytest.raises(BundleError, match='checksum file .* is missing'):
+        bd.load_bundle(out)
+    assert bd.load_bundle(out, verify=False).config == saved[0].config
+
+
+def test_truncated_and_altered_files_fail_the_checksum(saved, tmp_path) -> None:
+    raw = saved[1].read_bytes()
+    with pytest.raises(BundleError, match='SHA-256 mismatch'):
+        bd.load_bundle(_copy(saved[1], tmp_path, raw[:len(raw) // 2]))
+    altered = bytearray(raw)
+    altered[len(raw) // 3] ^= 0x01
+    with pytest.raises(BundleError, match='truncated or altered'):
+        bd.load_bundle(_copy(saved[1], tmp_path, bytes(altered)))
+
+
+def test_not_a_bundle(saved, tmp_path) -> None:
+    junk = tmp_path / 'junk.npz'
+    junk.write_bytes(b'this is not a zip archive at all')
+    _reseal(junk)
+    with pytest.raises(BundleError, match='not a model bundle'):
+        bd.load_bundle(junk)
+    plain = tmp_path / 'plain.npz'
+    np.savez(plain, a=np.arange(3))
+    _reseal(plain)
+    with pytest.raises(BundleError, match='no __metadata__'):
+        bd.load_bundle(plain)
+    with pytest.raises(BundleError, match='must end in .npz'):
+        bd.save_bundle(saved[0], tmp_path / 'model.pkl')
+
+
+def _rewrite_metadata(src: Path, dst: Path, change) -> Path:
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, 'w') as zout:
+        for item in zin.infolist():
+            data = zin.read(item.filename)
+            if item.filename == '__metadata__.npy':
+                with np.load(src, allow_pickle=False) as z:
+                    meta = json.loads(z['__metadata__'].tobytes().decode())
+                change(meta)
+                tmp = dst.with_name('meta.npy')
+                np.save(tmp, np.frombuffer(json.dumps(meta).encode(), np.uint8))
+                data = tmp.read_bytes()
+                tmp.unlink()
+            zout.writestr(item, data)
+    _reseal(dst)
+    return dst
+
+
+def test_incompatible_config_and_newer_format(saved, tmp_path) -> None:
+    def grid(meta):
+        meta['feature_config']['grid'] = 9
+
+    with pytest.raises(BundleError, match='do not fit the feature config'):
+        bd.load_bundle(_rewrite_metadata(saved[1], tmp_path / 'g.npz', grid))
+
+    def bad_field(meta):
+        meta['feature_config']['dims'] = 4
+
+    with pytest.raises(BundleError, match='incompatible feature config'):
+        bd.load_bundle(_rewrite_metadata(saved[1], tmp_path / 'd.npz', bad_field))
+
+    def newer(meta):
+        meta['format_version'] = 99
+
+    with pytest.raises(BundleError, match='upgrade gaze_object_detector'):
+        bd.load_bundle(_rewrite_metadata(saved[1], tmp_path / 'v.npz', newer))
+    expected = FeatureConfig(dims=3, grid=6, window=300)
+    with pytest.raises(BundleError, match='window'):
+        bd.load_bundle(saved[1], config=expected)
+
+
+@pytest.mark.parametrize('dims', [2, 3])
+def test_shipped_default_bundles_load_and_predict(dims) -> None:
+    path = bd.default_bundle_path(dims)
+    assert path.parent.name == 'models' and path.is_file()
+    bundle = bd.load_bundle(path)
+    assert bundle.config.dims == dims
+    assert bundle.metadata['training']['simulated'] is True
+    rec = simulate_recordings(1, minutes=0.25, subjects=1, seed=99)[0]
+    win, _l, _b = labelled_windows([rec], bundle.config)
+    score, detected, box = bundle.predict(win.X[:50])
+    assert score.shape == (50,) and box.shape == (50, 4) and np.isfinite(box).all()
+    for i in (3, 17, 41):
+        one = bundle.predict_sparse_one(win.X[i].indices, win.X[i].data)
+        assert one[0] == score[i] and one[1] == detected[i]
+        np.testing.assert_array_equal(one[2], box[i])
+    with pytest.raises(BundleError, match='dims'):
+        bd.default_bundle_path(4)
+
+
+def test_saved_files_get_the_usual_mode(saved) -> None:
+    import os
+    import stat
+
+    umask = os.umask(0)
+    os.umask(umask)
+    mode = stat.S_IMODE(saved[1].stat().st_mode)
+    assert mode == 0o666 & ~umask

@@ -1,0 +1,141 @@
+"""End-to-end test of the demo: a real detector node, a bag replay over DDS, a real bundle."""
+
+import json
+import os
+
+from gaze_object_detector import bag, demo
+from gaze_object_detector.bundle import load_bundle, save_bundle
+from gaze_object_detector.cli import main
+from gaze_object_detector.heatmap import FeatureConfig, SlidingHeatmap
+from gaze_object_detector.models import fit_bundle
+from gaze_object_detector.simulate import simulate_recording, simulate_recordings
+import numpy as np
+import pytest
+
+DOMAIN_ID = 1 + (os.getpid() + 50) % 100
+
+
+@pytest.fixture(scope='module')
+def setup(tmp_path_factory):
+    """Train a small bundle and convert two simulated 15 s recordings into bags."""
+    tmp = tmp_path_factory.mktemp('demo')
+    train = simulate_recordings(2, 0.5, seed=11)
+    model = save_bundle(fit_bundle(train, FeatureConfig(dims=3, grid=5, window=100)),
+                        tmp / 'tiny.npz')
+    recs = [simulate_recording(f'tiny{k}', 's9', seed=500 + k, minutes=0.25) for k in range(2)]
+    bag.convert_recordings(recs, tmp / 'bags', progress=False)
+    return model, tmp / 'bags', recs
+
+
+@pytest.fixture(scope='module')
+def result(setup):
+    model, bags, _ = setup
+    return demo.run_demo(bags=bags, model=model, rate=5.0, eval_rate_hz=30.0,
+                         domain_id=DOMAIN_ID, progress=False)
+
+
+def test_everything_published_was_received(result, setup):
+    _, _, recs = setup
+    n_gaze = sum(len(r.gaze_t) for r in recs)
+    assert result.gaze_published == result.gaze_received == n_gaze
+    assert len(result.eval_stamp) == result.evaluations_node > 0
+    # Ground truth is what the replay sent: every scene frame, flags as in the bags.
+    np.testing.assert_array_equal(result.gt_t, np.concatenate([r.frame_t for r in recs]))
+    np.testing.assert_array_equal(result.gt_detected,
+                                  np.concatenate([r.frame_has_box() for r in recs]))
+    for k, rec in enumerate(recs):
+        stamps = result.eval_stamp[result.eval_recording == k]
+        assert np.all(np.diff(stamps) > 0) and np.isin(stamps, rec.gaze_t).all()
+
+
+def test_summary_is_computed_from_what_the_node_published(result):
+    m = result.metrics()
+    # Recompute the matching naively: latest evaluation of the same recording at or
+    # before each frame.
+    preds, gts, errors = [], [], []
+    for k, t, gt, gt_box in zip(result.gt_recording, result.gt_t, result.gt_detected,
+                                result.gt_box):
+        mine = [i for i in range(len(result.eval_stamp))
+                if result.eval_recording[i] == k and result.eval_stamp[i] <= t]
+        if not mine:
+            continue
+        i = mine[-1]
+        preds.append(bool(result.eval_detected[i]))
+        gts.append(bool(gt))
+        box = result.eval_box[i]
+        if gt and result.eval_detected[i] and np.isfinite(gt_box).all():
+            errors.append(np.abs([(gt_box[0] + gt_box[2] - box[0] - box[2]) / 2,
+                                  (gt_box[1] + gt_box[3] - box[1] - box[3]) / 2]))
+    assert m['frames_evaluated'] == len(preds) > 0
+    assert m['frames_total'] == len(result.gt_t) > len(preds)  # windows must fill first
+    assert m['accuracy'] == pytest.approx(np.mean(np.array(preds) == np.array(gts)))
+    tp = sum(p and g for p, g in zip(preds, gts))
+    if sum(preds):
+        assert m['precision'] == pytest.approx(tp / sum(preds))
+    assert m['recall'] == pytest.approx(tp / sum(gts))
+    assert m['box_frames'] == len(errors)
+    if errors:
+        assert [m['box_mae_px']['cx'], m['box_mae_px']['cy']] == pytest.approx(
+            np.mean(errors, axis=0).tolist())
+    assert np.isfinite(result.eval_latency_s).all() and (result.eval_latency_s > 0).all()
+    assert m['latency_p50_ms'] == pytest.approx(np.median(result.eval_latency_s) * 1e3)
+    text = result.summary()
+    assert f'scene frames evaluated: {len(preds)} of {len(result.gt_t)}' in text
+    assert f'accuracy {m["accuracy"]:.3f}' in text
+
+
+def test_received_detections_are_the_bundles_predictions_at_their_stamps(result, setup):
+    """Pairing check: each received flag and box is the model's output on its window."""
+    model, _, recs = setup
+    bundle = load_bundle(model)
+    for k, rec in enumerate(recs):
+        sel = np.flatnonzero(result.eval_recording == k)
+        wanted = dict(zip(result.eval_stamp[sel].tolist(), sel.tolist()))
+        heatmap = SlidingHeatmap(bundle.config)
+        checked = 0
+        for t, (x, y, z) in zip(rec.gaze_t.tolist(), rec.gaze_xyz.tolist()):
+            if heatmap.push(t, x, y, z) and t in wanted:
+                _, detected, box = bundle.predict_one(heatmap.features())
+                i = wanted[t]
+                assert bool(detected) == bool(result.eval_detected[i]), f'stamp {t}'
+                if detected:  # the node's box: corners in pixels, clamped to the image
+                    cx, cy, w, h = box
+                    W, H = rec.width, rec.height
+                    expected = [np.clip((cx - abs(w) / 2) * W, 0, W),
+                                np.clip((cy - abs(h) / 2) * H, 0, H),
+                                np.clip((cx + abs(w) / 2) * W, 0, W),
+                                np.clip((cy + abs(h) / 2) * H, 0, H)]
+                    np.testing.assert_allclose(result.eval_box[i], expected, atol=0.01)
+                else:
+                    assert np.isnan(result.eval_box[i]).all()
+                checked += 1
+        assert checked == len(sel)
+
+
+def test_plot_and_json(result, tmp_path):
+    png = demo.plot_result(result, tmp_path / 'demo.png')
+    assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+    data = json.loads(demo.write_json(result, tmp_path / 'demo.json').read_text())
+    assert data['metrics']['frames_evaluated'] == result.metrics()['frames_evaluated']
+    assert data['eval_detected'] == result.eval_detected.tolist()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ['demo.json', 'demo.png']
+
+
+def test_demo_command_errors(tmp_path, setup, capsys):
+    _, bags, _ = setup
+    assert main(['demo', '--bag', str(tmp_path), '--quiet']) == 1
+    assert 'not a rosbag2 bag' in capsys.readouterr().err
+    assert main(['demo', '--bag', str(bags), '--model', str(tmp_path / 'missing.npz'),
+                 '--domain-id', str(DOMAIN_ID), '--quiet']) == 1
+    assert 'missing.npz' in capsys.readouterr().err
+
+
+def test_default_model_is_the_shipped_bundle(setup):
+    from gaze_object_detector.bundle import default_bundle_path
+
+    _, bags, recs = setup
+    result = demo.run_demo(bags=bags / 'tiny0', rate=5.0, domain_id=DOMAIN_ID, progress=False)
+    assert result.model == str(default_bundle_path())
+    assert result.gaze_received == result.gaze_published == len(recs[0].gaze_t)
+    assert result.metrics()['frames_evaluated'] > 0
+    assert result.simulated and 'data: simulated recordings' in result.summary()

@@ -1,0 +1,187 @@
+"""Presets build the documented estimators; the lean predict equals scikit-learn's."""
+
+from __future__ import annotations
+
+
+from gaze_object_detector import models
+from gaze_object_detector.errors import ModelError
+from gaze_object_detector.heatmap import FeatureConfig
+from gaze_object_detector.labels import labelled_windows
+from gaze_object_detector.lean import lean_model
+from gaze_object_detector.simulate import simulate_recordings
+import numpy as np
+import pytest
+import scipy.sparse as sp
+from sklearn.ensemble import RandomForestClassifier, RandomForestRegressor
+from sklearn.multioutput import MultiOutputRegressor
+from sklearn.neighbors import KNeighborsClassifier
+from sklearn.preprocessing import StandardScaler
+from sklearn.svm import SVC
+
+
+@pytest.fixture(scope='module')
+def data() -> dict:
+    """Windows of 4 simulated 40 s recordings: 3 to train, 1 to test (3D grid 8, T=200)."""
+    recs = simulate_recordings(4, minutes=40 / 60, subjects=2, seed=7)
+    config = FeatureConfig(dims=3, grid=8, window=200)
+    train, ytr, btr = labelled_windows(recs[:3], config)
+    test, yte, bte = labelled_windows(recs[3:], config)
+    step = 2  # every other window keeps the tests fast
+    return {'config': config, 'X': train.X[::step], 'y': ytr[::step], 'box': btr[::step],
+            'Xt': test.X[::3], 'yt': yte[::3]}
+
+
+def test_paper_presets_mirror_matlab_defaults() -> None:
+    knn = models.make_classifier('knn', 'paper', 1000).steps[-1][1]
+    assert isinstance(knn, KNeighborsClassifier)
+    assert (knn.n_neighbors, knn.metric, knn.weights) == (1, 'euclidean', 'uniform')
+    tree = models.make_classifier('tree', 'paper', 1000).steps[-1][1]
+    assert isinstance(tree, RandomForestClassifier)
+    assert (tree.n_estimators, tree.max_features, tree.bootstrap, tree.min_samples_leaf) == \
+        (30, None, True, 1)
+    svm = models.make_classifier('svm', 'paper', 400)
+    assert isinstance(svm.steps[0][1], StandardScaler) and not svm.steps[0][1].with_mean
+    assert isinstance(svm.steps[1][1], SVC)
+    assert svm.steps[1][1].gamma == pytest.approx(1 / 400) and svm.steps[1][1].C == 1.0
+    reg = models.make_regressor('tree', 'paper', 1000).steps[-1][1]
+    assert isinstance(reg, MultiOutputRegressor)
+    assert isinstance(reg.estimator, RandomForestRegressor)
+    assert (reg.estimator.n_estimators, reg.estimator.min_samples_leaf) == (30, 8)
+    gpr = models.make_regressor('gpr', 'paper', 1000).steps[-1][1]
+    assert isinstance(gpr, models.SubsetGPR) and gpr.active_set_size == 2000
+
+
+def test_tuned_presets_differ_and_bad_names_fail() -> None:
+    knn = models.make_classifier('knn', 'tuned', 1000).steps[-1][1]
+    assert knn.n_neighbors == models.TUNED['classifier']['knn']['n_neighbors']
+    with pytest.raises(ModelError, match='unknown classifier'):
+        models.make_classifier('gpr')
+    with pytest.raises(ModelError, match='unknown preset'):
+        models.make_regressor('tree', 'fancy')
+
+
+def test_matlab_svr_box_constraint_and_epsilon_rule() -> None:
+    rng = np.random.default_rng(0)
+    X = rng.random((60, 5))
+    y = rng.random(60) * 3
+    svr = models.MatlabSVR(gamma=0.2).fit(X, y)
+    q75, q25 = np.percentile(y, [75, 25])
+    assert svr.svr_.C == pytest.approx((q75 - q25) / 1.349)
+    assert svr.svr_.epsilon == pytest.approx((q75 - q25) / 13.49)
+
+
+def test_row_space_embedding_keeps_distances() -> None:
+    rng = np.random.default_rng(1)
+    A = sp.random(30, 500, density=0.02, random_state=2, format='csr')
+    X = sp.random(10, 500, density=0.02, random_state=3, format='csr')
+    emb = models.RowSpaceEmbedding().fit(A)
+    za, zx = emb.transform(A), emb.transform(X)
+    true = ((X.toarray()[:, None, :] - A.toarray()[None]) ** 2).sum(-1)
+    got = ((zx[:, None, :] - za[None]) ** 2).sum(-1)
+    assert np.allclose(got, true, atol=1e-10)
+    assert rng is not None
+
+
+def _check_lean_classifier(est, config, Xt, tied=None) -> None:
+    lean = lean_model(models.export_model(est, config.n_cells), config.n_cells)
+    ref = est.predict(Xt)
+    if tied is not None:  # see test_lean_regressor_equals_sklearn
+        assert tied.mean() < 0.15
+        Xt, ref = Xt[np.flatnonzero(~tied)], ref[~tied]
+    score, detected = lean.predict_batch(Xt)
+    assert np.array_equal(detected, ref == 1)
+    dense_score, dense_det = lean.predict_batch(Xt.toarray())
+    assert np.array_equal(dense_det, ref == 1)
+    single = [lean.predict_sparse(Xt[i].indices.astype(np.intp), Xt[i].data.astype(float))
+              for i in range(Xt.shape[0])]
+    assert np.array_equal([s[1] for s in single], ref == 1)
+    assert np.allclose([s[0] for s in single], score)
+    if hasattr(est, 'predict_proba'):
+        assert np.allclose(score, est.predict_proba(Xt)[:, 1])
+
+
+@pytest.mark.parametrize('method,preset', [('knn', 'paper'), ('tree', 'paper'),
+                                           ('svm', 'paper'), ('knn', 'tuned'),
+                                           ('tree', 'tuned'), ('moments', 'tuned')])
+def test_lean_classifier_equals_sklearn(data, method, preset) -> None:
+    est = models.make_classifier(method, preset, data['config'].n_cells)
+    est.fit(data['X'], data['y'])
+    tied = None
+    if method == 'knn':
+        tied = _boundary_ties(data['Xt'], data['X'], est.steps[-1][1].n_neighbors)
+    _check_lean_classifier(est, data['config'], data['Xt'], tied)
+
+
+@pytest.mark.parametrize('method,preset', [('tree', 'paper'), ('svm', 'paper'),
+                                           ('knn', 'paper'), ('gpr', 'paper'),
+                                           ('tree', 'tuned'), ('knn', 'tuned'),
+                                           ('moments', 'tuned')])
+def test_lean_regressor_equals_sklearn(data, method, preset) -> None:
+    config = data['config']
+    rows = models.regression_rows(data['y'], data['box'])
+    est = models.make_regressor(method, preset, config.n_cells)
+    if method == 'gpr':  # a small active set keeps the test fast; 512 cells > 250 rows
+        est.set_params(gpr__active_set_size=250)
+    est.fit(data['X'][rows], data['box'][rows])
+    if method == 'gpr':
+        assert est.steps[-1][1].embed_ is not None
+    lean = lean_model(models.export_model(est, config.n_cells), config.n_cells)
+    Xt = data['Xt']
+    ref = est.predict(Xt)
+    exact = method in ('tree', 'moments') or (method == 'knn' and preset == 'paper')
+    tol = {'rtol': 0, 'atol': 0} if exact else {'rtol': 1e-6, 'atol': 1e-6}
+    single = np.array([lean.predict_sparse(Xt[i].indices.astype(np.intp),
+                                           Xt[i].data.astype(float))
+                       for i in range(Xt.shape[0])])
+    outputs = [lean.predict_batch(Xt), lean.predict_batch(Xt.toarray()), single]
+    if method == 'knn':
+        # Identical training windows (no new valid sample between two scene frames) tie
+        # exactly; scikit-learn then picks one by its heap order, the lean predict the
+        # lowest training index. Everywhere else the result must be identical.
+        k = est.steps[-1][1].n_neighbors
+        tied = _boundary_ties(Xt, data['X'][rows], k)
+        assert tied.mean() < 0.15
+        for out in outputs:
+            close = np.isclose(out, ref, rtol=0 if exact else 1e-6, atol=0 if exact else 1e-6)
+            differ = ~close.all(axis=1)
+            assert not (differ & ~tied).any()
+        ref, outputs = ref[~tied], [out[~tied] for out in outputs]
+    for out in outputs:
+        np.testing.assert_allclose(out, ref, **tol)
+
+
+def _boundary_ties(Xt, X, k) -> np.ndarray:
+    """Rows whose k-th and (k+1)-th nearest rows tie (within scikit-learn's float32)."""
+    a, b = Xt.toarray().astype(np.float64), X.toarray().astype(np.float64)
+    d = (a * a).sum(1)[:, None] + (b * b).sum(1)[None] - 2 * a @ b.T
+    d = np.sort(d, axis=1)
+    return np.abs(d[:, k - 1] - d[:, k]) <= 1e-6 * (1 + d[:, k])
+
+
+def test_export_refuses_unknown_estimators() -> None:
+    from sklearn.linear_model import LogisticRegression
+    from sklearn.pipeline import Pipeline
+
+    est = Pipeline([('lr', LogisticRegression())]).fit(np.eye(4), [0, 1, 0, 1])
+    with pytest.raises(ModelError, match='cannot export'):
+        models.export_model(est, 4)
+
+
+def test_heatmap_moments_of_simple_heatmaps() -> None:
+    from gaze_object_detector.lean import heatmap_moments, moment_names, moments_of
+
+    shape = (4, 4, 2)
+    one = heatmap_moments(np.array([0]), np.array([1.0]), shape)
+    names = moment_names(3)
+    got = dict(zip(names, one))
+    assert got['mean_x'] == pytest.approx(0.125) and got['mean_z'] == pytest.approx(0.25)
+    assert got['sd_x'] == 0 and got['cells'] == 1 and got['peak'] == 1
+    assert got['concentration'] == 1 and got['entropy'] == pytest.approx(0)
+    # Two cells at x = 0 and x = 3 (centres 1/8 and 7/8), half each.
+    two = dict(zip(names, heatmap_moments(np.array([0, 24]), np.array([0.5, 0.5]), shape)))
+    assert two['mean_x'] == pytest.approx(0.5) and two['sd_x'] == pytest.approx(0.375)
+    assert two['entropy'] == pytest.approx(np.log(2)) and two['concentration'] == 0.5
+    dense = np.zeros((2, 32))
+    dense[0, 0], dense[1, [0, 24]] = 1.0, 0.5
+    np.testing.assert_array_equal(moments_of(dense, shape), np.stack([one, list(two.values())]))
+    assert not heatmap_moments(np.zeros(0, int), np.zeros(0), shape).any()

@@ -1,0 +1,480 @@
+"""Integration tests of the detector node with real rclpy over real DDS (loopback).
+
+Each test has its own ``rclpy.Context`` with a domain id derived from the process id and
+a unique namespace; a publisher node feeds gaze from a simulated recording into the real
+:class:`GazeObjectDetector` and a subscriber collects what comes out. The model is a small
+bundle trained once per module on simulated recordings; the expected outputs are that
+bundle's offline ``predict`` on the offline windows of the same samples ("online equals
+offline" over DDS).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import math
+import os
+from pathlib import Path
+import py_compile
+import subprocess
+import sys
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray
+from gaze_object_detector import models, simulate
+from gaze_object_detector import node as node_module
+from gaze_object_detector.bundle import default_bundle_path, load_bundle, save_bundle
+from gaze_object_detector.errors import BundleError, GazeDetectorError
+from gaze_object_detector.heatmap import cell_indices, FeatureConfig, featurize_arrays
+from gaze_object_detector.labels import cxcywh_to_boxes, window_labels
+from gaze_object_detector.node import GazeObjectDetector
+from geometry_msgs.msg import PointStamped, PolygonStamped
+import numpy as np
+import pytest
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import Image, RegionOfInterest
+from std_msgs.msg import Bool, Float32
+from std_srvs.srv import SetBool
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIG = FeatureConfig(dims=3, grid=6, window=100)   # 0.5 s windows, 216 cells: fast
+FRAME = 'scene_camera_test'
+DEPTH = 5000
+QOS = QoSProfile(depth=DEPTH, reliability=ReliabilityPolicy.RELIABLE)
+_counter = itertools.count()
+
+
+# ---------------------------------------------------------------- fixtures: model and data
+
+
+@pytest.fixture(scope='module')
+def bundle_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Train a small KNN + tree bundle on simulated recordings (once per module)."""
+    recordings = simulate.simulate_recordings(n=4, minutes=1.0, subjects=2, seed=11)
+    bundle = models.fit_bundle(recordings, CONFIG, classifier='knn', regressor='tree')
+    return save_bundle(bundle, tmp_path_factory.mktemp('bundle') / 'test_bundle.npz')
+
+
+@pytest.fixture(scope='module')
+def held_out(bundle_path: Path) -> dict:
+    """Simulate a held-out recording; predict offline at every valid sample."""
+    rec = simulate.simulate_recording('held', 's9', seed=99, minutes=0.5)
+    bundle = load_bundle(bundle_path)
+    valid = cell_indices(rec.gaze_xyz, CONFIG) >= 0
+    X, t_first, t_end, _ = featurize_arrays(rec.gaze_t, rec.gaze_xyz, rec.gaze_t[valid],
+                                            CONFIG)
+    label, truth = window_labels(t_first, t_end, rec.box_t, rec.boxes, rec.width, rec.height)
+    score, detected, box = bundle.predict(X)
+    # Raw index of the sample that ends each window.
+    first = np.flatnonzero(valid)   # window j holds the valid samples first[j..j+T-1]
+    assert len(first) - CONFIG.window + 1 == len(label)
+    return {'rec': rec, 'bundle': bundle, 'label': label, 'truth': truth,
+            'detected': detected, 'box': box, 'first': first}
+
+
+def _offline(rec: object, lo: int, hi: int, bundle: object) -> tuple:
+    """Offline windows and predictions of the raw samples ``lo..hi-1`` fed alone."""
+    t, xyz = rec.gaze_t[lo:hi], rec.gaze_xyz[lo:hi]
+    valid = cell_indices(xyz, CONFIG) >= 0
+    X, _, _, _ = featurize_arrays(t, xyz, t[valid], CONFIG)
+    score, detected, box = bundle.predict(X)
+    ends = np.flatnonzero(valid)[CONFIG.window - 1:] + lo
+    return score, detected, box, ends
+
+
+def _iou(a: np.ndarray, b: np.ndarray) -> float:
+    w = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
+    h = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
+    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - w * h
+    return w * h / union if union > 0 else 0.0
+
+
+# ---------------------------------------------------------------- harness
+
+
+class Harness:
+    """A private context, the detector, and a test node that publishes and collects."""
+
+    def __init__(self, bundle_path: Path | str, **params: object) -> None:
+        k = next(_counter)
+        self.namespace = f'/test_node_{os.getpid()}_{k}'
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=(os.getpid() * 7 + k) % 90 + 1)
+        overrides = {'model_path': str(bundle_path), 'reliable': True, 'qos_depth': DEPTH,
+                     **params}
+        self.detector = GazeObjectDetector(
+            context=self.context, namespace=self.namespace,
+            parameter_overrides=[Parameter(n, value=v) for n, v in overrides.items()])
+        self.io = rclpy.create_node('tester', namespace=self.namespace, context=self.context)
+        self.pub = self.io.create_publisher(PointStamped, 'gaze', QOS)
+        self.sent = 0
+        self.got: dict[str, list] = {k: [] for k in ('detected', 'score', 'roi', 'polygon',
+                                                     'image', 'diagnostics')}
+        for topic, kind, key in (('object_detected', Bool, 'detected'),
+                                 ('object_score', Float32, 'score'),
+                                 ('object_bbox', RegionOfInterest, 'roi'),
+                                 ('object_bbox_stamped', PolygonStamped, 'polygon'),
+                                 ('gaze_heatmap', Image, 'image'),
+                                 ('/diagnostics', DiagnosticArray, 'diagnostics')):
+            self.io.create_subscription(kind, topic, self.got[key].append, QOS)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.detector)
+        self.executor.add_node(self.io)
+        self.spin_until(lambda: self.pub.get_subscription_count() > 0
+                        and self.io.count_publishers(f'{self.namespace}/object_detected'))
+
+    def spin_until(self, condition, timeout: float = 20.0) -> None:
+        end = time.monotonic() + timeout
+        while not condition():
+            assert time.monotonic() < end, 'timed out waiting for the node'
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def publish(self, t_ns: np.ndarray, xyz: np.ndarray) -> None:
+        msg = PointStamped()
+        msg.header.frame_id = FRAME
+        for t, (x, y, z) in zip(t_ns.tolist(), xyz.tolist()):
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(t), 1_000_000_000)
+            msg.point.x, msg.point.y, msg.point.z = x, y, z
+            self.pub.publish(msg)
+            self.sent += 1
+
+    def feed(self, t_ns: np.ndarray, xyz: np.ndarray) -> None:
+        """Publish and spin until the detector has taken every message published so far."""
+        self.publish(t_ns, xyz)
+        self.spin_until(lambda: self.detector.stats.received >= self.sent)
+
+    def wait_outputs(self, n: int) -> None:
+        self.spin_until(lambda: len(self.got['detected']) >= n)
+        # Boxes are published right after their Bool: let them (and scores) arrive too.
+        want = sum(m.data for m in self.got['detected'])
+        self.spin_until(lambda: len(self.got['polygon']) >= want
+                        and len(self.got['roi']) >= want)
+
+    def close(self) -> None:
+        self.executor.shutdown(timeout_sec=1.0)
+        self.detector.destroy_node()
+        self.io.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+@pytest.fixture
+def harness_factory():
+    made: list[Harness] = []
+
+    def make(bundle_path: Path | str, **params: object) -> Harness:
+        made.append(Harness(bundle_path, **params))
+        return made[-1]
+
+    yield make
+    for h in made:
+        h.close()
+
+
+def _assert_online_equals_offline(h: Harness, rec: object, lo: int, hi: int, bundle: object,
+                                  first_output: int = 0) -> tuple:
+    score, detected, box, ends = _offline(rec, lo, hi, bundle)
+    h.wait_outputs(first_output + len(detected))
+    got = [m.data for m in h.got['detected'][first_output:]]
+    assert got == detected.tolist()
+    if np.isfinite(score).all():   # a model with a score publishes it at every evaluation
+        h.spin_until(lambda: len(h.got['score']) >= first_output + len(score))
+        scores = [m.data for m in h.got['score'][first_output:first_output + len(score)]]
+        np.testing.assert_allclose(scores, score.astype(np.float32), rtol=1e-6, atol=1e-6)
+    n_prev_boxes = sum(m.data for m in h.got['detected'][:first_output])
+    expect = cxcywh_to_boxes(box[detected], rec.width, rec.height)
+    polygons = h.got['polygon'][n_prev_boxes:]
+    rois = h.got['roi'][n_prev_boxes:]
+    assert len(polygons) == len(rois) == len(expect)
+    stamps = rec.gaze_t[ends[detected]]
+    for poly, roi, (x1, y1, x2, y2), t in zip(polygons, rois, expect, stamps):
+        xs = [p.x for p in poly.polygon.points]
+        ys = [p.y for p in poly.polygon.points]
+        np.testing.assert_allclose([min(xs), min(ys), max(xs), max(ys)], [x1, y1, x2, y2],
+                                   atol=1e-3)
+        assert abs(roi.x_offset - x1) <= 0.5 and abs(roi.y_offset - y1) <= 0.5
+        assert abs(roi.x_offset + roi.width - x2) <= 1 and abs(roi.y_offset + roi.height - y2) <= 1
+        assert 0 <= roi.x_offset and roi.x_offset + roi.width <= rec.width
+        assert 0 <= roi.y_offset and roi.y_offset + roi.height <= rec.height
+        assert poly.header.frame_id == FRAME
+        assert poly.header.stamp.sec * 1_000_000_000 + poly.header.stamp.nanosec == t
+    return score, detected, box, ends
+
+
+def _segment(data: dict, j: int, n_windows: int) -> tuple[int, int]:
+    """Raw sample range whose windows, fed alone, are windows j-n_windows+1 .. j."""
+    first = data['first']
+    return int(first[j - n_windows + 1]), int(first[j + CONFIG.window - 1]) + 1
+
+
+def _positive(data: dict) -> int:
+    """Find a window whose fixation lies in the true box, detected with a box around it."""
+    rec = data['rec']
+    pred = cxcywh_to_boxes(data['box'], rec.width, rec.height)
+    truth = cxcywh_to_boxes(np.nan_to_num(data['truth']), rec.width, rec.height)
+    for j in range(len(data['label']) - 1, 200, -1):
+        if not (data['label'][j] and data['detected'][j]):
+            continue
+        last = rec.gaze_xyz[data['first'][j + CONFIG.window - 20:j + CONFIG.window]]
+        gx, gy = np.median(last[:, 0]), np.median(last[:, 1])
+        inside = [b[0] <= gx <= b[2] and b[1] <= gy <= b[3] for b in (pred[j], truth[j])]
+        if all(inside) and _iou(pred[j], truth[j]) >= 0.3:
+            return j
+    pytest.fail('the fixture model finds no object window with IoU >= 0.3 around the gaze')
+
+
+def _negative(data: dict) -> int:
+    """Find a window without an object that the fixture model rejects (and its past)."""
+    for j in range(len(data['label']) - 1, 200, -1):
+        if not data['label'][j] and not data['detected'][j - 80:j + 1].any():
+            return j
+    pytest.fail('the fixture model rejects no no-object window')
+
+
+# ---------------------------------------------------------------- tests
+
+
+@pytest.mark.parametrize('features', ['dense', 'sparse'])
+def test_fixation_on_object_is_detected_with_its_box(harness_factory, bundle_path, held_out,
+                                                     features, monkeypatch):
+    # Small grids use a reused dense buffer, large ones the window's non-zero cells.
+    monkeypatch.setattr(node_module, 'DENSE_MAX_CELLS', 10**6 if features == 'dense' else 0)
+    rec, j = held_out['rec'], _positive(held_out)
+    lo, hi = _segment(held_out, j, 81)
+    h = harness_factory(bundle_path)
+    assert h.detector._dense is (features == 'dense')
+    h.publish(rec.gaze_t[lo:hi], rec.gaze_xyz[lo:hi])
+    _assert_online_equals_offline(h, rec, lo, hi, held_out['bundle'])
+    # The last window is the known one: detected, with a box around the fixation.
+    assert h.got['detected'][-1].data is True
+    roi = h.got['roi'][-1]
+    truth = cxcywh_to_boxes(held_out['truth'][j], rec.width, rec.height)[0]
+    got = np.array([roi.x_offset, roi.y_offset, roi.x_offset + roi.width,
+                    roi.y_offset + roi.height], float)
+    assert _iou(got, truth) >= 0.29
+    gaze = rec.gaze_xyz[hi - 20:hi]
+    gaze = gaze[np.isfinite(gaze).all(axis=1)]
+    gx, gy = np.median(gaze[:, 0]), np.median(gaze[:, 1])
+    assert got[0] <= gx <= got[2] and got[1] <= gy <= got[3]
+    # The stamped box carries the newest sample's stamp and the input frame.
+    poly = h.got['polygon'][-1]
+    newest = rec.gaze_t[held_out['first'][j + CONFIG.window - 1]]
+    assert poly.header.stamp.sec * 1_000_000_000 + poly.header.stamp.nanosec == newest
+    assert poly.header.frame_id == FRAME
+
+
+def test_scan_without_object_is_not_detected(harness_factory, bundle_path, held_out):
+    rec, j = held_out['rec'], _negative(held_out)
+    lo, hi = _segment(held_out, j, 81)
+    h = harness_factory(bundle_path)
+    h.publish(rec.gaze_t[lo:hi], rec.gaze_xyz[lo:hi])
+    _assert_online_equals_offline(h, rec, lo, hi, held_out['bundle'])
+    assert [m.data for m in h.got['detected']] == [False] * 81
+    assert h.got['polygon'] == [] and h.got['roi'] == []
+
+
+def test_eval_rate_is_in_message_time(harness_factory, bundle_path, held_out):
+    rec, bundle = held_out['rec'], held_out['bundle']
+    lo, hi = _segment(held_out, len(held_out['label']) - 10, 400)
+    h = harness_factory(bundle_path)
+    client = AsyncParameterClient(h.io, f'{h.namespace}/gaze_object_detector')
+    assert client.wait_for_services(timeout_sec=10.0)
+    future = client.set_parameters([Parameter('eval_rate_hz', value=20.0)])
+    h.spin_until(future.done)
+    assert future.result().results[0].successful
+    # Published as fast as possible: the rate follows the stamps, not the wall clock.
+    h.publish(rec.gaze_t[lo:hi], rec.gaze_xyz[lo:hi])
+    score, detected, box, ends = _offline(rec, lo, hi, bundle)
+    keep, last = [], None
+    for k, t in enumerate(rec.gaze_t[ends]):
+        if last is None or t - last >= 50_000_000:
+            keep.append(k)
+            last = t
+    gaps = np.diff(rec.gaze_t[ends[keep]]) / 1e9   # >= 50 ms; longer only across NaN runs
+    assert gaps.min() >= 0.05 and np.median(gaps) < 0.06 and len(keep) > 20
+    h.wait_outputs(len(keep))
+    h.feed(rec.gaze_t[hi:hi + 1], rec.gaze_xyz[hi:hi + 1])  # a sync point: all were taken
+    assert [m.data for m in h.got['detected']][:len(keep)] == detected[keep].tolist()
+    assert h.detector.stats.evaluations in (len(keep), len(keep) + 1)
+
+
+def test_parameters_are_validated_and_enable_service(harness_factory, bundle_path,
+                                                     held_out):
+    h = harness_factory(bundle_path)
+    client = AsyncParameterClient(h.io, f'{h.namespace}/gaze_object_detector')
+    assert client.wait_for_services(timeout_sec=10.0)
+
+    def set_one(name: str, value: object):
+        future = client.set_parameters([Parameter(name, value=value)])
+        h.spin_until(future.done)
+        return future.result().results[0]
+
+    for name, value in (('min_fill', 1.5), ('min_fill', -0.1), ('eval_rate_hz', -1.0),
+                        ('eval_rate_hz', math.inf), ('reset_gap_s', math.nan),
+                        ('eval_rate_hz', 5), ('enabled', 'yes'), ('reliable', False),
+                        ('model_path', '/tmp/other.npz'), ('image_width', 640),
+                        ('qos_depth', 1)):
+        result = set_one(name, value)
+        assert not result.successful, (name, value)
+        assert result.reason, (name, value)
+    assert h.detector.min_fill == 1.0 and h.detector.eval_rate_hz == 0.0
+    assert set_one('min_fill', 0.5).successful and h.detector.min_fill == 0.5
+    assert set_one('publish_heatmap', True).successful
+
+    # Disabled through the service: the window fills but nothing is evaluated.
+    srv = h.io.create_client(SetBool, f'{h.namespace}/enable')
+    assert srv.wait_for_service(timeout_sec=10.0)
+    future = srv.call_async(SetBool.Request(data=False))
+    h.spin_until(future.done)
+    assert future.result().success
+    assert h.detector.get_parameter('enabled').value is False
+    rec = held_out['rec']
+    lo, hi = _segment(held_out, _positive(held_out), 30)
+    h.feed(rec.gaze_t[lo:hi], rec.gaze_xyz[lo:hi])
+    assert h.detector.stats.evaluations == 0 and len(h.detector.heatmap) == CONFIG.window
+    future = srv.call_async(SetBool.Request(data=True))
+    h.spin_until(future.done)
+    assert future.result().success
+    h.publish(rec.gaze_t[hi:hi + 5], rec.gaze_xyz[hi:hi + 5])
+    valid = int((cell_indices(rec.gaze_xyz[hi:hi + 5], CONFIG) >= 0).sum())
+    assert valid > 0
+    h.wait_outputs(valid)
+    h.spin_until(lambda: len(h.got['image']) >= valid)
+    # The heatmap image is the last window's counts (rows y, columns x), peak 255.
+    image = h.got['image'][-1]
+    assert (image.encoding, image.width, image.height) == ('mono8', 6, 6)
+    window = rec.gaze_xyz[:hi + 5][cell_indices(rec.gaze_xyz[:hi + 5], CONFIG) >= 0][-100:]
+    counts = np.zeros((6, 6))
+    ix = np.clip(np.floor(window[:, 0] / rec.width * 6), 0, 5).astype(int)
+    iy = np.clip(np.floor(window[:, 1] / rec.height * 6), 0, 5).astype(int)
+    np.add.at(counts, (iy, ix), 1)
+    expect = (counts * (255.0 / counts.max())).astype(np.uint8)
+    np.testing.assert_array_equal(np.frombuffer(bytes(image.data), np.uint8).reshape(6, 6),
+                                  expect)
+
+
+def test_nan_bursts_time_jumps_and_bad_messages_are_survived(harness_factory, bundle_path,
+                                                             held_out):
+    rec, bundle = held_out['rec'], held_out['bundle']
+    lo, hi = _segment(held_out, _positive(held_out), 81)
+    t, xyz = rec.gaze_t[lo:hi], rec.gaze_xyz[lo:hi]
+    n_out = len(_offline(rec, lo, hi, bundle)[1])
+    assert (t[-1] - t[0]) > 0.6e9   # replaying from the start jumps back beyond the window
+    h = harness_factory(bundle_path)
+    h.feed(t, xyz)
+    # A burst of NaN / inf gaze: dropped and counted; then time goes backwards (a loop).
+    burst_t = t[-1] + 5_000_000 * np.arange(1, 61)
+    burst = np.full((60, 3), np.nan)
+    burst[::3, 0] = np.inf
+    h.feed(burst_t, burst)
+    h.publish(t, xyz)
+    _assert_online_equals_offline(h, rec, lo, hi, bundle, first_output=n_out)
+    # A forward gap of 10 s, with a late (out-of-order) sample and a malformed stamp inside:
+    # both are dropped, so the answers still equal the offline ones.
+    shifted = t + 10_000_000_000
+    h.publish(shifted[:50], xyz[:50])
+    bad = PointStamped()
+    bad.header.stamp.sec, bad.header.stamp.nanosec = 1, 2_000_000_000
+    h.pub.publish(bad)
+    h.sent += 1
+    late = PointStamped()
+    late.header.stamp.sec, late.header.stamp.nanosec = divmod(int(shifted[49]) - 1_000_000,
+                                                              1_000_000_000)
+    late.point.x, late.point.y, late.point.z = 5.0, 5.0, 9.0
+    h.pub.publish(late)
+    h.sent += 1
+    h.publish(shifted[50:], xyz[50:])
+    before = len(h.got['detected'])
+    h.wait_outputs(before + n_out)
+    assert [m.data for m in h.got['detected'][before:]] == \
+        [m.data for m in h.got['detected'][n_out:2 * n_out]]
+    stats = h.detector.stats
+    n_bad = int((cell_indices(xyz, CONFIG) < 0).sum())
+    assert (stats.resets, stats.malformed, stats.out_of_order) == (2, 1, 1)
+    assert stats.invalid == 60 + 3 * n_bad
+    assert stats.received == 3 * len(t) + 60 + 2
+    # /diagnostics reports the same counters (1 Hz steady timer).
+    h.spin_until(lambda: any(_diag(m, h.namespace).get('window resets') == '2'
+                             for m in h.got['diagnostics']))
+    values = [_diag(m, h.namespace) for m in h.got['diagnostics']
+              if _diag(m, h.namespace).get('window resets') == '2']
+    assert values[-1]['invalid samples dropped (NaN/inf)'] == str(stats.invalid)
+    assert values[-1]['malformed messages dropped'] == '1'
+    assert values[-1]['model'] == str(bundle_path)
+
+
+def _diag(msg: DiagnosticArray, namespace: str) -> dict[str, str]:
+    return {kv.key: kv.value for status in msg.status
+            if status.name.startswith(f'{namespace}/gaze_object_detector:')
+            for kv in status.values}
+
+
+def test_bad_bundle_or_parameters_stop_startup(tmp_path, bundle_path):
+    corrupt = tmp_path / 'corrupt.npz'
+    corrupt.write_bytes(b'not a bundle at all')
+    digest = hashlib.sha256(corrupt.read_bytes()).hexdigest()
+    (tmp_path / 'corrupt.npz.sha256').write_text(f'{digest}  corrupt.npz\n')
+    missing = tmp_path / 'missing.npz'
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=(os.getpid() * 7 + 95) % 90 + 1)
+    try:
+        for path in (missing, corrupt):
+            with pytest.raises(BundleError, match=path.name):
+                GazeObjectDetector(context=context, parameter_overrides=[
+                    Parameter('model_path', value=str(path))])
+        # Bad start-up parameters (e.g. -p min_fill:=2.0, -p eval_rate_hz:=5) are one clear
+        # error too, naming the parameter and what is allowed.
+        for name, value, allowed in (('min_fill', 2.0, r'\[0, 1\]'),
+                                     ('eval_rate_hz', 5, 'float'),
+                                     ('qos_depth', 0, 'int')):
+            with pytest.raises(GazeDetectorError, match=f'parameter {name}.*{allowed}'):
+                GazeObjectDetector(context=context, parameter_overrides=[
+                    Parameter('model_path', value=str(bundle_path)),
+                    Parameter(name, value=value)])
+    finally:
+        rclpy.try_shutdown(context=context)
+    # The real entry points: the node's main() and the CLI command, one clear error, exit 1.
+    env = dict(os.environ, ROS_DOMAIN_ID=str((os.getpid() * 7 + 96) % 90 + 1),
+               ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    runs = [subprocess.Popen([sys.executable, '-m', module, *cmd, '--ros-args', '-p',
+                              f'model_path:={path}'], env=env, stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, text=True)
+            for module, cmd, path in (('gaze_object_detector.node', [], missing),
+                                      ('gaze_object_detector.cli', ['detector'], corrupt))]
+    for run, path in zip(runs, (missing, corrupt)):
+        out, err = run.communicate(timeout=120)
+        assert run.returncode == 1, err
+        assert err.count('cannot start') == 1 and str(path) in err
+        assert 'Traceback' not in err + out
+
+
+def test_params_file_and_launch_file(tmp_path, bundle_path):
+    import yaml
+
+    config = ROOT / 'config' / 'detector.yaml'
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=(os.getpid() * 7 + 97) % 90 + 1,
+               args=['--ros-args', '--params-file', str(config), '-p',
+                     f'model_path:={bundle_path}'])
+    try:
+        node = GazeObjectDetector(context=context, namespace='/robot1')
+        values = yaml.safe_load(config.read_text())['/**/gaze_object_detector']
+        values = {**values['ros__parameters'], 'model_path': str(bundle_path)}
+        for name, value in values.items():
+            assert node.get_parameter(name).value == value, name
+        assert node.get_parameter('image_width').value == CONFIG.width
+        assert node.get_parameter('image_height').value == CONFIG.height
+        node.destroy_node()
+        # model_path '' is the shipped default bundle.
+        node = GazeObjectDetector(context=context, namespace='/robot2',
+                                  parameter_overrides=[Parameter('model_path', value='')])
+        assert node.model_path == str(default_bundle_path())
+        assert node.get_parameter('image_width').value == node.bundle.config.width
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+    py_compile.compile(str(ROOT / 'launch' / 'detector.launch.py'),
+                       cfile=str(tmp_path / 'launch.pyc'), doraise=True)
