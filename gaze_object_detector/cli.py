@@ -233,9 +233,14 @@ def _run_simulate_compare(args: argparse.Namespace) -> int:
 # ============================================================ learning (models/bundle/evaluation)
 
 
-def _add_learning_commands(sub: argparse._SubParsersAction) -> None:
-    from gaze_object_detector.models import CLASSIFIERS, PRESETS, REGRESSORS
+# Method names of models.py, repeated here so that building the parser does not import
+# scikit-learn (test_models checks they agree).
+CLASSIFIERS = ('knn', 'tree', 'svm', 'moments')
+REGRESSORS = ('gpr', 'tree', 'svm', 'knn', 'moments')
+PRESETS = ('paper', 'tuned')
 
+
+def _add_learning_commands(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser('evaluate', help="the paper's grid: cross-validated accuracy and box "
                                         'error per window, grid, dims and method')
     p.add_argument('dataset', type=Path)

@@ -324,13 +324,17 @@ def run_demo(bags: list[Path] | Path | None = None, model: Path | None = None,
     executors: list[Any] = []
     threads: list[threading.Thread] = []
     nodes: list[Any] = []
+    replayer: Any = None
     try:
         detector = GazeObjectDetector(context=contexts[0], parameter_overrides=params)
         nodes.append(detector)
         side = rclpy.create_node('gaze_demo', context=contexts[1])
         nodes.append(side)
         listener = _Listener(side)
-        for node, context in zip(nodes, contexts):
+        # The replay publishers live on a node that no executor spins: a player closing
+        # its publishers must not race an executor thread waiting on them.
+        replayer = rclpy.create_node('gaze_demo_replay', context=contexts[1])
+        for node, context in zip(list(nodes), contexts):
             executor = SingleThreadedExecutor(context=context)
             executor.add_node(node)
             executors.append(executor)
@@ -347,7 +351,7 @@ def run_demo(bags: list[Path] | Path | None = None, model: Path | None = None,
         bounds = [(0, 0)]
         for k, path in enumerate(paths):
             truth.k = k
-            with bag.BagPlayer(path, side, rate=rate, qos=qos) as player:
+            with bag.BagPlayer(path, replayer, rate=rate, qos=qos) as player:
                 _wait(lambda: player.wait_for_subscribers(1, 0.05, topics=[bag.GAZE_TOPIC])
                       and detector.count_publishers(bag.GAZE_TOPIC) >= 1, timeout_s,
                       f'the node did not discover the replay of {path}')
@@ -387,6 +391,8 @@ def run_demo(bags: list[Path] | Path | None = None, model: Path | None = None,
             thread.join()
         for node in nodes:
             node.destroy_node()
+        if replayer is not None:
+            replayer.destroy_node()
         for context in contexts:
             rclpy.try_shutdown(context=context)
 

@@ -23,8 +23,21 @@ for exe in detector replay gaze-object-detector; do
   fi
 done
 for f in share/ament_index/resource_index/packages/gaze_object_detector \
-         share/gaze_object_detector/package.xml; do
+         share/gaze_object_detector/package.xml \
+         share/gaze_object_detector/config/detector.yaml \
+         share/gaze_object_detector/launch/detector.launch.py \
+         share/gaze_object_detector/models/gaze_3d.npz \
+         share/gaze_object_detector/models/gaze_3d.npz.sha256 \
+         share/gaze_object_detector/models/gaze_2d.npz \
+         share/gaze_object_detector/bags/rec00/metadata.yaml; do
   if [[ -e "install/gaze_object_detector/$f" ]]; then echo "colcon: $f ok"
   else echo "colcon: $f MISSING"; fail=1; fi
 done
+# The installed detector finds the shipped bundle through the ament index, as on a robot.
+AMENT_PREFIX_PATH="$WS/install/gaze_object_detector" PYTHONPATH="$REPO" \
+  "$REPO/.venv/bin/python" -c "
+from gaze_object_detector.bundle import default_bundle_path
+p = default_bundle_path(3)
+assert '$WS/install' in str(p), p
+print('colcon: default bundle via ament_index:', p)" || fail=1
 exit $fail

@@ -185,3 +185,12 @@ def test_heatmap_moments_of_simple_heatmaps() -> None:
     dense[0, 0], dense[1, [0, 24]] = 1.0, 0.5
     np.testing.assert_array_equal(moments_of(dense, shape), np.stack([one, list(two.values())]))
     assert not heatmap_moments(np.zeros(0, int), np.zeros(0), shape).any()
+
+
+def test_cli_method_names_agree_with_models():
+    """The CLI lists the methods without importing scikit-learn; keep the lists in step."""
+    from gaze_object_detector import cli, models
+
+    assert cli.CLASSIFIERS == models.CLASSIFIERS
+    assert cli.REGRESSORS == models.REGRESSORS
+    assert cli.PRESETS == models.PRESETS
