@@ -215,14 +215,7 @@ def write_bag(rec: Recording, out: Path | str, storage: str = 'mcap', force: boo
         writer.set_custom_data(CUSTOM_KEY, _custom_data(rec))
         with writer:
             _write_messages(writer, rec, progress)
-        if target.exists():
-            trash = Path(tempfile.mkdtemp(prefix=f'.{rec.recording_id}.', suffix='.old',
-                                          dir=out))
-            os.rename(target, trash / 'old')
-            os.rename(tmp / rec.recording_id, target)
-            shutil.rmtree(trash, ignore_errors=True)
-        else:
-            os.rename(tmp / rec.recording_id, target)
+        rec_mod.replace_folder(tmp / rec.recording_id, target)
     except (WriterError, OSError) as err:
         raise BagError(f'{target}: cannot write the bag: {err}') from err
     finally:

@@ -357,6 +357,23 @@ def _fmt(value: float) -> str:
     return repr(float(value)) if math.isfinite(value) else ''
 
 
+def replace_folder(new: Path, target: Path) -> None:
+    """Move the complete folder ``new`` to ``target``, replacing an existing one.
+
+    The old folder is first renamed aside and removed only after ``new`` is in place, so
+    ``target`` is at every moment either the old or the new complete folder (or, between
+    the two renames, briefly absent), never a mixture.
+    """
+    if target.exists():
+        trash = Path(tempfile.mkdtemp(prefix=f'.{target.name}.', suffix='.old',
+                                      dir=target.parent))
+        os.rename(target, trash / 'old')
+        os.rename(new, target)
+        shutil.rmtree(trash, ignore_errors=True)
+    else:
+        os.rename(new, target)
+
+
 def write_recording(recording: Recording, dataset: Path | str, overwrite: bool = False) -> Path:
     """Write ``recording`` as ``dataset/<recording_id>/``, atomically.
 
@@ -396,14 +413,7 @@ def write_recording(recording: Recording, dataset: Path | str, overwrite: bool =
         meta.pop('scene_rate_hz', None)
         meta.pop('scene_start_ns', None)
         (tmp / META_FILE).write_text(json.dumps(meta, indent=1) + '\n', encoding='utf-8')
-        if target.exists():
-            trash = Path(tempfile.mkdtemp(prefix=f'.{recording.recording_id}.', suffix='.old',
-                                          dir=dataset))
-            os.rename(target, trash / 'old')
-            os.rename(tmp, target)
-            shutil.rmtree(trash, ignore_errors=True)
-        else:
-            os.rename(tmp, target)
+        replace_folder(tmp, target)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise

@@ -59,7 +59,7 @@ import zlib
 
 from gaze_object_detector.errors import SimulationError
 from gaze_object_detector.recording import (META_FILE, PUPIL_INVISIBLE_RESOLUTION, Recording,
-                                            write_recording)
+                                            replace_folder, write_recording)
 import numpy as np
 
 WIDTH, HEIGHT = PUPIL_INVISIBLE_RESOLUTION
@@ -786,14 +786,7 @@ def simulate_dataset(out: Path | str, recordings: int = 15, minutes: float = 5.0
             rec = simulate_recording(*_recording_args(k, subjects, seed), minutes=minutes,
                                      object_share=object_share, **options)
             write_recording(rec, tmp)
-        if out.exists():
-            trash = Path(tempfile.mkdtemp(prefix=f'.{out.name}.', suffix='.old',
-                                          dir=out.parent))
-            os.rename(out, trash / 'old')
-            os.rename(tmp, out)
-            shutil.rmtree(trash, ignore_errors=True)
-        else:
-            os.rename(tmp, out)
+        replace_folder(tmp, out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
