@@ -390,7 +390,7 @@ def _run_bench_models(args: argparse.Namespace) -> int:
                         dims=args.dims, n_predictions=args.predictions or
                         (200 if args.quick else 1000))
     bundles = args.bundles
-    if bundles is None:
+    if not bundles:  # absent, or given without paths: the shipped bundles
         bundles = [p for p in (default_bundle_path(2), default_bundle_path(3)) if p.is_file()]
     text += ''.join('\n\n' + bench_bundle(p) for p in bundles)
     print(text)
