@@ -232,48 +232,45 @@ def write_csv(results: list[dict[str, Any]], path: Path) -> None:
     _atomic_write(path, write)
 
 
-def classification_table(results: list[dict[str, Any]]) -> str:
-    """Markdown like the paper's classification table, random vs grouped CV side by side."""
-    rows = [r for r in results if r['role'] == 'classifier']
+def _paper_table(results: list[dict[str, Any]], role: str, columns: list[str],
+                 cells: Any) -> str:
+    """Markdown table with one row per dims x method and ``columns`` per CV scheme.
+
+    ``cells(sel)`` turns the results of one dims x method x scheme into the cell texts.
+    """
+    rows = [r for r in results if r['role'] == role]
     schemes = sorted({r['scheme'] for r in rows}, key=SCHEMES.index)
     head = '| dims | method | ' + ' | '.join(
-        f'{s}: worst | {s}: best | {s}: mean +- sd' for s in schemes) + ' |'
-    lines = [head, '|' + '---|' * (2 + 3 * len(schemes))]
+        ' | '.join(f'{s}: {c}' for c in columns) for s in schemes) + ' |'
+    lines = [head, '|' + '---|' * (2 + len(columns) * len(schemes))]
     for d in sorted({r['dims'] for r in rows}):
         for m in sorted({r['method'] for r in rows if r['dims'] == d}):
-            cells = []
+            texts: list[str] = []
             for s in schemes:
                 sel = [r for r in rows if (r['dims'], r['method'], r['scheme']) == (d, m, s)]
-                if not sel:
-                    cells += ['', '', '']
-                    continue
-                acc = np.array([r['mean'][0] for r in sel]) * 100
-                lo, hi = sel[int(acc.argmin())], sel[int(acc.argmax())]
-                cells += [f'{acc.min():.1f} ({_label(lo)})', f'{acc.max():.1f} ({_label(hi)})',
-                          f'{acc.mean():.1f} +- {acc.std():.1f}']
-            lines.append(f'| {d}D | {m} | ' + ' | '.join(cells) + ' |')
+                texts += cells(sel) if sel else [''] * len(columns)
+            lines.append(f'| {d}D | {m} | ' + ' | '.join(texts) + ' |')
     return '\n'.join(lines)
+
+
+def classification_table(results: list[dict[str, Any]]) -> str:
+    """Markdown like the paper's classification table, random vs grouped CV side by side."""
+    def cells(sel: list[dict[str, Any]]) -> list[str]:
+        acc = np.array([r['mean'][0] for r in sel]) * 100
+        lo, hi = sel[int(acc.argmin())], sel[int(acc.argmax())]
+        return [f'{acc.min():.1f} ({_label(lo)})', f'{acc.max():.1f} ({_label(hi)})',
+                f'{acc.mean():.1f} +- {acc.std():.1f}']
+
+    return _paper_table(results, 'classifier', ['worst', 'best', 'mean +- sd'], cells)
 
 
 def regression_table(results: list[dict[str, Any]]) -> str:
     """Markdown like the paper's regression table: MAE x 100 of x, y, w, h (best config)."""
-    rows = [r for r in results if r['role'] == 'regressor']
-    schemes = sorted({r['scheme'] for r in rows}, key=SCHEMES.index)
-    head = '| dims | method | ' + ' | '.join(f'{s}: x | {s}: y | {s}: w | {s}: h | {s}: best '
-                                             'config' for s in schemes) + ' |'
-    lines = [head, '|' + '---|' * (2 + 5 * len(schemes))]
-    for d in sorted({r['dims'] for r in rows}):
-        for m in sorted({r['method'] for r in rows if r['dims'] == d}):
-            cells = []
-            for s in schemes:
-                sel = [r for r in rows if (r['dims'], r['method'], r['scheme']) == (d, m, s)]
-                if not sel:
-                    cells += [''] * 5
-                    continue
-                best = min(sel, key=lambda r: float(np.mean(r['mean'])))
-                cells += [f'{v:.1f}' for v in best['mean']] + [_label(best)]
-            lines.append(f'| {d}D | {m} | ' + ' | '.join(cells) + ' |')
-    return '\n'.join(lines)
+    def cells(sel: list[dict[str, Any]]) -> list[str]:
+        best = min(sel, key=lambda r: float(np.mean(r['mean'])))
+        return [f'{v:.1f}' for v in best['mean']] + [_label(best)]
+
+    return _paper_table(results, 'regressor', ['x', 'y', 'w', 'h', 'best config'], cells)
 
 
 def write_figure(results: list[dict[str, Any]], path: Path) -> None:

@@ -111,6 +111,13 @@ def _batch_rows(X: Any, chunk: int) -> Any:
         yield start, X[start:start + chunk]
 
 
+def _join_batches(parts: list[Any], classifier: bool, n_out: int) -> Any:
+    """Concatenate per-batch outputs: (labels, scores) pairs, or regression rows."""
+    if classifier:
+        return (np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts]))
+    return np.concatenate(parts).reshape(-1, n_out)
+
+
 class _Rows:
     """A fixed set of rows (training windows, support vectors) for distance queries."""
 
@@ -230,10 +237,7 @@ class LeanKNN:
             nb = _nearest_batch(d2, self.k)
             parts.append(self._combine(self.y[nb], self._weights(
                 np.take_along_axis(d2, nb, axis=1))))
-        if self.classifier:
-            return (np.concatenate([p[0] for p in parts]),
-                    np.concatenate([p[1] for p in parts]))
-        return np.concatenate(parts).reshape(-1, self.n_out)
+        return _join_batches(parts, self.classifier, self.n_out)
 
     def summary(self) -> str:
         """Short description."""
@@ -406,10 +410,7 @@ class LeanForest:
         for _start, rows in _batch_rows(X, 2048):
             leaves = self._leaves_batch(rows)
             parts.append(self._finish(np.cumsum(self.value[leaves], axis=1)[:, -1]))
-        if self.classifier:
-            return (np.concatenate([p[0] for p in parts]),
-                    np.concatenate([p[1] for p in parts]))
-        return np.concatenate(parts).reshape(-1, self.n_out)
+        return _join_batches(parts, self.classifier, self.n_out)
 
     def summary(self) -> str:
         """Short description."""
@@ -469,10 +470,7 @@ class LeanKernel:
         chunk = max(1, 4_000_000 // max(self.rows.n, 1))
         parts = [self._finish(self._expand(self.rows.sqdist_batch(rows)))
                  for _s, rows in _batch_rows(X, chunk)]
-        if self.classifier:
-            return (np.concatenate([p[0] for p in parts]),
-                    np.concatenate([p[1] for p in parts]))
-        return np.concatenate(parts).reshape(-1, self.n_out)
+        return _join_batches(parts, self.classifier, self.n_out)
 
     def summary(self) -> str:
         """Short description."""
