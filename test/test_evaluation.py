@@ -331,3 +331,37 @@ def test_several_datasets_train_and_evaluate_as_one(dataset, tmp_path, capsys) -
                           options=ev.GridOptions('drop', 'tabletop', 'walk'))
     schemes = {r['scheme'] for r in summary['results']}
     assert schemes == {'recording', 'tabletop->walk', 'walk->tabletop'}
+
+
+def test_classifier_label_window_or_frame(dataset, tmp_path, capsys) -> None:
+    """``--label frame`` trains the classifier on the newest frame's box flag (stored)."""
+    recs = read_dataset(dataset)
+    config = FeatureConfig(dims=2, grid=4, window=100)
+    win = labelled_windows(recs, config)
+    assert win.target('window') is win.label and win.target('frame') is win.frame_label
+    assert (win.label != win.frame_label).any()  # the two labels differ on this data
+    with pytest.raises(ValueError, match="unknown classifier label 'box'"):
+        win.target('box')
+    fitted = {}
+    for label in ('window', 'frame'):
+        bundle = tmp_path / f'{label}.npz'
+        assert main(['train', str(dataset), '--window', '100', '--grid', '4', '--dims', '2',
+                     '--classifier', 'tree', '--label', label, '--out', str(bundle)]) == 0
+        assert f'label {label})' in capsys.readouterr().out
+        meta = load_bundle(bundle).metadata
+        assert meta['classifier']['label'] == label and f'--label {label}' in meta['command']
+        assert meta['training']['positive'] == int(win.target(label).sum())
+        fitted[label] = load_bundle(bundle).predict(win.X)[1]
+    # Each classifier fits its own target better than the other's.
+    for own, other in (('window', 'frame'), ('frame', 'window')):
+        assert (fitted[own] == win.target(own)).mean() > (fitted[own] == win.target(other)).mean()
+    # evaluate: the paper's label keeps the signature results were stored under.
+    plain, frame = ev.GridOptions(), ev.GridOptions(label='frame')
+    assert 'label' not in plain.describe() and frame.describe().endswith(' label=frame')
+    out = tmp_path / 'eval'
+    assert main(['evaluate', str(dataset), '--methods', 'clf:tree', '--windows', '100',
+                 '--grids', '4', '--dims', '2', '--cv', '2', '--group-by', 'recording',
+                 '--label', 'frame', '--out', str(out), '--no-progress']) == 0
+    assert "frame label (the newest frame's box flag)" in capsys.readouterr().out
+    result = json.loads(next((out / 'results').glob('*.json')).read_text())
+    assert result['label'] == 'frame' and 'label=frame' in result['signature']

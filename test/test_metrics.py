@@ -109,6 +109,16 @@ def test_operating_point_and_fold_metrics_on_windows() -> None:
     assert op['chosen_on']['flips_per_min'] <= pooled_flips_per_minute(
         [(win.t_end[win.recording == r], (score > op['threshold'])[win.recording == r])
          for r in np.unique(win.recording)])
+    at = op['chosen_on']
+    assert at['frame_at_threshold'] == binary_metrics(win.frame_label, score > op['threshold'],
+                                                      score)
+    assert at['at_threshold'] == binary_metrics(win.label, score > op['threshold'], score)
+    # The frame label as the target: the threshold maximises the frame balanced accuracy.
+    frame_op = choose_operating(win, score, label='frame')
+    best = max(binary_metrics(win.frame_label, score > t)['balanced_accuracy']
+               for t in np.unique(score))
+    assert frame_op['chosen_on']['frame_at_threshold']['balanced_accuracy'] == \
+        pytest.approx(best, abs=0.01)
     figures = fold_metrics(win, score, score > 0.5)
     assert len(figures) == 14 and 0.0 <= figures[3] <= 1.0 and figures[-1] > 0
     assert math.isnan(fold_metrics(win, score, score > 0.5, temporal=False)[-2])

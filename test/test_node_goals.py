@@ -332,12 +332,10 @@ def _scan(rng: np.random.Generator, seconds: float = 3.0) -> tuple[np.ndarray, n
     return t, xyz
 
 
-# Issue 13's goal. The retrained bundles (both scenarios, protocol phases dropped) read the
-# fixation as "object"; they still read the scan as "object" too (docs/evaluation.md,
-# "Scenario shift and the shipped bundles"), so that half stays an expected failure until a
-# bundle passes it; strict, so a bundle that passes turns it into a failure to be unmarked.
-@pytest.mark.parametrize('kind', ['fixation', pytest.param('scan', marks=pytest.mark.xfail(
-    strict=True, reason='the shipped bundles read a random scan as "object" (issue 13)'))])
+# Issue 13's goal, met by the shipped bundles trained on the frame label (both scenarios,
+# protocol phases dropped); the bundles trained on the paper's window label read the scan
+# as "object" too (docs/evaluation.md, "Scenario shift and the shipped bundles").
+@pytest.mark.parametrize('kind', ['fixation', 'scan'])
 def test_shipped_bundle_fixation_reads_object_and_scan_does_not(harness, kind):
     """The default node (shipped bundle, its threshold and filter) over DDS, every sample."""
     h = harness(model_path='')
@@ -348,6 +346,7 @@ def test_shipped_bundle_fixation_reads_object_and_scan_does_not(harness, kind):
     window = h.detector.config.window
     assert len(flags) == len(t) - window + 1   # every evaluation after the first window
     share = float(np.mean(flags))
+    print(f'{kind}: {share:.1%} of {len(flags)} evaluations read "object"')
     if kind == 'fixation':
         assert share >= FIXATION_MIN_OBJECT, f'fixation read "object" in {share:.0%}'
     else:

@@ -35,6 +35,7 @@ def _add_learning_commands(sub: argparse._SubParsersAction) -> None:
                    help='use every k-th window (default 1: one window per scene frame)')
     p.add_argument('--jobs', type=int, default=1, help='parallel tasks (joblib; -1 = all)')
     _add_protocol_phases(p)
+    _add_label(p, 'window')
     p.add_argument('--train-scenario', metavar='A', default=None,
                    help='scenario shift: with --test-scenario, also train on every recording '
                         "of scenario A (recording.json 'scenario', 'walk' if absent) and test "
@@ -66,6 +67,7 @@ def _add_train_predict_bundle(sub: argparse._SubParsersAction) -> None:
     p.add_argument('--stride', type=positive_int, default=1,
                    help='train on every k-th window (default 1)')
     _add_protocol_phases(p)
+    _add_label(p, 'frame')
     p.add_argument('--out', type=Path, required=True, help='bundle file (.npz)')
     p.add_argument('--force', action='store_true',
                    help='replace an existing bundle (and its .sha256)')
@@ -104,6 +106,16 @@ def _add_protocol_phases(p: argparse.ArgumentParser) -> None:
                         "deployment sees, or 'keep' them")
 
 
+def _add_label(p: argparse.ArgumentParser, default: str) -> None:
+    from gaze_object_detector.core.labels import TARGET_LABELS
+
+    p.add_argument('--label', choices=TARGET_LABELS, default=default,
+                   help="what the classifier learns: 'window' (the paper's label: an "
+                        "annotated frame anywhere in the window) or 'frame' (the newest "
+                        "frame's box flag: what the node answers, 'looking at an object "
+                        f"now') (default {default}); figures are given against both")
+
+
 def _add_max_bundle_mb(p: argparse.ArgumentParser) -> None:
     from gaze_object_detector.core.bundle import DEFAULT_MAX_BYTES
 
@@ -120,7 +132,8 @@ def _run_evaluate(args: argparse.Namespace) -> int:
             or (args.train_scenario is not None and args.train_scenario == args.test_scenario):
         raise ModelError('evaluate: give --train-scenario A and --test-scenario B together, '
                          'with A != B')
-    options = GridOptions(args.protocol_phases, args.train_scenario, args.test_scenario)
+    options = GridOptions(args.protocol_phases, args.train_scenario, args.test_scenario,
+                          args.label)
     clf, reg = split_methods(args.methods)
     print('windows: ' + ', '.join(f'T={w} samples = {w / 200:g} s' for w in args.windows))
     summary = evaluate(args.dataset, args.out, clf, reg, args.windows, args.grids, args.dims,
@@ -151,7 +164,7 @@ def _run_train(args: argparse.Namespace) -> int:
                           args.classifier, args.regressor, args.preset, args.out,
                           cv=args.cv, seed=args.seed, stride=args.stride,
                           command=_train_command(args), protocol_phases=args.protocol_phases,
-                          force=args.force)
+                          force=args.force, label=args.label)
     print(bundle.describe())
     return 0
 
@@ -163,7 +176,8 @@ def _train_command(args: argparse.Namespace) -> str:
              f'--window {args.window}', f'--grid {args.grid}', f'--dims {args.dims}',
              f'--binning {args.binning}', f'--depth-max {args.depth_max:g}',
              f'--stride {args.stride}', f'--cv {args.cv}', f'--seed {args.seed}',
-             f'--protocol-phases {args.protocol_phases}', f'--out {args.out}']
+             f'--protocol-phases {args.protocol_phases}', f'--label {args.label}',
+             f'--out {args.out}']
     if args.grid_z:
         parts.insert(-1, f'--grid-z {args.grid_z}')
     return ' '.join(parts)

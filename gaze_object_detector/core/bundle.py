@@ -175,8 +175,8 @@ class Bundle:
                  f'features: {self.config.describe()} ({self.config.n_cells} cells, '
                  f'{self.config.width}x{self.config.height} px, depth max '
                  f'{self.config.depth_max:g} m)',
-                 f'classifier: {clf.get("method")} ({clf.get("preset")}) '
-                 f'[{self._clf.summary()}]',
+                 f'classifier: {clf.get("method")} ({clf.get("preset")}, label '
+                 f'{clf.get("label", "window")}) [{self._clf.summary()}]',
                  f'regressor: {reg.get("method")} ({reg.get("preset")}) [{self._reg.summary()}]',
                  f'model arrays: {self.memory_bytes / 1e6:.2f} MB']
         train = meta.get('training', {})

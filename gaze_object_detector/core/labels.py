@@ -161,6 +161,19 @@ class LabelledWindows:
         """Return the number of windows."""
         return int(self.X.shape[0])
 
+    def target(self, kind: str = 'window') -> np.ndarray:
+        """Return the classifier's training target for ``kind``.
+
+        ``label`` for ``'window'`` (the paper's), ``frame_label`` for ``'frame'`` (what the
+        node answers: an object at the newest frame).
+
+        Raises:
+            ValueError: ``kind`` is not one of :data:`TARGET_LABELS`.
+        """
+        if kind not in TARGET_LABELS:
+            raise ValueError(f'unknown classifier label {kind!r}; use one of {TARGET_LABELS}')
+        return self.label if kind == 'window' else self.frame_label
+
     def take(self, rows: Any) -> LabelledWindows:
         """Return the windows at ``rows`` (index array, boolean mask or slice)."""
         if isinstance(rows, slice):
@@ -212,6 +225,10 @@ def _empty_column(name: str) -> np.ndarray:
 
 #: ``--protocol-phases`` choices: ``drop`` windows overlapping a protocol phase, or ``keep``.
 PROTOCOL_PHASES = ('drop', 'keep')
+#: What a classifier learns (``LabelledWindows.target``): ``window``, the paper's label (an
+#: annotated frame anywhere in the window), or ``frame``, the box flag of the window's own
+#: (newest) scene frame, the question a deployed detector answers.
+TARGET_LABELS = ('window', 'frame')
 
 #: Scenario of a recording whose ``recording.json`` names none.
 DEFAULT_SCENARIO = 'walk'

@@ -34,11 +34,14 @@ class GridOptions:
         train_scenario: If set, the k-fold schemes run on this scenario's recordings only,
             and the shift schemes ``A->B`` and ``B->A`` are added (with ``test_scenario``).
         test_scenario: The other scenario of the shift.
+        label: What the classifiers learn (``labels.TARGET_LABELS``): ``window`` (the
+            paper's label, default) or ``frame``.
     """
 
     protocol_phases: str = 'drop'
     train_scenario: str | None = None
     test_scenario: str | None = None
+    label: str = 'window'
 
     def shift_schemes(self) -> list[str]:
         """``['A->B', 'B->A']`` when both scenarios are set, else none."""
@@ -47,8 +50,10 @@ class GridOptions:
 
     def describe(self) -> str:
         """Signature text."""
+        # The paper's label adds nothing, so results made before the option still resume.
         return (f'protocol={self.protocol_phases} train_scenario={self.train_scenario} '
-                f'test_scenario={self.test_scenario}')
+                f'test_scenario={self.test_scenario}'
+                + ('' if self.label == 'window' else f' label={self.label}'))
 
 
 def is_shift(scheme: str) -> bool:

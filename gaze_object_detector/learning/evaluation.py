@@ -60,7 +60,7 @@ def run_task(task: Task, dataset: Path | list[Path], out: Path, cv: int = 5, pre
             raise ModelError(f'{dataset}: no windows of scenario {options.train_scenario!r}')
     fit_times: list[float] = []
     scores = fold_scores(win, task.role, task.method, task.scheme, cv, preset,
-                         fit_seconds=fit_times, full=True)
+                         fit_seconds=fit_times, full=True, label=options.label)
     fit_s = sum(fit_times)
     n_rows = len(win) if task.role == 'classifier' else len(regression_rows(win.label,
                                                                             win.box))
@@ -75,7 +75,7 @@ def run_task(task: Task, dataset: Path | list[Path], out: Path, cv: int = 5, pre
               'metrics': list(CLASSIFIER_METRICS) if task.role == 'classifier' else
               [f'mae100_{t}' for t in TARGETS],
               'mean': mean.tolist(), 'sd': sd.tolist(), 'fit_seconds': round(fit_s, 2),
-              'protocol_phases': options.protocol_phases,
+              'protocol_phases': options.protocol_phases, 'label': options.label,
               'signature': task_signature(task, cv, preset, stride, options)}
     with atomic_file(out / 'results' / f'{task.name}.json') as fh:
         json.dump(result, fh, indent=1)

@@ -83,19 +83,24 @@ def _filtered_balanced(win: LabelledWindows, detected: np.ndarray,
     return bal, pooled_flips_per_minute(_segments(win, flags))
 
 
-def choose_operating(win: LabelledWindows, score: np.ndarray) -> dict[str, Any]:
+def choose_operating(win: LabelledWindows, score: np.ndarray,
+                     label: str = 'window') -> dict[str, Any]:
     """Threshold and flag-filter durations from out-of-fold scores of training windows.
 
-    The threshold maximises the per-window balanced accuracy of ``score > threshold``.
+    The threshold maximises the balanced accuracy of ``score > threshold`` against the
+    label the classifier learned (``win.target(label)``).
     The filter's ``min_on_s`` / ``min_off_s`` (:data:`FILTER_DURATIONS`) maximise the
     per-frame balanced accuracy of the filtered flag; among those within
     :data:`FILTER_TOLERANCE` (two points) of the best,
     the pair whose flips per minute come nearest the ground truth's wins, then the shortest.
 
     Returns:
-        ``{'threshold': float, 'flag_filter': {'min_on_s', 'min_off_s'}, 'chosen_on': ...}``.
+        ``{'threshold': float, 'flag_filter': {'min_on_s', 'min_off_s'}, 'chosen_on': ...}``;
+        ``chosen_on`` holds the figures of the choice, with every
+        :data:`~gaze_object_detector.core.metrics.METRICS` figure of the unfiltered flag at
+        the threshold per window (``at_threshold``) and per frame (``frame_at_threshold``).
     """
-    threshold = best_threshold(win.label, score, DEFAULT_THRESHOLD)
+    threshold = best_threshold(win.target(label), score, DEFAULT_THRESHOLD)
     detected = score > threshold
     truth_flips = pooled_flips_per_minute(_segments(win, win.frame_label.astype(bool)))
     trials = []
@@ -113,4 +118,8 @@ def choose_operating(win: LabelledWindows, score: np.ndarray) -> dict[str, Any]:
             'flag_filter': {'min_on_s': float(on), 'min_off_s': float(off)},
             'chosen_on': {'windows': int(len(win)), 'frame_balanced_accuracy': float(bal),
                           'flips_per_min': float(flips),
-                          'truth_flips_per_min': float(truth_flips)}}
+                          'truth_flips_per_min': float(truth_flips),
+                          # The unfiltered flag at the threshold, on the same scores.
+                          'at_threshold': binary_metrics(win.label, detected, score),
+                          'frame_at_threshold': binary_metrics(win.frame_label, detected,
+                                                               score)}}

@@ -143,6 +143,14 @@ def write_figure(results: list[dict[str, Any]], path: Path) -> None:
     plt.close(fig)
 
 
+def _labels(results: list[dict[str, Any]]) -> str:
+    """Which label the classifiers learned, in words (results before the option: window)."""
+    names = {'window': "paper's window label (an annotated frame in the window)",
+             'frame': "frame label (the newest frame's box flag)"}
+    return ' / '.join(names.get(k, k) for k in sorted({r.get('label', 'window')
+                                                       for r in results}))
+
+
 def write_reports(results: list[dict[str, Any]], out: Path) -> list[Path]:
     """``results.csv``, ``tables.md`` and ``accuracy.png`` in ``out``."""
     out.mkdir(parents=True, exist_ok=True)
@@ -152,7 +160,8 @@ def write_reports(results: list[dict[str, Any]], out: Path) -> list[Path]:
     text = ('# Evaluation (window T in gaze samples at 200 Hz; seconds = T / 200: '
             + ', '.join(f'T={w} = {w / 200:g} s' for w in windows) + ')\n\n'
             "`none` = random k-fold (the paper's protocol; overlapping windows leak between "
-            'folds), `recording` / `subject` = whole recordings / subjects held out.\n\n'
+            'folds), `recording` / `subject` = whole recordings / subjects held out. '
+            'Classifiers learned the ' + _labels(results) + '.\n\n'
             '## Classification accuracy %\n\n' + classification_table(results)
             + '\n\n## Classification: accuracy beside baselines, % (best configuration)\n\n'
             + NOTE + '\n\n' + metrics_table(results)

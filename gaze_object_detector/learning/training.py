@@ -32,10 +32,11 @@ import numpy as np
 
 
 def _training_meta(recordings: list[Any], win: LabelledWindows, n_reg: int,
-                   random_state: int) -> dict[str, Any]:
+                   random_state: int, label: str) -> dict[str, Any]:
     return {'recordings': [r.recording_id for r in recordings],
             'subjects': sorted({r.subject for r in recordings}),
-            'windows': int(len(win)), 'positive': int(win.label.sum()),
+            'windows': int(len(win)), 'positive': int(win.target(label).sum()),
+            'label': label,
             'regression_windows': int(n_reg),
             'simulated': all(r.meta.get('source') == 'simulated' for r in recordings)
             if recordings else False,
@@ -45,7 +46,7 @@ def _training_meta(recordings: list[Any], win: LabelledWindows, n_reg: int,
 def fit_bundle(recordings: list[Any], config: FeatureConfig, classifier: str = 'knn',
                regressor: str = 'tree', preset: str = 'paper', random_state: int = 0,
                n_jobs: int | None = None, metadata: dict[str, Any] | None = None,
-               windows: LabelledWindows | None = None) -> Any:
+               windows: LabelledWindows | None = None, label: str = 'window') -> Any:
     """Train a classifier and a regressor on the recordings' windows; return a Bundle.
 
     Args:
@@ -58,6 +59,9 @@ def fit_bundle(recordings: list[Any], config: FeatureConfig, classifier: str = '
         n_jobs: Parallel jobs while fitting.
         metadata: Extra metadata to store (e.g. cross-validation figures, the command).
         windows: Precomputed ``labels.labelled_windows(recordings, config)``.
+        label: The classifier's target (``labels.TARGET_LABELS``): ``window`` (the paper's)
+            or ``frame`` (the newest frame's box flag). The regressor learns the box of the
+            paper's rule either way.
 
     Raises:
         ModelError: no windows, only one class, or no window with an object.
@@ -72,21 +76,22 @@ def fit_bundle(recordings: list[Any], config: FeatureConfig, classifier: str = '
     win = windows if windows is not None else labelled_windows(recordings, config)
     if len(win) == 0:
         raise ModelError(f'no full window of {config.window} samples in the recordings')
-    if len(set(np.unique(win.label).tolist())) < 2:
+    target = win.target(label)
+    if len(set(np.unique(target).tolist())) < 2:
         raise ModelError('training windows hold only one class; need windows with and '
                          'without an object')
     reg_rows = regression_rows(win.label, win.box)
     n, X = config.n_cells, to_scipy(win.X)
     clf = make_classifier(classifier, preset, n, random_state, n_jobs, config.shape)
-    clf.fit(X, win.label)
+    clf.fit(X, target)
     reg = make_regressor(regressor, preset, n, random_state, n_jobs, config.shape)
     reg.fit(X[reg_rows], win.box[reg_rows])
     meta = {
-        'classifier': {'method': classifier, 'preset': preset,
+        'classifier': {'method': classifier, 'preset': preset, 'label': label,
                        'estimator': describe_estimator(clf)},
         'regressor': {'method': regressor, 'preset': preset, 'targets': list(TARGETS),
                       'estimator': describe_estimator(reg)},
-        'training': _training_meta(recordings, win, len(reg_rows), random_state),
+        'training': _training_meta(recordings, win, len(reg_rows), random_state, label),
         'versions': {'gaze_object_detector': __version__, 'scikit-learn': sklearn.__version__,
                      'numpy': np.__version__},
     }
@@ -101,8 +106,11 @@ def fold_scores(win: LabelledWindows, role: str, method: str, scheme: str, k: in
                 preset: str = 'paper', params: dict[str, Any] | None = None,
                 shape: tuple[int, ...] | None = None,
                 fit_seconds: list[float] | None = None, full: bool = False,
-                oof: np.ndarray | None = None) -> list[list[float]]:
+                oof: np.ndarray | None = None, label: str = 'window') -> list[list[float]]:
     """Per fold: ``[accuracy]`` (classifier) or the four MAE x 100 (regressor).
+
+    The classifier learns ``win.target(label)``; its figures are given against both labels
+    either way (``operating.fold_metrics``), its plain accuracy against ``label``.
 
     With ``full``, a classifier fold gives every figure of
     ``operating.CLASSIFIER_METRICS`` (accuracy first). ``fit_seconds``, if given, receives
@@ -113,12 +121,13 @@ def fold_scores(win: LabelledWindows, role: str, method: str, scheme: str, k: in
     n_cells = win.X.shape[1]
     rows = (np.arange(len(win)) if role == 'classifier'
             else regression_rows(win.label, win.box))
+    target = win.target(label)
     scores = []
     for train, test in folds(len(rows), groups_of(win, scheme)[rows], scheme, k):
         tr, te = rows[train], rows[test]
         est = make(method, role, preset, n_cells, shape=shape, params=params)
         t0 = time.perf_counter()
-        est.fit(X[tr], win.label[tr] if role == 'classifier' else win.box[tr])
+        est.fit(X[tr], target[tr] if role == 'classifier' else win.box[tr])
         if fit_seconds is not None:
             fit_seconds.append(time.perf_counter() - t0)
         if role == 'classifier':
@@ -128,7 +137,7 @@ def fold_scores(win: LabelledWindows, role: str, method: str, scheme: str, k: in
                 if oof is not None:
                     oof[te] = score
             scores.append(fold_metrics(win.take(te), score, detected, scheme != 'none')
-                          if full else [float((detected == win.label[te]).mean())])
+                          if full else [float((detected == target[te]).mean())])
         else:
             scores.append((np.abs(est.predict(X[te]) - win.box[te]).mean(axis=0)
                            * 100).tolist())
@@ -137,7 +146,8 @@ def fold_scores(win: LabelledWindows, role: str, method: str, scheme: str, k: in
 
 def cv_summary(win: LabelledWindows, classifier: str, regressor: str, preset: str, k: int,
                config: FeatureConfig,
-               oof: np.ndarray | None = None) -> dict[str, dict[str, float]]:
+               oof: np.ndarray | None = None,
+               label: str = 'window') -> dict[str, dict[str, float]]:
     """Random and by-recording k-fold figures of one classifier/regressor pair.
 
     Each has the mean over folds of every ``operating.CLASSIFIER_METRICS`` figure (per
@@ -148,7 +158,7 @@ def cv_summary(win: LabelledWindows, classifier: str, regressor: str, preset: st
     for scheme in ('none', 'recording'):
         folds_ = fold_scores(win, 'classifier', classifier, scheme, k, preset,
                              shape=config.shape, full=True,
-                             oof=oof if scheme == 'recording' else None)
+                             oof=oof if scheme == 'recording' else None, label=label)
         table = np.asarray(folds_, dtype=np.float64)
         with np.errstate(all='ignore'):
             means = [float(np.nanmean(c)) if np.isfinite(c).any() else float('nan')
@@ -185,8 +195,11 @@ def dataset_windows(recs: list[Any], config: FeatureConfig,
 def train_bundle(dataset: Path | str | list[Path], make_config: Any, classifier: str,
                  regressor: str, preset: str, out: Path | str, cv: int = 0, seed: int = 0,
                  command: str = '', stride: int = 1, protocol_phases: str = 'drop',
-                 force: bool = False) -> Any:
+                 force: bool = False, label: str = 'frame') -> Any:
     """Train on every recording of a dataset (or several) and save the bundle (``train``).
+
+    ``label`` is the classifier's target (:func:`fit_bundle`); ``frame`` by default, the
+    question the node answers.
 
     ``stride`` keeps every k-th window (neighbouring windows overlap almost entirely, so a
     stride of a few frames loses little and keeps the bundle small). With ``cv`` >= 2 the
@@ -215,10 +228,10 @@ def train_bundle(dataset: Path | str | list[Path], make_config: Any, classifier:
     meta['protocol_phases'] = protocol_phases
     if cv:
         oof = np.full(len(win), np.nan)
-        meta['cv'] = cv_summary(win, classifier, regressor, preset, cv, config, oof)
-        meta.update(choose_operating(win, oof))
+        meta['cv'] = cv_summary(win, classifier, regressor, preset, cv, config, oof, label)
+        meta.update(choose_operating(win, oof, label))
     bundle = fit_bundle(recs, config, classifier, regressor, preset, random_state=seed,
-                        metadata=meta, windows=win)
+                        metadata=meta, windows=win, label=label)
     save_bundle(bundle, out)
     return bundle
 
