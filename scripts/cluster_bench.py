@@ -23,7 +23,7 @@ import sys
 import time
 
 from gaze_object_detector._fs import atomic_write_text
-from gaze_object_detector.data.simulate.walk import simulate_dataset
+from gaze_object_detector.data.simulate.dataset import simulate_dataset
 from gaze_object_detector.learning import runner
 
 GRID = ['--methods', 'knn', 'tree', '--windows', '100', '300', '--grids', '5', '10',

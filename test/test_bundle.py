@@ -11,7 +11,7 @@ from gaze_object_detector.core import bundle as bd
 from gaze_object_detector.core.errors import BundleError, FeatureConfigError
 from gaze_object_detector.core.heatmap import FeatureConfig, SlidingHeatmap
 from gaze_object_detector.core.labels import labelled_windows
-from gaze_object_detector.data.simulate.walk import simulate_recordings
+from gaze_object_detector.data.simulate.dataset import simulate_recordings
 from gaze_object_detector.learning.sparse import to_scipy
 from gaze_object_detector.learning.training import fit_bundle
 from hypothesis import given, HealthCheck, settings, strategies as st

@@ -20,7 +20,7 @@ from typing import Any
 import cloudpickle
 from distributed import LocalCluster
 from gaze_object_detector.cli.main import main
-from gaze_object_detector.data.simulate.walk import simulate_dataset
+from gaze_object_detector.data.simulate.dataset import simulate_dataset
 from gaze_object_detector.learning import evaluation as ev
 from gaze_object_detector.learning import runner
 from gaze_object_detector.learning.reports import classification_table

@@ -13,7 +13,8 @@ from gaze_object_detector.cli.main import main
 from gaze_object_detector.core.bundle import load_bundle, save_bundle
 from gaze_object_detector.core.flag_filter import FlagFilter
 from gaze_object_detector.core.heatmap import FeatureConfig, SlidingHeatmap
-from gaze_object_detector.data.simulate.walk import simulate_recording, simulate_recordings
+from gaze_object_detector.data.simulate.dataset import simulate_recordings
+from gaze_object_detector.data.simulate.simulation import simulate_recording
 from gaze_object_detector.learning.training import fit_bundle
 from gaze_object_detector.ros import demo
 import numpy as np

@@ -17,7 +17,7 @@ from gaze_object_detector.core.errors import FeatureConfigError, GazeDetectorErr
 from gaze_object_detector.core.flag_filter import FlagFilter
 from gaze_object_detector.core.heatmap import cell_indices, featurize_arrays, SlidingHeatmap
 from gaze_object_detector.core.labels import cxcywh_to_boxes, recording_windows
-from gaze_object_detector.data.simulate import walk as simulate
+from gaze_object_detector.data.simulate.simulation import simulate_recording
 from gaze_object_detector.resources import default_bundle_path
 from hypothesis import given, settings, strategies as st
 import numpy as np
@@ -33,7 +33,7 @@ def bundle():
 
 @pytest.fixture(scope='module')
 def rec():
-    return simulate.simulate_recording('online', 's3', seed=5, minutes=0.4)
+    return simulate_recording('online', 's3', seed=5, minutes=0.4)
 
 
 def _feed(detector: OnlineDetector, t: np.ndarray, xyz: np.ndarray) -> list[Detection]:

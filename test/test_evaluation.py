@@ -15,7 +15,7 @@ from gaze_object_detector.core.heatmap import FeatureConfig
 from gaze_object_detector.core.labels import (labelled_windows, outside_intervals,
                                               protocol_intervals)
 from gaze_object_detector.data.recording import read_dataset
-from gaze_object_detector.data.simulate.walk import simulate_dataset
+from gaze_object_detector.data.simulate.dataset import simulate_dataset
 from gaze_object_detector.learning import evaluation as ev
 from gaze_object_detector.learning.operating import CLASSIFIER_METRICS
 import numpy as np

@@ -11,7 +11,7 @@ from gaze_object_detector.core.labels import labelled_windows
 from gaze_object_detector.core.metrics import (best_threshold, binary_metrics,
                                                flips_per_minute, pooled_flips_per_minute,
                                                roc_auc)
-from gaze_object_detector.data.simulate.walk import simulate_recordings
+from gaze_object_detector.data.simulate.dataset import simulate_recordings
 from gaze_object_detector.learning.operating import choose_operating, fold_metrics
 import numpy as np
 import pytest

@@ -8,7 +8,7 @@ from gaze_object_detector.core.heatmap import FeatureConfig
 from gaze_object_detector.core.labels import labelled_windows
 from gaze_object_detector.core.predict import KINDS, lean_model
 from gaze_object_detector.core.sparse import Csr
-from gaze_object_detector.data.simulate.walk import simulate_recordings
+from gaze_object_detector.data.simulate.dataset import simulate_recordings
 from gaze_object_detector.learning import estimators
 from gaze_object_detector.learning import methods as models
 from gaze_object_detector.learning import registry

@@ -26,7 +26,8 @@ from gaze_object_detector.core.detector import Detection
 from gaze_object_detector.core.errors import BundleError, GazeDetectorError
 from gaze_object_detector.core.heatmap import cell_indices, FeatureConfig, featurize_arrays
 from gaze_object_detector.core.labels import cxcywh_to_boxes, window_labels
-from gaze_object_detector.data.simulate import walk as simulate
+from gaze_object_detector.data.simulate.dataset import simulate_recordings
+from gaze_object_detector.data.simulate.simulation import simulate_recording
 from gaze_object_detector.learning.training import fit_bundle
 from gaze_object_detector.resources import default_bundle_path
 from gaze_object_detector.ros import conversions
@@ -58,7 +59,7 @@ _counter = itertools.count()
 @pytest.fixture(scope='module')
 def bundle_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """Train a small KNN + tree bundle on simulated recordings (once per module)."""
-    recordings = simulate.simulate_recordings(n=4, minutes=1.0, subjects=2, seed=11)
+    recordings = simulate_recordings(n=4, minutes=1.0, subjects=2, seed=11)
     bundle = fit_bundle(recordings, CONFIG, classifier='knn', regressor='tree')
     return save_bundle(bundle, tmp_path_factory.mktemp('bundle') / 'test_bundle.npz')
 
@@ -66,7 +67,7 @@ def bundle_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
 @pytest.fixture(scope='module')
 def held_out(bundle_path: Path) -> dict:
     """Simulate a held-out recording; predict offline at every valid sample."""
-    rec = simulate.simulate_recording('held', 's9', seed=99, minutes=0.5)
+    rec = simulate_recording('held', 's9', seed=99, minutes=0.5)
     bundle = load_bundle(bundle_path)
     valid = cell_indices(rec.gaze_xyz, CONFIG) >= 0
     X, t_first, t_end, _ = featurize_arrays(rec.gaze_t, rec.gaze_xyz, rec.gaze_t[valid],
@@ -714,7 +715,7 @@ def test_node_and_replay_run_without_sklearn_and_matplotlib_replay_without_scipy
     check = subprocess.run([sys.executable, '-c', PRELUDE.format(blocked=('sklearn',))
                             + 'import sklearn'], capture_output=True, text=True, timeout=60)
     assert check.returncode != 0 and 'blocked on a robot: sklearn' in check.stderr
-    rec = simulate.simulate_recording('lean', 's1', seed=3, minutes=0.1)
+    rec = simulate_recording('lean', 's1', seed=3, minutes=0.1)
     path = bag_format.write_bag(rec, tmp_path)
     env = dict(os.environ, ROS_DOMAIN_ID=str((os.getpid() * 7 + 98) % 90 + 1),
                ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')

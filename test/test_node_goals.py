@@ -24,7 +24,9 @@ from gaze_object_detector.core.detector import OnlineDetector
 from gaze_object_detector.core.errors import BundleError, GazeDetectorError
 from gaze_object_detector.core.flag_filter import FlagFilter
 from gaze_object_detector.core.heatmap import FeatureConfig
-from gaze_object_detector.data.simulate import walk as simulate
+from gaze_object_detector.data.simulate.camera import PUPIL_INVISIBLE
+from gaze_object_detector.data.simulate.dataset import simulate_recordings
+from gaze_object_detector.data.simulate.simulation import simulate_recording
 from gaze_object_detector.learning.training import fit_bundle
 from gaze_object_detector.resources import CAMERA_BUNDLES, default_bundle_path
 from gaze_object_detector.ros import conversions
@@ -57,7 +59,7 @@ def _domain(k: int) -> int:
 
 def train_camera_bundle(path: Path, camera: str, metadata: dict | None = None) -> Path:
     """Train a tiny 2D bundle on recordings simulated with ``camera``."""
-    recs = simulate.simulate_recordings(n=2, minutes=0.5, subjects=1, seed=3, camera=camera)
+    recs = simulate_recordings(n=2, minutes=0.5, subjects=1, seed=3, camera=camera)
     config = dataclasses.replace(CONFIG, width=recs[0].width, height=recs[0].height)
     return save_bundle(fit_bundle(recs, config, metadata=metadata), path)
 
@@ -170,8 +172,8 @@ def _start_fails(**params: object) -> GazeDetectorError:
 
 
 def _stream(camera: str, seed: int, seconds: float) -> tuple[np.ndarray, np.ndarray]:
-    rec = simulate.simulate_recording(f'{camera}_{seed}', 's7', seed=seed,
-                                      minutes=seconds / 60.0, camera=camera)
+    rec = simulate_recording(f'{camera}_{seed}', 's7', seed=seed, minutes=seconds / 60.0,
+                             camera=camera)
     return rec.gaze_t, rec.gaze_xyz
 
 
@@ -315,7 +317,7 @@ def _fixation(rng: np.random.Generator, seconds: float = 3.0) -> tuple[np.ndarra
     """Return a steady fixation at (500, 520) px, 1.5 m away: 0.3 deg noise, 200 Hz."""
     n = int(seconds * 200)
     t = 20 * NS + 5_000_000 * np.arange(n, dtype=np.int64)
-    xy = np.array([500.0, 520.0]) + rng.normal(0.0, 0.3 * simulate.PX_PER_DEG, (n, 2))
+    xy = np.array([500.0, 520.0]) + rng.normal(0.0, 0.3 * PUPIL_INVISIBLE.px_per_deg, (n, 2))
     return t, np.column_stack([xy, 1.5 + rng.normal(0.0, 0.02, n)])
 
 
@@ -324,11 +326,11 @@ def _scan(rng: np.random.Generator, seconds: float = 3.0) -> tuple[np.ndarray, n
     n = int(seconds * 200)
     t = 20 * NS + 5_000_000 * np.arange(n, dtype=np.int64)
     k = np.arange(n) // 40
-    points = np.column_stack([rng.uniform(0, simulate.WIDTH, k[-1] + 1),
-                              rng.uniform(0, simulate.HEIGHT, k[-1] + 1),
+    points = np.column_stack([rng.uniform(0, PUPIL_INVISIBLE.width, k[-1] + 1),
+                              rng.uniform(0, PUPIL_INVISIBLE.height, k[-1] + 1),
                               rng.uniform(2.0, 12.0, k[-1] + 1)])
     xyz = points[k]
-    xyz[:, :2] += rng.normal(0.0, 0.3 * simulate.PX_PER_DEG, (n, 2))
+    xyz[:, :2] += rng.normal(0.0, 0.3 * PUPIL_INVISIBLE.px_per_deg, (n, 2))
     return t, xyz
 
 

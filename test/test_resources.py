@@ -16,9 +16,8 @@ from gaze_object_detector.core.bundle import load_bundle, save_bundle
 from gaze_object_detector.core.errors import BundleError, FeatureConfigError
 from gaze_object_detector.core.heatmap import FeatureConfig, featurize_arrays
 from gaze_object_detector.data.recording import read_dataset
-from gaze_object_detector.data.simulate import walk as simulate
 from gaze_object_detector.data.simulate.camera import CAMERAS
-from gaze_object_detector.data.simulate.dataset import simulate_dataset
+from gaze_object_detector.data.simulate.dataset import simulate_dataset, simulate_recordings
 from gaze_object_detector.learning.training import fit_bundle, predict_csv
 from gaze_object_detector.resources import (bundle_for, CAMERA_BUNDLES, default_bundle_path,
                                             DEFAULT_RESOLUTION)
@@ -31,7 +30,7 @@ CONFIG = FeatureConfig(dims=2, grid=4, window=40)
 def train_camera_bundle(path: Path, camera: str, dims: int = 2,
                         metadata: dict | None = None) -> Path:
     """Train a tiny bundle on recordings simulated with ``camera`` (about a second)."""
-    recs = simulate.simulate_recordings(n=2, minutes=0.25, subjects=1, seed=3, camera=camera)
+    recs = simulate_recordings(n=2, minutes=0.25, subjects=1, seed=3, camera=camera)
     width, height = recs[0].width, recs[0].height
     config = dataclasses.replace(CONFIG, dims=dims, width=width, height=height)
     return save_bundle(fit_bundle(recs, config, metadata=metadata), path)

@@ -5,10 +5,13 @@ from pathlib import Path
 from gaze_object_detector.cli import main as cli
 from gaze_object_detector.core.errors import SimulationError
 from gaze_object_detector.data.recording import read_dataset, write_recording
+from gaze_object_detector.data.simulate.camera import PUPIL_INVISIBLE
 from gaze_object_detector.data.simulate.compare_real import compare, ivt
-from gaze_object_detector.data.simulate.walk import (FOCAL_PX, KINDS, simulate, simulate_dataset,
-                                                     simulate_many, simulate_recording,
-                                                     simulate_recordings, subject_profile)
+from gaze_object_detector.data.simulate.dataset import (simulate_dataset, simulate_many,
+                                                        simulate_recordings)
+from gaze_object_detector.data.simulate.scenarios.walk import KINDS
+from gaze_object_detector.data.simulate.simulation import simulate, simulate_recording
+from gaze_object_detector.data.simulate.subjects import subject_profile
 import numpy as np
 import pytest
 from scipy import stats
@@ -228,7 +231,7 @@ def test_depth_consistent_with_size(paper):
     assert np.corrcoef(np.concatenate(sizes), np.concatenate(inverse))[0, 1] > 0.3
     # the generated objects obey size_px = focal * physical / distance (before clipping)
     fix = paper[0].fixations
-    assert FOCAL_PX == pytest.approx(758, abs=1) and np.all(fix['depth'] > 0.2)
+    assert PUPIL_INVISIBLE.focal_px == pytest.approx(758, abs=1) and np.all(fix['depth'] > 0.2)
 
 
 def test_protocol_phases_at_start_and_end(paper):

@@ -137,7 +137,7 @@ def bench_bag(recordings: int = 15, minutes: float = 5.0, storage: str = 'mcap',
     layout, the recordings' real time, and the bag's real-time message rate.
     """
     from gaze_object_detector.data.recording import write_recording
-    from gaze_object_detector.data.simulate.walk import simulate_recordings
+    from gaze_object_detector.data.simulate.dataset import simulate_recordings
 
     lines = [f'load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores']
     recs = simulate_recordings(recordings, minutes, seed=seed)

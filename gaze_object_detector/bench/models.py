@@ -28,7 +28,7 @@ def bench_models(classifiers: list[str], regressors: list[str], grids: list[int]
     Models are trained on a small simulated dataset (3 recordings of 1 minute, seed
     ``seed``); the windows predicted are those of another simulated recording.
     """
-    from gaze_object_detector.data.simulate.walk import simulate_recordings
+    from gaze_object_detector.data.simulate.dataset import simulate_recordings
 
     recs = simulate_recordings(4, minutes=1.0, subjects=2, seed=seed)
     lines = [f'# bench models: {n_predictions} single predictions (batch size 1); trained on '
@@ -89,7 +89,7 @@ def bench_bundle(path: Path | str, n_windows: int = 2000, seed: int = 0) -> str:
     """
     from gaze_object_detector.core.bundle import load_bundle
     from gaze_object_detector.core.heatmap import SlidingHeatmap
-    from gaze_object_detector.data.simulate.walk import simulate_recordings
+    from gaze_object_detector.data.simulate.dataset import simulate_recordings
 
     bundle = load_bundle(path)
     rec = simulate_recordings(1, minutes=1.0, subjects=1, seed=seed)[0]
