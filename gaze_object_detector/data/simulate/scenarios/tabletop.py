@@ -26,7 +26,8 @@ from typing import Any
 
 from gaze_object_detector.data.simulate.camera import Camera
 from gaze_object_detector.data.simulate.gaze import lognormal, lowpass, min_jerk
-from gaze_object_detector.data.simulate.scenarios.walk import annotate, protocol_seconds
+from gaze_object_detector.data.simulate.scenarios.walk import (annotate, annotate_episodes,
+                                                               protocol_seconds)
 from gaze_object_detector.data.simulate.subjects import SubjectProfile
 import numpy as np
 
@@ -327,23 +328,7 @@ def target(rng: np.random.Generator, ep: Episode, motion: Motion, t: float,
 def boxes(rng: np.random.Generator, episodes: list[Episode], motion: Motion,
           frames_s: np.ndarray) -> tuple[np.ndarray, np.ndarray, list[str]]:
     """Annotate the annotated kinds (as walk does): frame indices, (m, 4) corners, labels."""
-    index: list[np.ndarray] = []
-    out: list[np.ndarray] = []
-    labels: list[str] = []
-    for ep in episodes:
-        if ep.kind not in ANNOTATED:
-            continue
-        k = np.flatnonzero((frames_s >= ep.first_fix) & (frames_s < ep.t1))
-        if not len(k):
-            continue
-        centre, size, _ = motion.box(ep, frames_s[k])
-        box, keep = annotate(rng, centre, size, motion.cam)
-        index.append(k[keep])
-        out.append(box[keep])
-        labels += [ep.label] * int(keep.sum())
-    if not index:
-        return np.zeros(0, np.int64), np.zeros((0, 4)), []
-    return np.concatenate(index), np.concatenate(out), labels
+    return annotate_episodes(rng, episodes, motion, frames_s, ANNOTATED)
 
 
 def lost(rng: np.random.Generator, fix: dict[str, np.ndarray], ts: np.ndarray,

@@ -331,11 +331,22 @@ def annotate(rng: np.random.Generator, centre: np.ndarray, size: np.ndarray,
 def boxes(rng: np.random.Generator, episodes: list[Episode], motion: Motion,
           frames_s: np.ndarray) -> tuple[np.ndarray, np.ndarray, list[str]]:
     """Annotate the object episodes: frame indices, (m, 4) pixel corners and labels."""
+    return annotate_episodes(rng, episodes, motion, frames_s, ('object',))
+
+
+def annotate_episodes(rng: np.random.Generator, episodes: list[Any], motion: Any,
+                      frames_s: np.ndarray,
+                      kinds: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray, list[str]]:
+    """Annotate every episode of ``kinds`` (from its first fixation) with :func:`annotate`.
+
+    ``motion.box(ep, t)`` gives the object's centre and size at the frame times ``t``; used
+    by every scenario. Returns frame indices, (m, 4) pixel corners and labels.
+    """
     index: list[np.ndarray] = []
     boxes: list[np.ndarray] = []
     labels: list[str] = []
     for ep in episodes:
-        if ep.kind != 'object':
+        if ep.kind not in kinds:
             continue
         k = np.flatnonzero((frames_s >= ep.first_fix) & (frames_s < ep.t1))
         if not len(k):
