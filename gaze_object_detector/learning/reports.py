@@ -118,6 +118,8 @@ def write_figure(results: list[dict[str, Any]], path: Path) -> None:
     for i, d in enumerate(dims):
         for j, m in enumerate(methods):
             ax = axes[i][j]
+            _majority_lines(ax, [r for r in rows if (r['dims'], r['method']) == (d, m)],
+                            windows, colours)
             for w, colour in zip(windows, colours):
                 for s, style, mark in (('none', '-', 'o'), ('recording', '--', 's'),
                                        ('subject', ':', '^')):
@@ -135,12 +137,23 @@ def write_figure(results: list[dict[str, Any]], path: Path) -> None:
                 ax.set_ylabel('accuracy %')
     axes[0][-1].legend(fontsize=6, loc='lower right')
     fig.suptitle('Classification accuracy on simulated data\nsolid: random k-fold (the '
-                 "paper's protocol)\ndashed: recordings held out, dotted: subjects held out",
-                 fontsize=8)
+                 "paper's protocol)\ndashed: recordings held out, dotted: subjects held out; "
+                 "thin dash-dot: each window's majority baseline", fontsize=8)
     fig.tight_layout()
     with atomic_file(path, 'wb') as fh:
         fig.savefig(fh, format='png', dpi=110)
     plt.close(fig)
+
+
+def _majority_lines(ax: Any, rows: list[dict[str, Any]], windows: list[int],
+                    colours: Any) -> None:
+    """Draw each window's majority baseline (mean over its results that store it)."""
+    for w, colour in zip(windows, colours):
+        values = [100 * r['mean'][r['metrics'].index('majority')] for r in rows
+                  if r['window'] == w and 'majority' in r.get('metrics', [])]
+        if values:
+            ax.axhline(float(np.mean(values)), color=colour, lw=0.8, ls='-.', alpha=0.7,
+                       zorder=0)
 
 
 def _labels(results: list[dict[str, Any]]) -> str:
