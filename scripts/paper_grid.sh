@@ -8,7 +8,8 @@
 #     OUT        output folder (default /tmp/evalruns/paper_grid); resumable: run again
 #                with the same OUT and it skips every finished task
 #     DATASET    dataset folder (default /tmp/sim_paper; simulated, paper-sized, if absent)
-#   STRIDE=K     every K-th window (default 12: 11,225 windows at T=100)
+#   STRIDE=K     every K-th window (default 12: about 10,500 windows per configuration;
+#                the run in docs/evaluation.md used STRIDE=120: 48 min on 2 cores)
 #
 # In the background: nohup scripts/paper_grid.sh local:2 > paper_grid.log 2>&1 &
 # Needs the cluster extra (scripts/setup.sh --test, or pip install '.[cluster]').
