@@ -62,6 +62,15 @@ def frame_aucs(X: np.ndarray, target: np.ndarray, frame: np.ndarray, rec: np.nda
     return out
 
 
+def per_recording_z(X: np.ndarray, recording: np.ndarray) -> np.ndarray:
+    """Standardise each feature within each recording (an unsupervised, per-wearer shift)."""
+    out = np.empty_like(X)
+    for rid in np.unique(recording):
+        rows = recording == rid
+        out[rows] = (X[rows] - X[rows].mean(axis=0)) / (X[rows].std(axis=0) + 1e-9)
+    return out
+
+
 def main() -> None:
     """Print the table."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -80,9 +89,15 @@ def main() -> None:
           '| tabletop, held out |\n|---|---|---|---:|---:|---:|---:|')
     runs = [(name, label, 'shipped', forest) for name in SUBSETS for label in ('window', 'frame')]
     runs += [('all ten', 'frame', '100 trees, leaf 5', lambda: forest(100, 5, None)),
-             ('all ten', 'frame', '100 trees, leaf 50', lambda: forest(100, 50, None))]
+             ('all ten', 'frame', '100 trees, leaf 50', lambda: forest(100, 50, None)),
+             ('per-recording z-scores of all ten', 'frame', 'shipped', forest),
+             ('all ten and their per-recording z-scores', 'frame', 'shipped', forest)]
+    base = np.column_stack([feats[c] for c in SUBSETS['all ten']])
+    z = per_recording_z(base, win.recording)
     for name, label, desc, make in runs:
-        X = np.column_stack([feats[c] for c in SUBSETS[name]])
+        X = (z if name.startswith('per-recording') else np.hstack([base, z])
+             if name.startswith('all ten and') else
+             np.column_stack([feats[c] for c in SUBSETS[name]]))
         aucs = frame_aucs(X, win.target(label), win.frame_label, win.recording, win.scenario,
                           make)
         print(f'| {name} | {label} | {desc} | ' + ' | '.join(f'{a:.3f}' for a in aucs) + ' |',
