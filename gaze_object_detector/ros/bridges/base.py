@@ -1,6 +1,8 @@
 """What every gaze bridge node shares: parameters, the gaze publisher, diagnostics, reconnects.
 
-A bridge subclasses :class:`BridgeNode` and implements :meth:`BridgeNode.run_reader`, which
+A bridge subclasses :class:`BridgeNode`, names itself (:attr:`BridgeNode.NODE_NAME`), declares
+its own parameters in :meth:`BridgeNode.declare_tracker` and implements
+:meth:`BridgeNode.run_reader`, which
 runs in its own thread (network I/O never blocks the executor), connects to the tracker,
 keeps :attr:`BridgeNode.clock` current and calls :meth:`BridgeNode.publish_gaze` with the
 sample time already mapped into the ROS clock. When the tracker goes away the reader
@@ -54,10 +56,17 @@ class BridgeNode(Node):
 
     #: Human-readable tracker name, used in logs and diagnostics.
     TRACKER = 'eye tracker'
+    #: The node's default name.
+    NODE_NAME = 'gaze_bridge'
 
-    def __init__(self, node_name: str, **kwargs: Any) -> None:
-        """Declare the common parameters; the subclass declares its own, then calls start()."""
-        super().__init__(node_name, **kwargs)
+    def __init__(self, **kwargs: Any) -> None:
+        """Declare the common and the tracker's parameters, then start the reader thread.
+
+        Raises:
+            BridgeError: A parameter is invalid, or the tracker's client library is missing
+                (the node is destroyed first).
+        """
+        super().__init__(self.NODE_NAME, **kwargs)
         self._stop = threading.Event()
         self._lock = threading.Lock()
         self._thread: threading.Thread | None = None
@@ -79,6 +88,15 @@ class BridgeNode(Node):
         self._diag_last = (time.monotonic(), dataclasses.replace(self.stats))
         self.create_timer(1.0, self.publish_diagnostics,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
+        try:
+            self.declare_tracker()
+        except BridgeError:
+            self.destroy_node()
+            raise
+        self._start()
+
+    def declare_tracker(self) -> None:
+        """Declare the tracker's own parameters (raise :class:`BridgeError` if invalid)."""
 
     def _declare_common(self) -> None:
         self.frame_id = self.declare('frame_id', 'scene_camera',
@@ -113,8 +131,8 @@ class BridgeNode(Node):
 
     # ------------------------------------------------------------------ reader thread
 
-    def start(self) -> None:
-        """Start the reader thread (call at the end of the subclass's ``__init__``)."""
+    def _start(self) -> None:
+        """Start the reader thread (the end of ``__init__``)."""
         self._thread = threading.Thread(target=self._reader_loop, name=f'{self.get_name()}'
                                         '_reader', daemon=True)
         self._thread.start()

@@ -108,22 +108,10 @@ class NeonBridge(BridgeNode):
     """Publishes a Neon's or Pupil Invisible's gaze on ``gaze`` (see the module docstring)."""
 
     TRACKER = 'Neon / Pupil Invisible'
+    NODE_NAME = NODE_NAME
 
-    def __init__(self, **kwargs: Any) -> None:
-        """Declare the parameters and start the reader thread.
-
-        Raises:
-            BridgeError: A parameter is invalid, or the Real-Time API is not installed.
-        """
-        super().__init__(NODE_NAME, **kwargs)
-        try:
-            self._setup()
-        except BridgeError:
-            self.destroy_node()
-            raise
-        self.start()
-
-    def _setup(self) -> None:
+    def declare_tracker(self) -> None:
+        """Declare this tracker's parameters (raise BridgeError if invalid)."""
         self.address = self.declare('address', '', 'address of the Companion device; '
                                     "'' needs discover:=true")
         self.port = self.declare('port', 8080, 'HTTP port of the Real-Time API', low=1,

@@ -63,22 +63,10 @@ class PupilCoreBridge(BridgeNode):
     """Publishes Pupil Capture's gaze on ``gaze`` (see the module docstring)."""
 
     TRACKER = 'Pupil Core'
+    NODE_NAME = NODE_NAME
 
-    def __init__(self, **kwargs: Any) -> None:
-        """Declare the parameters and start the reader thread.
-
-        Raises:
-            BridgeError: A parameter is invalid, or pyzmq/msgpack are not installed.
-        """
-        super().__init__(NODE_NAME, **kwargs)
-        try:
-            self._setup()
-        except BridgeError:
-            self.destroy_node()
-            raise
-        self.start()
-
-    def _setup(self) -> None:
+    def declare_tracker(self) -> None:
+        """Declare this tracker's parameters (raise BridgeError if invalid)."""
         self.host = self.declare('host', '127.0.0.1', 'address of the machine running Pupil '
                                  'Capture (or Service)')
         self.port = self.declare('port', 50020, 'Pupil Remote port (Pupil Capture: Network '
