@@ -62,6 +62,18 @@ def lognormal(rng: np.random.Generator, median: float, sigma: float, lo: float,
     return float(np.clip(median * math.exp(sigma * rng.normal()), lo, hi))
 
 
+def on_grid(values: np.ndarray, t: np.ndarray | float) -> np.ndarray:
+    """Rows of ``values`` (sampled on a 1 kHz grid from 0 s) at times ``t``, interpolated.
+
+    Linear between neighbouring rows; times outside the grid take its first or last row.
+    Returns shape ``t.shape + values.shape[1:]``.
+    """
+    u = np.clip(np.asarray(t, dtype=np.float64) * 1e3, 0.0, len(values) - 1.0)
+    i = np.minimum(u.astype(np.int64), len(values) - 2)
+    frac = (u - i)[..., None]
+    return values[i] * (1.0 - frac) + values[i + 1] * frac
+
+
 def lowpass(rng: np.random.Generator, n: int, dt: float, tau: float, sd: float,
             order: int = 1) -> np.ndarray:
     """Gaussian noise (n,) low-passed by ``order`` (1 or 2) AR(1) stages, stationary sd ``sd``.

@@ -25,7 +25,7 @@ import math
 from typing import Any
 
 from gaze_object_detector.data.simulate.camera import Camera
-from gaze_object_detector.data.simulate.gaze import lognormal, lowpass, min_jerk
+from gaze_object_detector.data.simulate.gaze import lognormal, lowpass, min_jerk, on_grid
 from gaze_object_detector.data.simulate.scenarios.walk import (annotate, annotate_episodes,
                                                                protocol_seconds)
 from gaze_object_detector.data.simulate.subjects import SubjectProfile
@@ -221,10 +221,7 @@ class Motion:
 
     def at(self, t: np.ndarray | float) -> np.ndarray:
         """Pan (..., 2) at times t (seconds), interpolated linearly on the 1 kHz grid."""
-        u = np.clip(np.asarray(t, dtype=np.float64) * 1e3, 0.0, len(self.grid) - 1.0)
-        i = np.minimum(u.astype(np.int64), len(self.grid) - 2)
-        frac = (u - i)[..., None]
-        return self.pan[i] * (1.0 - frac) + self.pan[i + 1] * frac
+        return on_grid(self.pan, t)
 
     def point(self, p0: Any, d0: Any, v: Any, t0: Any,
               t: Any) -> tuple[np.ndarray, np.ndarray]:

@@ -29,7 +29,7 @@ import math
 from typing import Any
 
 from gaze_object_detector.data.simulate.camera import Camera
-from gaze_object_detector.data.simulate.gaze import lognormal, lowpass, min_jerk
+from gaze_object_detector.data.simulate.gaze import lognormal, lowpass, min_jerk, on_grid
 from gaze_object_detector.data.simulate.subjects import SubjectProfile
 import numpy as np
 
@@ -231,10 +231,7 @@ class Motion:
 
     def at(self, t: np.ndarray | float) -> np.ndarray:
         """Pan (..., 2) at times t (seconds), interpolated linearly on the 1 kHz grid."""
-        u = np.clip(np.asarray(t, dtype=np.float64) * 1e3, 0.0, len(self.grid) - 1.0)
-        i = np.minimum(u.astype(np.int64), len(self.grid) - 2)
-        frac = (u - i)[..., None]
-        return self.pan[i] * (1.0 - frac) + self.pan[i + 1] * frac
+        return on_grid(self.pan, t)
 
     def point(self, p0: np.ndarray, d0: np.ndarray | float, v: np.ndarray | float,
               t0: np.ndarray | float, t: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
