@@ -29,6 +29,7 @@ import time
 from typing import Any
 
 from gaze_object_detector.core.errors import GazeDetectorError
+from gaze_object_detector.ros.harness import BackgroundNode
 import numpy as np
 
 DEFAULT_RATES = (200.0, 500.0, 1000.0, 2000.0, 4000.0)
@@ -98,34 +99,19 @@ class _FakeCapture:
         self.ctx.term()
 
 
-class _Receiver:
+class _Receiver(BackgroundNode):
     """Subscribes ``gaze`` and records the receipt time of each sample (by seq)."""
 
     def __init__(self, domain_id: int, namespace: str, capacity: int) -> None:
-        import rclpy
         from geometry_msgs.msg import PointStamped
-        from rclpy.executors import SingleThreadedExecutor
         from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-        self._rclpy = rclpy
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = rclpy.create_node('bench_bridge_receiver', namespace=namespace,
-                                      context=self.context)
+        super().__init__('bench_bridge_receiver', namespace, domain_id)
         qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT)
         self.node.create_subscription(PointStamped, 'gaze', self._on_gaze, qos)
         self.received = np.full(capacity, np.nan)
         self.count = 0
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._thread.start()
-
-    def _spin(self) -> None:
-        try:
-            self.executor.spin()
-        except Exception:  # noqa: B902 - shutdown races end the thread quietly
-            pass
+        self.spin_in_background()
 
     def _on_gaze(self, msg: Any) -> None:
         now = time.perf_counter()
@@ -133,12 +119,6 @@ class _Receiver:
         if 0 <= seq < len(self.received):
             self.received[seq] = now
         self.count += 1
-
-    def close(self) -> None:
-        self.executor.shutdown(timeout_sec=1.0)
-        self.node.destroy_node()
-        self._rclpy.try_shutdown(context=self.context)
-        self._thread.join(timeout=2.0)
 
 
 def _start_child(target: str, port: int, namespace: str, domain_id: int,

@@ -39,13 +39,12 @@ from pathlib import Path
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 from typing import Any
 
 from gaze_object_detector.bags.format import header_stamp_ns
 from gaze_object_detector.core.errors import GazeDetectorError
-from gaze_object_detector.ros.harness import localhost_by_default
+from gaze_object_detector.ros.harness import BackgroundNode, localhost_by_default
 import numpy as np
 
 DEFAULT_RATES = (200.0, 500.0, 1000.0, 1500.0, 2000.0, 2500.0, 3000.0, 4000.0, 6000.0,
@@ -149,22 +148,16 @@ def answer_kind() -> tuple[Any, str, bool]:
     return PolygonStamped, 'object_bbox_stamped', False
 
 
-class _Driver:
+class _Driver(BackgroundNode):
     """Publishes gaze and times the stamped answers (runs in the benchmark process)."""
 
     def __init__(self, domain_id: int, namespace: str, reliable: bool, depth: int,
                  capacity: int) -> None:
-        import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
         from geometry_msgs.msg import PointStamped
-        from rclpy.executors import SingleThreadedExecutor
         from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-        self._rclpy = rclpy
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = rclpy.create_node('bench_driver', namespace=namespace,
-                                      context=self.context)
+        super().__init__('bench_driver', namespace, domain_id)
         qos = QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE if reliable
                          else ReliabilityPolicy.BEST_EFFORT)
         self.pub = self.node.create_publisher(PointStamped, 'gaze', qos)
@@ -181,16 +174,7 @@ class _Driver:
         self.sent = np.full(capacity, np.nan)
         self.received = np.full(capacity, np.nan)
         self.seq = 0
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._thread.start()
-
-    def _spin(self) -> None:
-        try:
-            self.executor.spin()
-        except Exception:  # noqa: B902 - shutdown races end the thread quietly
-            pass
+        self.spin_in_background()
 
     def _on_answer(self, raw: bytes) -> None:
         seq = (header_stamp_ns(raw) - _T0_NS) // _STEP_NS
@@ -248,12 +232,6 @@ class _Driver:
             self.pub.publish(msg)
             self.seq += 1
         return first, self.seq
-
-    def close(self) -> None:
-        self.executor.shutdown(timeout_sec=1.0)
-        self.node.destroy_node()
-        self._rclpy.try_shutdown(context=self.context)
-        self._thread.join(timeout=2.0)
 
 
 def _start_child(eval_rate: float | None, model_path: str, reliable: bool, depth: int,

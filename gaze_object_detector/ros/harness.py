@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 import os
+import threading
 import time
 
 from gaze_object_detector.core.errors import GazeDetectorError
@@ -63,3 +64,43 @@ def run_node(factory: Callable[[], object], name: str, args: list[str] | None = 
             node.destroy_node()  # type: ignore[attr-defined]
         rclpy.try_shutdown()
     return 0
+
+
+class BackgroundNode:
+    """A node in a private rclpy context, spun by a daemon thread (the benchmarks' peers).
+
+    Create the node's publishers and subscriptions on :attr:`node`, then call
+    :meth:`spin_in_background`; :meth:`close` shuts executor, node and context down.
+    """
+
+    def __init__(self, name: str, namespace: str, domain_id: int) -> None:
+        """Initialise the context and create the node and its executor (not yet spinning)."""
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+
+        self._rclpy = rclpy
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = rclpy.create_node(name, namespace=namespace, context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self._thread: threading.Thread | None = None
+
+    def spin_in_background(self) -> None:
+        """Add the node to the executor and spin it in a daemon thread."""
+        self.executor.add_node(self.node)
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        try:
+            self.executor.spin()
+        except Exception:  # noqa: B902 - shutdown races end the thread quietly
+            pass
+
+    def close(self) -> None:
+        """Stop spinning, destroy the node and shut the context down."""
+        self.executor.shutdown(timeout_sec=1.0)
+        self.node.destroy_node()
+        self._rclpy.try_shutdown(context=self.context)
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
