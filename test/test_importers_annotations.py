@@ -446,3 +446,25 @@ def test_marker_mapper_sections_become_recordings_and_unknown_ids_fail(tmp_path)
     with pytest.raises(RecordingError, match=r'no samples of a recording in the timeseries '
                                              r"export \(enrichment recording ids \['someone"):
         marker_mapper.load(folder, {'timeseries': REAL})
+
+
+def test_cloud_enrichment_option_errors_are_one_line(tmp_path, capsys):
+    """Bad Face/Marker Mapper inputs at the CLI: one 'error:' line, no traceback, no output."""
+    from gaze_object_detector.cli.main import main
+
+    out = tmp_path / 'dataset'
+    cases = [
+        (['pupil-cloud-face-mapper', str(tmp_path), '--timeseries', str(REAL), '--margin', '-1'],
+         '--margin must be >= 0 pixels, got -1.0'),
+        (['pupil-cloud-face-mapper', str(tmp_path / 'nope'), '--timeseries', str(REAL)],
+         'Face Mapper enrichment folder not found'),
+        (['pupil-cloud-marker-mapper', str(tmp_path / 'nope'), '--timeseries', str(REAL)],
+         'Marker Mapper enrichment folder not found'),
+        (['pupil-cloud-marker-mapper', str(tmp_path), '--timeseries', str(tmp_path / 'none')],
+         'timeseries export folder not found (--timeseries)'),
+    ]
+    for argv, message in cases:
+        assert main(['import', *argv, '--out', str(out)]) == 1, argv
+        err = capsys.readouterr().err
+        assert err.startswith('error: ') and message in err and 'Traceback' not in err, err
+        assert len(err.strip().splitlines()) == 1 and not out.exists()

@@ -258,6 +258,23 @@ def trim(recording: Recording, start_ns: int, end_ns: int, recording_id: str) ->
         box_labels=tuple(np.asarray(recording.box_labels, dtype=object)[boxes].tolist()))
 
 
+def enrichment_timeseries(source: Path, options: dict[str, Any], fmt: str,
+                          what: str) -> dict[str, Recording]:
+    """Check a Pupil Cloud enrichment folder and read its ``--timeseries`` export.
+
+    ``fmt`` is the import format, ``what`` the enrichment's name (for the errors).
+
+    Raises:
+        RecordingError: the enrichment folder is missing, ``--timeseries`` is not given, or
+            :func:`cloud_timeseries` fails.
+    """
+    if not Path(source).is_dir():
+        raise RecordingError(f'{source}: {what} enrichment folder not found')
+    if options.get('timeseries') is None:
+        raise RecordingError(f'{fmt} needs --timeseries DIR (the timeseries export)')
+    return cloud_timeseries(Path(options['timeseries']), resolution_option(options))
+
+
 def cloud_timeseries(path: Path, resolution: tuple[int, int] | None) -> dict[str, Recording]:
     """Read a Pupil Cloud timeseries export: one recording folder, or a folder of them.
 

@@ -56,16 +56,11 @@ def load(source: Path, options: dict[str, Any]) -> ImportResult:
     Raises:
         RecordingError: naming the file and line of the first problem.
     """
-    source = Path(source)
-    if not source.is_dir():
-        raise RecordingError(f'{source}: Face Mapper enrichment folder not found')
-    if options.get('timeseries') is None:
-        raise RecordingError(f'{FORMAT} needs --timeseries DIR (the timeseries export)')
     margin = float(options.get('margin') or 0.0)
     if not margin >= 0:
         raise RecordingError(f'--margin must be >= 0 pixels, got {margin!r}')
-    timeseries = framing.cloud_timeseries(Path(options['timeseries']),
-                                          framing.resolution_option(options))
+    source = Path(source)
+    timeseries = framing.enrichment_timeseries(source, options, FORMAT, 'Face Mapper')
     drops = framing.DropCounter()
     gaze = framing.read_table(source / 'gaze_on_face.csv', ['recording id', 'timestamp [ns]',
                                                             ON_COLUMN])

@@ -26,7 +26,6 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from gaze_object_detector.core.errors import RecordingError
 from gaze_object_detector.data.importers import framing
 from gaze_object_detector.data.importers.base import ImportResult
 import numpy as np
@@ -58,12 +57,7 @@ def load(source: Path, options: dict[str, Any]) -> ImportResult:
         RecordingError: naming the file and line of the first problem.
     """
     source = Path(source)
-    if not source.is_dir():
-        raise RecordingError(f'{source}: Marker Mapper enrichment folder not found')
-    if options.get('timeseries') is None:
-        raise RecordingError(f'{FORMAT} needs --timeseries DIR (the timeseries export)')
-    timeseries = framing.cloud_timeseries(Path(options['timeseries']),
-                                          framing.resolution_option(options))
+    timeseries = framing.enrichment_timeseries(source, options, FORMAT, 'Marker Mapper')
     drops = framing.DropCounter()
     gaze = framing.read_table(source / 'gaze.csv', ['recording id', 'timestamp [ns]',
                                                     ON_COLUMN])
