@@ -1,14 +1,23 @@
 #!/usr/bin/env bash
-# Prove that the shipped bundles load and predict the same with Ubuntu 24.04's rosdep
-# versions (numpy 1.26.4, scipy 1.11.4, scikit-learn 1.4.1.post1) as with the pinned ones.
-# 1. The repo's .venv (pinned versions) writes reference windows and predictions.
+# Prove that the shipped bundles load and predict the same, within a stated tolerance, with
+# Ubuntu 24.04's rosdep versions (numpy 1.26.4, scipy 1.11.4, scikit-learn 1.4.1.post1) as
+# with the pinned ones. Run by scripts/test.sh (so by CI) after the test suite.
+# 1. The repo's .venv (pinned versions) simulates a short recording and writes it, its
+#    offline windows and both paths' predictions of every shipped bundle (offline
+#    Bundle.predict and the node's core.OnlineDetector, every sample).
 # 2. A second venv with the old versions loads the bundles from the source tree (no
-#    install, PYTHONPATH only), predicts the same windows and compares; it also checks that
-#    neither scikit-learn nor SciPy was imported by loading (the lean predict needs only NumPy).
-# Usage: scripts/check_portability.sh [VENV_DIR]   (default /tmp/venv_old; reused if there)
+#    install, PYTHONPATH only), predicts the same windows and samples and compares; it also
+#    checks that neither scikit-learn nor SciPy was imported by loading and predicting (the
+#    robot's path needs only NumPy).
+# Same means: scores and boxes within rtol 1e-9 / atol 1e-9, and the same flags except
+# where a score lies within 1e-9 of the threshold (where its last bits decide). Another CPU
+# changes the last bits of these floats, never more: docs/portability.md.
+# Usage: scripts/check_portability.sh [VENV_DIR] [MINUTES]  (default /tmp/venv_old, reused
+# if there; 0.5 minutes of simulated gaze)
 set -euo pipefail
 REPO="$(cd "$(dirname "$0")/.." && pwd)"
 VENV="${1:-/tmp/venv_old}"
+MINUTES="${2:-0.5}"
 PYTHON="${PYTHON:-python3}"
 if [[ ! -x "$VENV/bin/python" ]]; then
   "$PYTHON" -m venv "$VENV"
@@ -18,77 +27,82 @@ fi
 WORK="$(mktemp -d)"
 trap 'rm -rf "$WORK"' EXIT
 cd "$REPO"
-.venv/bin/python - "$WORK/ref.npz" <<'PY'
+.venv/bin/python - "$WORK/ref.npz" "$MINUTES" <<'PY'
 import sys
 import numpy as np
 from gaze_object_detector.core.bundle import load_bundle
-from gaze_object_detector.resources import default_bundle_path
+from gaze_object_detector.core.detector import OnlineDetector
 from gaze_object_detector.core.labels import labelled_windows
-from gaze_object_detector.data.simulate.walk import simulate_recordings
-rec = simulate_recordings(1, minutes=1.0, subjects=1, seed=2024)[0]
+from gaze_object_detector.data.simulate.dataset import simulate_recordings
+from gaze_object_detector.core.sparse import Csr
+from gaze_object_detector.resources import default_bundle_path
+PATHS = sorted(default_bundle_path(3).parent.glob('*.npz'))
+from gaze_object_detector.data.simulate.camera import CAMERAS
 out = {}
-for dims in (2, 3):
-    b = load_bundle(default_bundle_path(dims))
+for path in PATHS:
+    b = load_bundle(path)
+    cam = next(c.name for c in CAMERAS.values()
+               if (c.width, c.height) == (b.config.width, b.config.height))
+    rec = simulate_recordings(1, minutes=float(sys.argv[2]), subjects=1, seed=2024,
+                              camera=cam)[0]
     win = labelled_windows([rec], b.config)
-    X = win.X[::3]
+    X = Csr.of(win.X)[::3]
     score, det, box = b.predict(X)
-    out.update({f'd{dims}_data': X.data, f'd{dims}_indices': X.indices,
-                f'd{dims}_indptr': X.indptr, f'd{dims}_shape': np.array(X.shape),
-                f'd{dims}_score': score, f'd{dims}_det': det, f'd{dims}_box': box})
-    # The node's path: samples pushed one by one, predict_sparse_one on every 25th.
-    from gaze_object_detector.core.heatmap import SlidingHeatmap
-    hm, online = SlidingHeatmap(b.config), []
-    for i in range(4000):
-        hm.push(int(rec.gaze_t[i]), *rec.gaze_xyz[i])
-        if hm.full and i % 25 == 0:
-            s, d, bx = b.predict_sparse_one(*hm.sparse())
-            online.append([s, float(d), *bx])
-    out[f'd{dims}_online'] = np.array(online)
-out.update(gaze_t=rec.gaze_t[:4000], gaze_xyz=rec.gaze_xyz[:4000])
+    online = OnlineDetector(b)
+    rows = [(d.score, float(d.detected)) for d in
+            (online.push(int(t), *p) for t, p in zip(rec.gaze_t, rec.gaze_xyz)) if d is not None]
+    key = path.stem
+    out.update({f'{key}/gaze_t': rec.gaze_t, f'{key}/gaze_xyz': rec.gaze_xyz})
+    out.update({f'{key}/indptr': X.indptr, f'{key}/indices': X.indices, f'{key}/data': X.data,
+                f'{key}/shape': np.array(X.shape),
+                f'{key}/score': score, f'{key}/det': det, f'{key}/box': box,
+                f'{key}/online': np.array(rows).reshape(-1, 2)})
 np.savez(sys.argv[1], **out)
-print(f'reference (numpy {np.__version__}): {len(score)} windows per bundle, '
-      f'{len(online)} online windows')
+print(f'reference (numpy {np.__version__}): {len(PATHS)} bundles, '
+      f'{len(score)} windows and {len(rows)} online evaluations each')
 PY
 PYTHONPATH="$REPO" "$VENV/bin/python" - "$WORK/ref.npz" <<'PY'
 import sys
 import numpy as np
 from gaze_object_detector.core.bundle import load_bundle
+from gaze_object_detector.core.detector import OnlineDetector
+from gaze_object_detector.core.sparse import Csr
 from gaze_object_detector.resources import default_bundle_path
-for dims in (2, 3):
-    load_bundle(default_bundle_path(dims))
-scipy_on_load = 'scipy' in sys.modules
-import scipy
-import scipy.sparse as sp
+PATHS = sorted(default_bundle_path(3).parent.glob('*.npz'))
 ref = np.load(sys.argv[1])
+TOL = dict(rtol=1e-9, atol=1e-9, equal_nan=True)
 fail = 0
-for dims in (2, 3):
-    b = load_bundle(default_bundle_path(dims))
-    X = sp.csr_matrix((ref[f'd{dims}_data'], ref[f'd{dims}_indices'], ref[f'd{dims}_indptr']),
-                      shape=tuple(ref[f'd{dims}_shape']))
+
+
+def same_flags(det, ref_det, score, threshold):
+    differ = np.asarray(det, bool) != np.asarray(ref_det, bool)
+    if threshold is None:
+        return not differ.any()
+    return not (differ & (np.abs(np.asarray(score) - threshold) > 1e-9)).any()
+
+
+for path in PATHS:
+    b, key = load_bundle(path), path.stem
+    X = Csr.from_arrays(ref[f'{key}/indptr'], ref[f'{key}/indices'], ref[f'{key}/data'],
+                        ref[f'{key}/shape'])
     score, det, box = b.predict(X)
-    single = [b.predict_sparse_one(X[i].indices, X[i].data) for i in range(X.shape[0])]
-    same = (np.array_equal(det, ref[f'd{dims}_det'])
-            and np.allclose(score, ref[f'd{dims}_score'], rtol=1e-9, atol=1e-12)
-            and np.allclose(box, ref[f'd{dims}_box'], rtol=1e-9, atol=1e-12)
-            and np.array_equal([s[1] for s in single], det))
-    print(f'{dims}D bundle: {X.shape[0]} windows, detections equal: '
-          f'{np.array_equal(det, ref[f"d{dims}_det"])}, max |box diff| '
-          f'{np.abs(box - ref[f"d{dims}_box"]).max():.2e} -> {"ok" if same else "DIFFERENT"}')
-    fail |= not same
-    from gaze_object_detector.core.heatmap import SlidingHeatmap
-    hm, online = SlidingHeatmap(b.config), []
-    for i in range(len(ref['gaze_t'])):
-        hm.push(int(ref['gaze_t'][i]), *ref['gaze_xyz'][i])
-        if hm.full and i % 25 == 0:
-            s, d, bx = b.predict_sparse_one(*hm.sparse())
-            online.append([s, float(d), *bx])
-    same_online = np.array_equal(np.array(online), ref[f'd{dims}_online'])
-    print(f'{dims}D online (SlidingHeatmap + predict_sparse_one): {len(online)} windows '
-          f'identical: {same_online}')
-    fail |= not same_online
-used = 'sklearn' in sys.modules
-print(f'old venv: numpy {np.__version__}, scipy {scipy.__version__}; scikit-learn imported: '
-      f'{used}; SciPy imported by loading: {scipy_on_load}')
-sys.exit(1 if fail or used or scipy_on_load else 0)
+    ok = (np.allclose(score, ref[f'{key}/score'], **TOL)
+          and np.allclose(box, ref[f'{key}/box'], **TOL)
+          and same_flags(det, ref[f'{key}/det'], score, b.threshold))
+    online = OnlineDetector(b)
+    rows = np.array([(d.score, float(d.detected)) for d in
+                     (online.push(int(t), *p) for t, p in zip(ref[f'{key}/gaze_t'], ref[f'{key}/gaze_xyz']))
+                     if d is not None]).reshape(-1, 2)
+    want = ref[f'{key}/online']
+    ok_online = (rows.shape == want.shape and np.allclose(rows[:, 0], want[:, 0], **TOL)
+                 and same_flags(rows[:, 1], want[:, 1], rows[:, 0], b.threshold))
+    print(f'{path.name}: {len(score)} windows offline, max |score diff| '
+          f'{np.nanmax(np.abs(score - ref[f"{key}/score"])):.1e}, max |box diff| '
+          f'{np.nanmax(np.abs(box - ref[f"{key}/box"])):.1e} -> {"ok" if ok else "DIFFERENT"}; '
+          f'{len(rows)} online evaluations -> {"ok" if ok_online else "DIFFERENT"}')
+    fail |= not (ok and ok_online)
+used = sorted(m for m in ('sklearn', 'scipy') if m in sys.modules)
+print(f'old venv: numpy {np.__version__}; imported by loading and predicting: {used or "none"}')
+sys.exit(1 if fail or used else 0)
 PY
 echo 'portability: ok'

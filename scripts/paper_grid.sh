@@ -3,11 +3,14 @@
 # (Dask)"): methods knn tree svm gpr moments, windows 100..500, grids 5 10 20 30 40 50,
 # dims 2 and 3, random folds and recordings held out; 1080 tasks.
 #
-#   scripts/paper_grid.sh [SCHEDULER] [OUT] [DATASET]
+#   scripts/paper_grid.sh [SCHEDULER] [OUT] [DATASET] [ARGS...]
 #     SCHEDULER  local:N (N worker processes here; default local:2) or tcp://HOST:PORT
 #     OUT        output folder (default /tmp/evalruns/paper_grid); resumable: run again
 #                with the same OUT and it skips every finished task
 #     DATASET    dataset folder (default /tmp/sim_paper; simulated, paper-sized, if absent)
+#   ARGS...      further `evaluate` options, after the grid's (a later option wins): e.g.
+#                --methods knn --windows 100 --grids 5 runs a corner of the grid (the test
+#                suite does, on a small dataset)
 #   STRIDE=K     every K-th window (default 12: about 10,500 windows per configuration;
 #                the run in docs/evaluation.md used STRIDE=120: 48 min on 2 cores)
 #
@@ -25,4 +28,5 @@ if [[ ! -d "$DATASET" ]]; then
 fi
 exec "$GOD" evaluate "$DATASET" --methods knn tree svm gpr moments \
   --windows 100 200 300 400 500 --grids 5 10 20 30 40 50 --dims 2 3 --cv 5 \
-  --group-by none recording --stride "$STRIDE" --scheduler "$SCHEDULER" --out "$OUT"
+  --group-by none recording --stride "$STRIDE" --scheduler "$SCHEDULER" --out "$OUT" \
+  "${@:4}"

@@ -11,3 +11,5 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 export PYTHONHASHSEED=0
 .venv/bin/python -m pytest -q -p no:cacheprovider test "$@"
 bash scripts/colcon_check.sh
+# The shipped bundles with Ubuntu 24.04's NumPy / SciPy / scikit-learn (a second venv).
+bash scripts/check_portability.sh

@@ -11,6 +11,7 @@ import zlib
 from gaze_object_detector.bags import format as bag
 from gaze_object_detector.cli.main import main
 from gaze_object_detector.core.errors import BagError
+from gaze_object_detector.data.compare import recording_differences
 from gaze_object_detector.data.importers.pupil_cloud import import_pupil_cloud
 from gaze_object_detector.data.recording import (read_boxes_csv, read_gaze_csv, read_recording,
                                                  Recording, write_recording)
@@ -371,9 +372,12 @@ def test_shipped_sample_bags_are_what_the_readme_command_makes(tmp_path):
     assert main(['convert', str(tmp_path / 'ds'), '--out', str(tmp_path / 'bags'),
                  '--storage', 'mcap', '--quiet']) == 0
     assert [p.name for p in bag.find_bags(shipped)] == ['rec00', 'rec01']
+    # A fresh run equals the shipped bags within data.compare's tolerances, not by bits:
+    # the simulator's depth depends on the CPU's BLAS and vector-math kernels in its last bits.
     for name in ('rec00', 'rec01'):
-        assert_same(bag.read_bag_recording(shipped / name),
-                    bag.read_bag_recording(tmp_path / 'bags' / name))
+        problems = recording_differences(bag.read_bag_recording(shipped / name),
+                                         bag.read_bag_recording(tmp_path / 'bags' / name))
+        assert not problems, problems
     size = sum(f.stat().st_size for f in shipped.rglob('*') if f.is_file())
     assert size < 5e6
 

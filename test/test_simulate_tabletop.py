@@ -1,10 +1,14 @@
 """Tests of the tabletop scenario, the camera table, and that walk did not change."""
 
-import hashlib
+import dataclasses
+import json
+from pathlib import Path
+import sys
 
 from gaze_object_detector.cli import main as cli
 from gaze_object_detector.core.errors import SimulationError
-from gaze_object_detector.data.recording import read_dataset, write_recording
+from gaze_object_detector.data.compare import recording_differences
+from gaze_object_detector.data.recording import read_dataset, Recording, write_recording
 from gaze_object_detector.data.simulate.camera import CAMERAS
 from gaze_object_detector.data.simulate.dataset import simulate_many
 from gaze_object_detector.data.simulate.scenarios.tabletop import ANNOTATED, KINDS
@@ -13,9 +17,14 @@ from gaze_object_detector.data.stats import dataset_stats, format_stats
 import numpy as np
 import pytest
 
-#: Hash of simulate_many(3, 0.5, 2, seed=7) (walk, Pupil Invisible) made on the commit before
-#: scenarios and cameras were added (46a0b3c): walk must stay bit-identical.
-WALK_HASH = '2871d4572adbf4ef0792d4ca79ebf14d2f31df69ea6ec81a68bbeb0e95f50980'
+#: simulate_many(3, 0.5, 2, seed=7) (walk, Pupil Invisible) as made on the commit before
+#: scenarios and cameras were added (46a0b3c): walk must stay the same run, compared within
+#: the tolerances of ``data.compare`` (never by its bits, which depend on the CPU's BLAS and
+#: vector-math kernels). Rewrite it only when walk is meant to change:
+#: ``.venv/bin/python test/test_simulate_tabletop.py --write-walk-reference``.
+WALK_REFERENCE = Path(__file__).parent / 'data' / 'walk_reference.npz'
+WALK_ARGS = (3, 0.5, 2)
+WALK_SEED = 7
 
 
 @pytest.fixture(scope='module')
@@ -25,17 +34,62 @@ def tables():
             for name in CAMERAS}
 
 
+def _walk_recordings():
+    return [sim.recording for sim in simulate_many(*WALK_ARGS, seed=WALK_SEED)]
+
+
+def write_walk_reference(path=WALK_REFERENCE):
+    """Store the walk recordings' arrays and headers (the pinned run) in one ``.npz``."""
+    arrays = {}
+    for i, rec in enumerate(_walk_recordings()):
+        for name in ('gaze_t', 'gaze_xyz', 'frame_t', 'box_t', 'boxes'):
+            arrays[f'{i}/{name}'] = getattr(rec, name)
+        header = {'recording_id': rec.recording_id, 'width': rec.width, 'height': rec.height,
+                  'subject': rec.subject, 'box_labels': list(rec.box_labels), 'meta': rec.meta}
+        arrays[f'{i}/header'] = np.frombuffer(json.dumps(header).encode(), np.uint8)
+    np.savez_compressed(path, **arrays)
+
+
+def read_walk_reference(path=WALK_REFERENCE):
+    """Read the pinned walk recordings as :class:`Recording` objects."""
+    with np.load(path) as data:
+        count = len({key.split('/')[0] for key in data.files})
+        out = []
+        for i in range(count):
+            header = json.loads(data[f'{i}/header'].tobytes())
+            out.append(Recording(
+                recording_id=header['recording_id'], width=header['width'],
+                height=header['height'], subject=header['subject'],
+                box_labels=tuple(header['box_labels']), meta=header['meta'],
+                **{name: data[f'{i}/{name}']
+                   for name in ('gaze_t', 'gaze_xyz', 'frame_t', 'box_t', 'boxes')}))
+    return out
+
+
 def test_walk_is_unchanged():
-    digest = hashlib.sha256()
-    for sim in simulate_many(3, 0.5, 2, seed=7):
-        rec = sim.recording
-        for array in (rec.gaze_t, rec.gaze_xyz, rec.frame_t, rec.box_t, rec.boxes):
-            digest.update(array.tobytes())
-        digest.update('|'.join(rec.box_labels).encode())
-        meta = {k: v for k, v in rec.meta.items() if k not in ('scenario', 'camera')}
-        digest.update(repr(sorted(meta.items())).encode())
+    fresh, pinned = _walk_recordings(), read_walk_reference()
+    assert len(fresh) == len(pinned) == WALK_ARGS[0]
+    for rec in fresh:
         assert (rec.meta['scenario'], rec.meta['camera']) == ('walk', 'pupil-invisible')
-    assert digest.hexdigest() == WALK_HASH
+    problems = [p for a, b in zip(fresh, pinned) for p in recording_differences(a, b)]
+    assert not problems, problems
+
+
+def test_walk_reference_check_catches_a_changed_run():
+    """The comparison is not vacuous: one depth moved by a millimetre is a difference."""
+    pinned = read_walk_reference()[0]
+    moved = pinned.gaze_xyz.copy()
+    moved[np.flatnonzero(np.isfinite(moved[:, 2]))[100], 2] += 1e-3
+    changed = dataclasses.replace(pinned, gaze_xyz=moved)
+    problems = recording_differences(changed, pinned)
+    assert len(problems) == 1 and 'gaze_xyz: 1 of' in problems[0], problems
+    late = dataclasses.replace(pinned, frame_t=pinned.frame_t + 2000,
+                               box_t=pinned.box_t + 2000)
+    assert [p.split(': ')[1] for p in recording_differences(late, pinned)] == \
+        ['frame_t', 'box_t']
+    assert not recording_differences(
+        dataclasses.replace(pinned, frame_t=pinned.frame_t + 999, box_t=pinned.box_t + 999),
+        pinned)
 
 
 def test_tabletop_is_deterministic():
@@ -164,3 +218,8 @@ def test_cli_scenario_and_camera(tmp_path, capsys):
         simulate('r', 's0', 1, minutes=0.2, camera='gopro')
     with pytest.raises(SimulationError, match='unknown scenario'):
         simulate('r', 's0', 1, minutes=0.2, scenario='kitchen')
+
+
+if __name__ == '__main__' and sys.argv[1:] == ['--write-walk-reference']:
+    write_walk_reference()
+    print(f'wrote {WALK_REFERENCE}')

@@ -1,0 +1,92 @@
+"""Every script in ``scripts/`` runs, on a small input, in the test suite or in CI.
+
+The shell scripts that make up CI itself (``setup.sh``, ``test.sh`` and the steps it calls)
+run on every CI run; every other script has a case here that runs it end to end and checks
+what it prints. A new script without a case fails :func:`test_every_script_is_run`.
+"""
+
+from pathlib import Path
+import subprocess
+import sys
+
+from gaze_object_detector.data.simulate.dataset import simulate_dataset
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+SCRIPTS = REPO / 'scripts'
+#: Run by scripts/test.sh, which is .ci/run: each is named there.
+CI_STEPS = ('setup.sh', 'test.sh', 'build_test_interfaces.sh', 'colcon_check.sh',
+            'check_portability.sh')
+BIN = Path(sys.executable).parent
+
+
+def _run(argv, cwd=REPO, timeout=600):
+    proc = subprocess.run([str(a) for a in argv], cwd=cwd, capture_output=True, text=True,
+                          timeout=timeout)
+    assert proc.returncode == 0, (argv, proc.stdout[-2000:], proc.stderr[-2000:])
+    return proc.stdout
+
+
+@pytest.fixture(scope='module')
+def datasets(tmp_path_factory):
+    """Two small simulated datasets, one per scenario (5 recordings of 0.5 min each)."""
+    root = tmp_path_factory.mktemp('scripts')
+    out = {}
+    for seed, scenario in enumerate(('walk', 'tabletop')):
+        simulate_dataset(root / scenario, recordings=5, minutes=0.5, subjects=2, seed=seed,
+                         scenario=scenario, progress=False)
+        out[scenario] = root / scenario
+    return out
+
+
+def _cluster_bench(tmp_path, datasets):
+    out = _run([sys.executable, SCRIPTS / 'cluster_bench.py', '--out', tmp_path / 'cb',
+                '--workers', '2', '--trivial', '10'])
+    assert 'tables.md identical: True' in out, out
+    assert '10 trivial tasks: Dask' in out, out
+
+
+def _feature_subsets(tmp_path, datasets):
+    out = _run([sys.executable, SCRIPTS / 'feature_subsets.py', datasets['walk'],
+                datasets['tabletop'], '--stride', '8'])
+    assert 'all ten' in out and 'walk -> tabletop' in out.replace('→', '->'), out
+
+
+def _paper_grid(tmp_path, datasets):
+    out_dir = tmp_path / 'grid'
+    _run(['bash', SCRIPTS / 'paper_grid.sh', 'local:2', out_dir, datasets['walk'],
+          '--methods', 'knn', 'tree', '--windows', '100', '--grids', '5', '--dims', '2',
+          '--no-progress'], timeout=900)
+    tables = (out_dir / 'tables.md').read_text()
+    assert 'knn' in tables and 'tree' in tables, tables
+
+
+def _probe_bundle(tmp_path, datasets):
+    out = _run([sys.executable, SCRIPTS / 'probe_bundle.py', REPO / 'models' / 'gaze_3d.npz'])
+    assert 'gaze_3d.npz' in out and '%' in out, out
+
+
+def _model_card(tmp_path, datasets):
+    bundles = sorted((REPO / 'models').glob('*.npz'))
+    out = _run([sys.executable, SCRIPTS / 'model_card.py', *bundles])
+    assert all(f'`{b.name}`' in out for b in bundles), out
+
+
+CASES = {'probe_bundle.py': _probe_bundle, 'model_card.py': _model_card,
+         'cluster_bench.py': _cluster_bench, 'feature_subsets.py': _feature_subsets,
+         'paper_grid.sh': _paper_grid}
+
+
+def test_every_script_is_run():
+    ci = (SCRIPTS / 'test.sh').read_text()
+    for name in CI_STEPS:
+        assert name == 'test.sh' or f'scripts/{name}' in ci, name
+    present = {p.name for p in SCRIPTS.iterdir() if p.is_file()}
+    assert present == set(CI_STEPS) | set(CASES), \
+        f'scripts without a run in CI: {sorted(present - set(CI_STEPS) - set(CASES))}; ' \
+        f'cases without a script: {sorted(set(CASES) - present)}'
+
+
+@pytest.mark.parametrize('name', sorted(CASES))
+def test_script_runs_on_a_small_input(name, tmp_path, datasets):
+    CASES[name](tmp_path, datasets)
