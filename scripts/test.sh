@@ -13,3 +13,5 @@ export PYTHONHASHSEED=0
 bash scripts/colcon_check.sh
 # The shipped bundles with Ubuntu 24.04's NumPy / SciPy / scikit-learn (a second venv).
 bash scripts/check_portability.sh
+# The default shipped bundle is what its command makes (fresh simulation and training).
+.venv/bin/python scripts/make_models.py --check --only gaze_3d

@@ -16,7 +16,7 @@ REPO = Path(__file__).resolve().parents[1]
 SCRIPTS = REPO / 'scripts'
 #: Run by scripts/test.sh, which is .ci/run: each is named there.
 CI_STEPS = ('setup.sh', 'test.sh', 'build_test_interfaces.sh', 'colcon_check.sh',
-            'check_portability.sh')
+            'check_portability.sh', 'make_models.py')
 BIN = Path(sys.executable).parent
 
 
