@@ -1,4 +1,4 @@
-"""Training and using bundles: ``fit_bundle``, the ``train`` / ``predict`` commands, ``tune``.
+"""Training and using bundles: ``fit_bundle`` and the ``train`` / ``predict`` commands.
 
 No ROS.
 """
@@ -8,8 +8,6 @@ from __future__ import annotations
 from collections.abc import Callable
 import csv
 import dataclasses
-import itertools
-import json
 from pathlib import Path
 import time
 from typing import Any
@@ -307,42 +305,3 @@ def predict_csv(bundle_path: Path | str, dataset: Path | str, out: Path | str,
                     'true_label', 'true_cx', 'true_cy', 'true_w', 'true_h'])
         w.writerows(rows)
     return len(rows)
-
-
-def search_space() -> list[tuple[str, str]]:
-    """Every (role, method) with a ``SEARCH`` grid in its method module."""
-    from gaze_object_detector.learning.registry import METHODS
-
-    return [(role, m) for role in ('classifier', 'regressor') for m in METHODS
-            if method_module(m).SEARCH.get(role)]
-
-
-def tune(dataset: Path | str, config: FeatureConfig, out: Path | str, stride: int = 1,
-         cv: int = 5, scheme: str = 'recording',
-         which: list[tuple[str, str]] | None = None) -> dict[str, Any]:
-    """Grid search of each method's ``SEARCH`` under grouped CV; the best (JSON in ``out``).
-
-    A candidate is the ``tuned`` parameters updated by one grid point, passed to ``make``
-    as data; the score is the grouped-CV accuracy (classifiers) or the mean of the four
-    MAE x 100 (regressors).
-    """
-    out = Path(out)
-    win = cached_windows(Path(dataset), config, out / 'cache', stride)
-    report: dict[str, Any] = {'config': config.to_dict(), 'stride': stride, 'scheme': scheme,
-                              'cv': cv, 'results': {}}
-    for role, method in which or search_space():
-        grid = method_module(method).SEARCH[role]
-        trials: list[dict[str, Any]] = []
-        for values in itertools.product(*grid.values()):
-            params = dict(zip(grid, values))
-            full = method_params(method, role, 'tuned', params)
-            scores = [float(np.mean(s)) for s in fold_scores(  # [accuracy] or 4 MAE
-                win, role, method, scheme, cv, 'paper', full, config.shape)]
-            trials.append({'params': params, 'score': float(np.mean(scores)),
-                           'sd': float(np.std(scores))})
-        sign = 1.0 if role == 'classifier' else -1.0
-        best = max(trials, key=lambda t: sign * float(t['score']))
-        report['results'][f'{role}:{method}'] = {'best': best, 'trials': trials}
-        with atomic_file(out / 'tune.json') as fh:
-            json.dump(report, fh, indent=1)
-    return report

@@ -2,8 +2,8 @@
 
 A method module (``knn``, ``tree``, ``svm``, ``gpr``, ``moments``) has ``ROLES``,
 ``PARAMS[preset][role]`` (``paper`` mirrors MATLAB R2021b's defaults, ``tuned`` is the best
-of a grouped-CV search, see ``docs/evaluation.md``), ``SEARCH[role]`` (the grid ``tune``
-tries), ``make(role, params, n_features, ...)`` returning the scikit-learn pipeline and
+of a grouped-CV search, see ``docs/evaluation.md``), ``make(role, params, n_features, ...)``
+returning the scikit-learn pipeline and
 ``export(fitted, n_features)`` returning the lean form that ``core.predict`` evaluates.
 ``learning.registry`` lists the modules. This package's functions dispatch through it;
 tuned parameters are data (``params=``), never patched globals. No ROS.
@@ -46,7 +46,7 @@ def make(method: str, role: str, preset: str = 'paper', n_features: int = 1000,
         random_state: Seed of the bagging / subsampling.
         n_jobs: Parallel jobs of the estimator (None = 1).
         shape: Grid shape (``FeatureConfig.shape``), needed by ``moments``.
-        params: Parameters that replace the preset's (e.g. a ``tune`` candidate).
+        params: Parameters that replace the preset's.
     """
     values = method_params(method, role, preset, params)
     pipeline = method_module(method).make(role, values, n_features, random_state, n_jobs,

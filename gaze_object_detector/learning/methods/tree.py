@@ -21,13 +21,6 @@ PARAMS: dict[str, dict[str, dict[str, Any]]] = {
               'regressor': {'n_estimators': 30, 'max_features': 'sqrt', 'min_samples_leaf': 5,
                             'joint': True}},
 }
-SEARCH: dict[str, dict[str, list[Any]]] = {
-    'classifier': {'min_samples_leaf': [1, 10, 40], 'max_features': ['sqrt', 0.3]},
-    'regressor': {'min_samples_leaf': [5, 20, 50], 'max_features': ['sqrt', 0.3],
-                  'joint': [True]},
-}
-
-
 def make(role: str, params: dict[str, Any], n_features: int, random_state: int = 0,
          n_jobs: int | None = None, shape: tuple[int, ...] | None = None) -> Any:
     """Return the scikit-learn pipeline (a random forest with bootstrap samples)."""
