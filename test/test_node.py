@@ -637,14 +637,31 @@ def test_detection_cdr_decodes_to_the_message():
     from builtin_interfaces.msg import Time
     from rclpy.serialization import deserialize_message
 
-    cdr, messages = conversions.DetectionCdr(), conversions.DetectionMessages()
+    from vision_msgs.msg import Detection2D, ObjectHypothesisWithPose
+
+    def message(det, stamp, frame):   # the Detection2DArray the node's docs describe
+        array = conversions.Detection2DArray()
+        array.header.stamp, array.header.frame_id = stamp, frame
+        if det.box is not None:
+            x1, y1, x2, y2 = det.box
+            one = Detection2D()
+            one.header = array.header
+            one.bbox.center.position.x, one.bbox.center.position.y = (x1 + x2) / 2, (y1 + y2) / 2
+            one.bbox.size_x, one.bbox.size_y = x2 - x1, y2 - y1
+            hyp = ObjectHypothesisWithPose()
+            hyp.hypothesis.class_id, hyp.hypothesis.score = 'object', det.score
+            one.results = [hyp]
+            array.detections = [one]
+        return array
+
+    cdr = conversions.DetectionCdr()
     for det in (Detection(1, 0, True, 0.25, (1.5, 2.0, 30.0, 41.0), 100),
                 Detection(1, 0, False, 0.1, None, 100),
                 Detection(1, 0, True, math.nan, (0.0, 0.0, 1088.0, 1080.0), 3)):
         for frame in ('scene_camera', '', 'abc', 'a_frame_of_17_chr'):
             raw = cdr.encode(det, 12345, 678, frame)
             msg = deserialize_message(raw, conversions.Detection2DArray)
-            want = messages.fill(det, Time(sec=12345, nanosec=678), frame)
+            want = message(det, Time(sec=12345, nanosec=678), frame)
             if math.isnan(det.score):   # NaN != NaN: compare the rest
                 assert math.isnan(msg.detections[0].results[0].hypothesis.score)
                 msg.detections[0].results[0].hypothesis.score = 0.0

@@ -17,13 +17,12 @@ from __future__ import annotations
 from collections import deque
 import dataclasses
 import math
-from typing import Any, Literal
+from typing import Any
 
 from gaze_object_detector.core.errors import FeatureConfigError
 from gaze_object_detector.core.sparse import Csr
 import numpy as np
 
-Binning = Literal['floor', 'round']
 BINNINGS = ('floor', 'round')
 
 

@@ -1,13 +1,13 @@
 """Conversions between core types (:class:`~..core.detector.Detection`) and ROS messages.
 
-The output messages are made once and refilled per evaluation (:class:`DetectionMessages`,
-:class:`LegacyMessages`): building rclpy messages field by field is the expensive part of a
+The legacy output messages are made once and refilled per evaluation
+(:class:`LegacyMessages`): building rclpy messages field by field is the expensive part of a
 publish. ``detections`` goes out pre-serialized (:class:`DetectionCdr`): converting a
 ``Detection2DArray`` to CDR in rclpy costs about 35 us per message, patching a template
-about 2 us; ``test/test_node.py`` checks that the bytes decode to the message
-:class:`DetectionMessages` fills.
+about 2 us; ``test/test_node.py`` checks that the bytes decode to the message the node's
+docs describe.
 ``vision_msgs`` is optional (an apt package on robots, not a wheel): :data:`VISION_MSGS` is
-False when it does not import; :class:`DetectionMessages` and the ``detections`` publisher
+False when it does not import; :class:`DetectionCdr` and the ``detections`` publisher
 need it.
 """
 
@@ -23,7 +23,7 @@ from sensor_msgs.msg import Image, RegionOfInterest
 from std_msgs.msg import Bool, Float32
 
 try:
-    from vision_msgs.msg import Detection2D, Detection2DArray, ObjectHypothesisWithPose
+    from vision_msgs.msg import Detection2DArray
     VISION_MSGS = True
 except ImportError:  # not installed: the node publishes the legacy topics only
     VISION_MSGS = False
@@ -41,12 +41,6 @@ def stamp_ns(stamp: Any) -> int | None:
     return stamp.sec * _NS + nanosec
 
 
-def ns_to_stamp(t_ns: int, stamp: Any) -> Any:
-    """Write ``t_ns`` into a ``builtin_interfaces/Time`` (in place); return it."""
-    stamp.sec, stamp.nanosec = divmod(int(t_ns), _NS)
-    return stamp
-
-
 def detection_from_array(msg: Any) -> tuple[int, str, bool, float,
                                             tuple[float, float, float, float] | None]:
     """Read a ``Detection2DArray``: ``(stamp ns, frame_id, detected, score, x1 y1 x2 y2)``."""
@@ -60,51 +54,6 @@ def detection_from_array(msg: Any) -> tuple[int, str, bool, float,
     score = det.results[0].hypothesis.score if det.results else math.nan
     return (t, msg.header.frame_id, True, float(score),
             (cx - half_w, cy - half_h, cx + half_w, cy + half_h))
-
-
-class DetectionMessages:
-    """One ``vision_msgs/Detection2DArray`` per evaluation, refilled in place.
-
-    The array is empty when no object is detected (or the box was not finite); otherwise
-    it holds one ``Detection2D``: bbox centre and size in pixels (theta 0) and
-    ``results[0].hypothesis`` = (``'object'``, score; NaN for a model without a score).
-    """
-
-    def __init__(self) -> None:
-        """Make the messages (requires :data:`VISION_MSGS`)."""
-        self.array = Detection2DArray()
-        det = Detection2D()
-        hyp = ObjectHypothesisWithPose()
-        hyp.hypothesis.class_id = CLASS_ID
-        det.results = [hyp]
-        self._det, self._hyp = det, hyp.hypothesis
-        self._bbox = det.bbox
-        self._one = [det]
-        self._none: list[Any] = []
-
-    def fill(self, detection: Detection, stamp: Any, frame_id: str) -> Any:
-        """Fill the array for ``detection`` with the input's stamp and frame; return it."""
-        array = self.array
-        header = array.header
-        header.stamp = stamp
-        header.frame_id = frame_id
-        box = detection.box
-        if box is None:
-            array.detections = self._none
-            return array
-        det = self._det
-        det.header.stamp = stamp
-        det.header.frame_id = frame_id
-        x1, y1, x2, y2 = box
-        bbox = self._bbox
-        position = bbox.center.position
-        position.x = (x1 + x2) / 2.0
-        position.y = (y1 + y2) / 2.0
-        bbox.size_x = x2 - x1
-        bbox.size_y = y2 - y1
-        self._hyp.score = detection.score
-        array.detections = self._one
-        return array
 
 
 class LegacyMessages:
