@@ -33,6 +33,8 @@ def positive_float(text: str) -> float:
 def add_feature_args(parser: argparse.ArgumentParser, window_default: int | None = 300,
                      grid_default: int | None = 10) -> None:
     """Arguments that define a heatmap feature (shared by features/train/...)."""
+    from gaze_object_detector.core.heatmap import BINNINGS
+
     parser.add_argument('--window', type=positive_int, default=window_default,
                         required=window_default is None,
                         help='window length T in gaze samples (200 Hz: T/200 s)')
@@ -44,7 +46,7 @@ def add_feature_args(parser: argparse.ArgumentParser, window_default: int | None
                         help='depth cells in 3D (default: --grid)')
     parser.add_argument('--depth-max', type=positive_float, default=10.0,
                         help='depth in metres mapped to the last depth cell (default 10)')
-    parser.add_argument('--binning', choices=('floor', 'round'), default='floor',
+    parser.add_argument('--binning', choices=BINNINGS, default=BINNINGS[0],
                         help="equal-width cells ('floor', default) or the paper's rounding")
 
 

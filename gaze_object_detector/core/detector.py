@@ -32,7 +32,8 @@ import numpy as np
 #: cells go to ``Bundle.predict_sparse_one`` (the bundle works on them anyway; with the
 #: shipped 8,000-cell bundle this saves about 30 us per evaluation).
 DENSE_MAX_CELLS = 1024
-_NS = 1_000_000_000
+#: Nanoseconds per second (the one definition; stamps are int ns).
+NS_PER_S = 1_000_000_000
 #: The slowest schedule: one evaluation per 1000 s of sample time (0 = every sample).
 MIN_EVAL_RATE_HZ = 1e-3
 MAX_EVAL_RATE_HZ = 1e4
@@ -200,11 +201,11 @@ class OnlineDetector:
         self.eval_rate_hz, self.min_fill, self.reset_gap_s, self.expected_rate_hz = (
             float(v) for v in new)
         rate = self.eval_rate_hz
-        self._period_ns = 0 if rate <= 0 else int(round(_NS / rate))
-        self.sample_period_ns = int(round(_NS / self.expected_rate_hz))
+        self._period_ns = 0 if rate <= 0 else int(round(NS_PER_S / rate))
+        self.sample_period_ns = int(round(NS_PER_S / self.expected_rate_hz))
         gap_s = self.reset_gap_s if self.reset_gap_s > 0 else max(
             self.config.seconds, RESET_GAP_PERIODS / self.expected_rate_hz)
-        self._gap_ns = int(round(gap_s * _NS))
+        self._gap_ns = int(round(gap_s * NS_PER_S))
 
     @property
     def gap_ns(self) -> int:

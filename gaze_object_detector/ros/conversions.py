@@ -17,7 +17,7 @@ import math
 import struct
 from typing import Any
 
-from gaze_object_detector.core.detector import Detection
+from gaze_object_detector.core.detector import Detection, NS_PER_S
 from geometry_msgs.msg import Point32, PolygonStamped
 from sensor_msgs.msg import Image, RegionOfInterest
 from std_msgs.msg import Bool, Float32
@@ -28,7 +28,6 @@ try:
 except ImportError:  # not installed: the node publishes the legacy topics only
     VISION_MSGS = False
 
-_NS = 1_000_000_000
 #: ``results[0].hypothesis.class_id`` of a detection.
 CLASS_ID = 'object'
 
@@ -36,15 +35,15 @@ CLASS_ID = 'object'
 def stamp_ns(stamp: Any) -> int | None:
     """Convert a ``builtin_interfaces/Time`` to ns; None when ``nanosec`` is out of range."""
     nanosec = stamp.nanosec
-    if nanosec >= _NS:
+    if nanosec >= NS_PER_S:
         return None
-    return stamp.sec * _NS + nanosec
+    return stamp.sec * NS_PER_S + nanosec
 
 
 def detection_from_array(msg: Any) -> tuple[int, str, bool, float,
                                             tuple[float, float, float, float] | None]:
     """Read a ``Detection2DArray``: ``(stamp ns, frame_id, detected, score, x1 y1 x2 y2)``."""
-    t = msg.header.stamp.sec * _NS + msg.header.stamp.nanosec
+    t = msg.header.stamp.sec * NS_PER_S + msg.header.stamp.nanosec
     if not msg.detections:
         return t, msg.header.frame_id, False, math.nan, None
     det = msg.detections[0]

@@ -187,7 +187,7 @@ def write_json(result: DemoResult, path: Path | str) -> Path:
     for field in dataclasses.fields(result):
         value = getattr(result, field.name)
         data[field.name] = value.tolist() if isinstance(value, np.ndarray) else value
-    text = json.dumps(data, default=lambda v: None if v != v else v).replace('NaN', 'null')
+    text = json.dumps(data, default=lambda v: None if math.isnan(v) else v).replace('NaN', 'null')
     return atomic_write_bytes(path, text.encode())
 
 

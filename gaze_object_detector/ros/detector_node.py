@@ -27,8 +27,8 @@ from diagnostic_msgs.msg import DiagnosticArray
 from gaze_object_detector.core.bundle import load_bundle
 from gaze_object_detector.core.detector import (check_operating, check_resolution,
                                                 DEFAULT_RATE_HZ, DENSE_MAX_CELLS, MAX_RATE_HZ,
-                                                MIN_RATE_HZ, OnlineDetector, OPERATING,
-                                                schedule_problem)
+                                                MIN_RATE_HZ, NS_PER_S, OnlineDetector,
+                                                OPERATING, schedule_problem)
 from gaze_object_detector.core.errors import GazeDetectorError
 from gaze_object_detector.resources import bundle_for, DEFAULT_RESOLUTION
 from gaze_object_detector.ros import conversions
@@ -49,7 +49,6 @@ from std_srvs.srv import SetBool
 
 NODE_NAME = 'gaze_object_detector'
 __all__ = ['DENSE_MAX_CELLS', 'GazeObjectDetector', 'main', 'NODE_NAME']
-_NS = 1_000_000_000
 _SCHEDULE = ('eval_rate_hz', 'min_fill', 'reset_gap_s', 'expected_rate_hz')
 _RUNTIME = (*_SCHEDULE, 'publish_heatmap', 'enabled')
 #: Gaze messages taken per executor wake-up: after the one the executor hands over, the
@@ -322,8 +321,8 @@ class GazeObjectDetector(Node):
         jump = online.last_jump_ns
         what = 'went backwards' if jump < 0 else 'jumped forward'
         self.get_logger().warning(
-            f'gaze time {what} by {abs(jump) / _NS:.3f} s (limit '
-            f'{online.gap_ns / _NS:g} s): window reset ({online.resets} so far)',
+            f'gaze time {what} by {abs(jump) / NS_PER_S:.3f} s (limit '
+            f'{online.gap_ns / NS_PER_S:g} s): window reset ({online.resets} so far)',
             throttle_duration_sec=10.0)
 
     def _on_lost(self, status: object) -> None:

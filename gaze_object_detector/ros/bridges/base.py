@@ -19,6 +19,7 @@ import time
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from gaze_object_detector.core.detector import NS_PER_S
 from gaze_object_detector.core.errors import GazeDetectorError
 from gaze_object_detector.ros.bridges.clock import ClockOffsetEstimator
 from gaze_object_detector.ros.parameters import declare_parameter
@@ -27,7 +28,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-_NS = 1_000_000_000
+#: The value of an invalid sample (x, y and z of a published gaze message).
 NAN = math.nan
 
 
@@ -181,12 +182,12 @@ class BridgeNode(Node):
             if self._stop.is_set():
                 return
             msg = self._msg
-            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t_ns, _NS)
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t_ns, NS_PER_S)
             msg.point.x, msg.point.y, msg.point.z = x, y, z
             self._pub.publish(msg)
         stats = self.stats
         stats.published += 1
-        if x != x:
+        if math.isnan(x):
             stats.invalid += 1
 
     def diagnostic_values(self) -> dict[str, Any]:
@@ -218,7 +219,7 @@ class BridgeNode(Node):
             'malformed messages dropped': s.malformed,
             'connections': s.connects,
             'connection failures': s.failures,
-            'clock offset (s)': 'unknown' if est is None else f'{est.offset_ns / _NS:.9f}',
+            'clock offset (s)': 'unknown' if est is None else f'{est.offset_ns / NS_PER_S:.9f}',
             'clock offset uncertainty (ms)': 'unknown' if est is None else
             f'{est.uncertainty_ns / 1e6:.3f}',
             'clock round trip (ms)': 'unknown' if est is None else f'{est.rtt_ns / 1e6:.3f}',

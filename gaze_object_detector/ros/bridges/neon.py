@@ -20,13 +20,13 @@ import math
 import sys
 from typing import Any, AsyncIterator
 
-from gaze_object_detector.ros.bridges.base import (BridgeError, BridgeNode, TrackerUnavailable)
+from gaze_object_detector.ros.bridges.base import (BridgeError, BridgeNode, NAN,
+                                                   TrackerUnavailable)
 from gaze_object_detector.ros.bridges.clock import (best_round_trip, ClockEstimate,
                                                     ClockOffsetEstimator)
 from gaze_object_detector.ros.harness import run_node
 
 NODE_NAME = 'neon_bridge'
-NAN = math.nan
 #: Scene camera size by the Real-Time API's ``Hardware.version``.
 SCENE_SIZE = {'1': ('Pupil Invisible', 1088, 1080), '2': ('Neon', 1600, 1200)}
 _MS = 1_000_000

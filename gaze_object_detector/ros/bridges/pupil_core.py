@@ -19,7 +19,8 @@ import sys
 import time
 from typing import Any
 
-from gaze_object_detector.ros.bridges.base import (BridgeError, BridgeNode, TrackerUnavailable)
+from gaze_object_detector.ros.bridges.base import (BridgeError, BridgeNode, NAN,
+                                                   TrackerUnavailable)
 from gaze_object_detector.ros.harness import run_node
 
 try:
@@ -29,7 +30,6 @@ except ImportError:   # the detector runs without them; the bridge says what is 
     msgpack = zmq = None
 
 NODE_NAME = 'pupil_core_bridge'
-NAN = math.nan
 
 
 def gaze_to_pixels(datum: dict, width: int, height: int, min_confidence: float
