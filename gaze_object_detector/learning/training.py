@@ -17,11 +17,9 @@ from gaze_object_detector._fs import atomic_file
 from gaze_object_detector.core.errors import ModelError
 from gaze_object_detector.core.heatmap import FeatureConfig
 from gaze_object_detector.core.labels import labelled_windows, LabelledWindows
-from gaze_object_detector.learning.cv import (cached_windows, folds, groups_of,
-                                              read_recordings)
+from gaze_object_detector.learning.cv import folds, groups_of, read_recordings
 from gaze_object_detector.learning.methods import (check, describe_estimator, export_model,
                                                    make, make_classifier, make_regressor,
-                                                   method_module, method_params,
                                                    regression_rows, TARGETS)
 from gaze_object_detector.learning.operating import (choose_operating, CLASSIFIER_METRICS,
                                                      classifier_scores, fold_metrics)

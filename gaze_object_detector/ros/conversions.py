@@ -23,7 +23,7 @@ from sensor_msgs.msg import Image, RegionOfInterest
 from std_msgs.msg import Bool, Float32
 
 try:
-    from vision_msgs.msg import Detection2DArray
+    from vision_msgs.msg import Detection2DArray  # noqa: F401 - the node, demo and bench use it
     VISION_MSGS = True
 except ImportError:  # not installed: the node publishes the legacy topics only
     VISION_MSGS = False

@@ -16,6 +16,8 @@ PARAMS: dict[str, dict[str, dict[str, Any]]] = {
     'paper': {'regressor': {'active_set_size': 2000}},
     'tuned': {'regressor': {'active_set_size': 2000}},
 }
+
+
 def make(role: str, params: dict[str, Any], n_features: int, random_state: int = 0,
          n_jobs: int | None = None, shape: tuple[int, ...] | None = None) -> Any:
     """Return the pipeline of one SubsetGPR (all four outputs share one kernel)."""

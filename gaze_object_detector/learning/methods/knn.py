@@ -18,6 +18,8 @@ PARAMS: dict[str, dict[str, dict[str, Any]]] = {
     'tuned': {'classifier': {'n_neighbors': 45, 'weights': 'distance'},
               'regressor': {'n_neighbors': 45, 'weights': 'distance'}},
 }
+
+
 def make(role: str, params: dict[str, Any], n_features: int, random_state: int = 0,
          n_jobs: int | None = None, shape: tuple[int, ...] | None = None) -> Any:
     """Return the scikit-learn pipeline (brute-force Euclidean neighbours)."""

@@ -17,6 +17,8 @@ ROLES = ('classifier', 'regressor')
 _BEST = {'classifier': {'n_estimators': 20, 'min_samples_leaf': 20, 'max_depth': 10},
          'regressor': {'n_estimators': 20, 'min_samples_leaf': 10, 'max_depth': 10}}
 PARAMS: dict[str, dict[str, dict[str, Any]]] = {'paper': _BEST, 'tuned': _BEST}
+
+
 def cube(n_features: int) -> tuple[int, ...]:
     """Return the grid shape of a cubic 3D or square 2D heatmap of ``n_features`` cells."""
     for dims in (3, 2):

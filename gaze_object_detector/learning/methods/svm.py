@@ -21,6 +21,8 @@ PARAMS: dict[str, dict[str, dict[str, Any]]] = {
     'tuned': {'classifier': {'C': 1.0, 'gamma_scale': 1.0},
               'regressor': {'C_scale': 1.0, 'gamma_scale': 1.0}},
 }
+
+
 def make(role: str, params: dict[str, Any], n_features: int, random_state: int = 0,
          n_jobs: int | None = None, shape: tuple[int, ...] | None = None) -> Any:
     """Return the pipeline: StandardScaler, then SVC or one MatlabSVR per output."""

@@ -21,6 +21,8 @@ PARAMS: dict[str, dict[str, dict[str, Any]]] = {
               'regressor': {'n_estimators': 30, 'max_features': 'sqrt', 'min_samples_leaf': 5,
                             'joint': True}},
 }
+
+
 def make(role: str, params: dict[str, Any], n_features: int, random_state: int = 0,
          n_jobs: int | None = None, shape: tuple[int, ...] | None = None) -> Any:
     """Return the scikit-learn pipeline (a random forest with bootstrap samples)."""
