@@ -2,16 +2,33 @@
 # Use: ros2 run gaze_object_detector detector --ros-args --params-file detector.yaml
 #  or: ros2 launch gaze_object_detector detector.launch.py params_file:=detector.yaml
 # Floating-point parameters must be written with a decimal point (1.0, not 1).
+# Every declared parameter is listed once, at its default; test/test_param_docs.py checks it.
+# The commented-out ones default to the bundle's own value: set them only to override it.
 /**/gaze_object_detector:
   ros__parameters:
     # Model bundle (.npz with its .sha256 beside it, written by the training command);
-    # '' = the shipped default bundle (share/gaze_object_detector/models/gaze_3d.npz).
+    # '' = the shipped bundle of the camera (image_width x image_height, model_dims).
     # Read-only.
     model_path: ''
-    # Scene image size in pixels. Omitted = the size the bundle was trained at; set them if
+    # With model_path '': 3 = the bundle for gaze with depth, 2 = without (Neon, Pupil
+    # Invisible, Pupil Core's 2D mapper). Read-only.
+    model_dims: 3
+    # With model_path '': the folder of camera bundles (<stem>_<dims>d.npz); '' = the
+    # shipped models/. Read-only.
+    models_dir: ''
+    # true: accept a bundle trained at another resolution than image_width x image_height
+    # (gaze binned relative to the image, one warning); false: refuse it. Read-only.
+    allow_resolution_mismatch: false
+    # Scene image size in pixels. Default: the size the bundle was trained at; set them if
     # your scene camera differs (gaze is then binned relative to this size). Read-only.
     # image_width: 1088
     # image_height: 1080
+    # detected = score > threshold (a score in [0, 1]); -1.0 = the bundle's stored threshold.
+    threshold: -1.0
+    # Flag filter: seconds the raw flag must hold "object" before the published flag turns
+    # on, and "no object" before it turns off (0.0 .. 3600.0). Default: the bundle's.
+    # min_on_s: 0.1
+    # min_off_s: 0.0
     # Evaluations per second of gaze-message time; 0.0 = at every valid gaze sample, else
     # 0.001 .. 10000.0.
     eval_rate_hz: 0.0
