@@ -397,3 +397,39 @@ def test_box_skipped_when_nothing_detected(saved, recs) -> None:
             np.testing.assert_array_equal(b, box[i])
         else:
             assert np.isnan(b).all()
+
+
+def test_cli_bundle_probe_and_card_of_the_shipped_bundles(capsys) -> None:
+    """``bundle --probe`` runs the probe streams; ``--card`` prints the stored --cv figures."""
+    from gaze_object_detector.cli.main import main
+    from gaze_object_detector.data.simulate import probe
+    from gaze_object_detector.learning.bundle_report import object_share
+
+    path3, path2 = resources.default_bundle_path(3), resources.default_bundle_path(2)
+    assert main(['bundle', '--probe', '--card', str(path3), str(path2)]) == 0
+    out = capsys.readouterr().out
+    rows = {line.split('|')[1].strip(): line for line in out.splitlines()
+            if line.startswith('| `')}
+    shipped = bd.load_bundle(path3)
+    assert f'| `{path3.name}` | frame | {shipped.threshold:.3f} |' in out   # the card row
+    fixation = object_share(shipped, 'fixation')
+    scan = object_share(shipped, 'scan')
+    assert f'{100 * fixation:.1f} % / ' in out and f'{100 * scan:.1f} % / ' in out
+    # The node test's goal holds for the shipped default without DDS too.
+    assert probe.meets_goal('fixation', fixation) and probe.meets_goal('scan', scan)
+    assert len(rows) == 2 and out.count('| met |') >= 1
+
+
+def test_probe_streams() -> None:
+    from gaze_object_detector.core.errors import SimulationError
+    from gaze_object_detector.data.simulate import probe
+
+    t, xyz = probe.stream('fixation', np.random.default_rng(0), 1600, 1200)
+    assert t.dtype == np.int64 and len(t) == 600 and np.all(np.diff(t) == 5_000_000)
+    centre = xyz[:, :2].mean(axis=0)
+    np.testing.assert_allclose(centre, [500 * 1600 / 1088, 520 * 1200 / 1080], atol=5.0)
+    _, scan = probe.stream('scan', np.random.default_rng(0))
+    assert len(np.unique(np.round(scan[::40, 2], 6))) == 15   # a new point every 0.2 s
+    assert np.all((scan[:, 2] >= 2.0) & (scan[:, 2] <= 12.0))
+    with pytest.raises(SimulationError, match='unknown stream'):
+        probe.stream('saccade', np.random.default_rng(0))

@@ -24,7 +24,7 @@ from gaze_object_detector.core.detector import OnlineDetector
 from gaze_object_detector.core.errors import BundleError, GazeDetectorError
 from gaze_object_detector.core.flag_filter import FlagFilter
 from gaze_object_detector.core.heatmap import FeatureConfig
-from gaze_object_detector.data.simulate.camera import PUPIL_INVISIBLE
+from gaze_object_detector.data.simulate import probe
 from gaze_object_detector.data.simulate.dataset import simulate_recordings
 from gaze_object_detector.data.simulate.simulation import simulate_recording
 from gaze_object_detector.learning.training import fit_bundle
@@ -46,11 +46,6 @@ DEPTH = 5000
 QOS = QoSProfile(depth=DEPTH, reliability=ReliabilityPolicy.RELIABLE)
 CONFIG = FeatureConfig(dims=2, grid=5, window=60)
 _counter = itertools.count()
-
-#: The goal (issue 13): share of evaluations reading "object" during a steady fixation at
-#: least this, during a scan across the scene at most this ("mostly no object").
-FIXATION_MIN_OBJECT = 0.8
-SCAN_MAX_OBJECT = 0.5
 
 
 def _domain(k: int) -> int:
@@ -313,27 +308,6 @@ def test_bad_operating_parameters_stop_startup(operating_bundle):
 # ---------------------------------------------------------------- the goal (issue 13)
 
 
-def _fixation(rng: np.random.Generator, seconds: float = 3.0) -> tuple[np.ndarray, np.ndarray]:
-    """Return a steady fixation at (500, 520) px, 1.5 m away: 0.3 deg noise, 200 Hz."""
-    n = int(seconds * 200)
-    t = 20 * NS + 5_000_000 * np.arange(n, dtype=np.int64)
-    xy = np.array([500.0, 520.0]) + rng.normal(0.0, 0.3 * PUPIL_INVISIBLE.px_per_deg, (n, 2))
-    return t, np.column_stack([xy, 1.5 + rng.normal(0.0, 0.02, n)])
-
-
-def _scan(rng: np.random.Generator, seconds: float = 3.0) -> tuple[np.ndarray, np.ndarray]:
-    """Return a random scan: a new point across the scene every 0.2 s, 2-12 m away."""
-    n = int(seconds * 200)
-    t = 20 * NS + 5_000_000 * np.arange(n, dtype=np.int64)
-    k = np.arange(n) // 40
-    points = np.column_stack([rng.uniform(0, PUPIL_INVISIBLE.width, k[-1] + 1),
-                              rng.uniform(0, PUPIL_INVISIBLE.height, k[-1] + 1),
-                              rng.uniform(2.0, 12.0, k[-1] + 1)])
-    xyz = points[k]
-    xyz[:, :2] += rng.normal(0.0, 0.3 * PUPIL_INVISIBLE.px_per_deg, (n, 2))
-    return t, xyz
-
-
 # Issue 13's goal, met by the shipped bundles trained on the frame label (both scenarios,
 # protocol phases dropped); the bundles trained on the paper's window label read the scan
 # as "object" too (docs/evaluation.md, "Scenario shift and the shipped bundles").
@@ -342,7 +316,7 @@ def test_shipped_bundle_fixation_reads_object_and_scan_does_not(harness, kind):
     """The default node (shipped bundle, its threshold and filter) over DDS, every sample."""
     h = harness(model_path='')
     assert h.detector.model_path == str(default_bundle_path())
-    t, xyz = (_fixation if kind == 'fixation' else _scan)(np.random.default_rng(13))
+    t, xyz = probe.stream(kind, np.random.default_rng(probe.SEED))
     h.feed(t, xyz)
     flags = [m.data for m in h.got['detected']]
     window = h.detector.config.window
@@ -350,6 +324,6 @@ def test_shipped_bundle_fixation_reads_object_and_scan_does_not(harness, kind):
     share = float(np.mean(flags))
     print(f'{kind}: {share:.1%} of {len(flags)} evaluations read "object"')
     if kind == 'fixation':
-        assert share >= FIXATION_MIN_OBJECT, f'fixation read "object" in {share:.0%}'
+        assert share >= probe.FIXATION_MIN_OBJECT, f'fixation read "object" in {share:.0%}'
     else:
-        assert share <= SCAN_MAX_OBJECT, f'scan read "object" in {share:.0%}'
+        assert share <= probe.SCAN_MAX_OBJECT, f'scan read "object" in {share:.0%}'

@@ -87,12 +87,16 @@ def _add_train_predict_bundle(sub: argparse._SubParsersAction) -> None:
     _add_max_bundle_mb(p)
     p.set_defaults(func=_run_predict)
 
-    p = sub.add_parser('bundle', help='describe and verify a model bundle')
-    p.add_argument('bundle', type=Path, nargs='?', default=None,
-                   help='bundle file (default: the shipped 3D bundle)')
+    p = sub.add_parser('bundle', help='describe and verify model bundles')
+    p.add_argument('bundle', type=Path, nargs='*',
+                   help='bundle files (default: the shipped 3D bundle)')
     p.add_argument('--write-checksum', action='store_true',
                    help='check that BUNDLE loads, then write BUNDLE.sha256 beside it (for a '
                         'bundle you trust that came without one)')
+    p.add_argument('--card', action='store_true',
+                   help="print the model card's score table from the bundles' --cv figures")
+    p.add_argument('--probe', action='store_true',
+                   help='run the fixation / scan probe (no DDS) and print its table')
     _add_max_bundle_mb(p)
     p.set_defaults(func=_run_bundle)
 
@@ -202,11 +206,19 @@ def _run_bundle(args: argparse.Namespace) -> int:
 
     max_bytes = int(args.max_bundle_mb * 1e6)
     if args.write_checksum:
-        if args.bundle is None:
+        if not args.bundle:
             raise BundleError('bundle --write-checksum: give the bundle file')
-        print(f'wrote {write_checksum(args.bundle, max_bytes)}')
-    path = args.bundle or default_bundle_path(3)
-    print(load_bundle(path, max_bytes=max_bytes).describe())
+        for path in args.bundle:
+            print(f'wrote {write_checksum(path, max_bytes)}')
+    bundles = {p: load_bundle(p, max_bytes=max_bytes)
+               for p in args.bundle or [default_bundle_path(3)]}
+    if args.card or args.probe:
+        from gaze_object_detector.learning import bundle_report
+
+        tables = [bundle_report.card] * args.card + [bundle_report.probe_table] * args.probe
+        print('\n\n'.join(table(bundles) for table in tables))
+    else:
+        print('\n\n'.join(b.describe() for b in bundles.values()))
     return 0
 
 

@@ -1,0 +1,71 @@
+"""The fixation / scan probe: two synthetic gaze streams a useful bundle must tell apart.
+
+* **fixation**: 3 s at (500, 520) px of a 1088 x 1080 image (the same share of other image
+  sizes), 1.5 m away, with 0.3 deg Gaussian fixational noise and 0.02 m depth noise;
+* **scan**: 3 s of a new random point anywhere in the image every 0.2 s, 2-12 m away, with
+  the same 0.3 deg noise;
+
+both at 200 Hz, stamps from 20 s. The goal: the published flag reads "object" in at least
+:data:`FIXATION_MIN_OBJECT` of the evaluations during the fixation and in at most
+:data:`SCAN_MAX_OBJECT` during the scan. ``test/test_node_goals.py`` runs the probe over DDS
+with the shipped bundle; ``gaze-object-detector bundle --probe`` runs it without DDS
+(:class:`~gaze_object_detector.core.detector.OnlineDetector`, the node's default operating
+point). Pure NumPy.
+"""
+
+from __future__ import annotations
+
+from gaze_object_detector.core.errors import SimulationError
+from gaze_object_detector.data.simulate.camera import camera, PUPIL_INVISIBLE
+from gaze_object_detector.resources import CAMERA_BUNDLES
+import numpy as np
+
+KINDS = ('fixation', 'scan')
+#: Share of evaluations reading "object": at least this during the fixation ...
+FIXATION_MIN_OBJECT = 0.8
+#: ... and at most this during the scan ("mostly no object").
+SCAN_MAX_OBJECT = 0.5
+RATE_HZ = 200
+START_NS = 20_000_000_000
+#: The seed of the streams the node test and ``bundle --probe`` use.
+SEED = 13
+
+
+def _px_per_deg(width: int, height: int) -> float:
+    """Pixels per degree of the camera of that image size (else the Invisible's, scaled)."""
+    name = CAMERA_BUNDLES.get((width, height), (None, ''))[0]
+    if name is None:
+        return PUPIL_INVISIBLE.px_per_deg * width / PUPIL_INVISIBLE.width
+    return camera(name).px_per_deg
+
+
+def stream(kind: str, rng: np.random.Generator, width: int = PUPIL_INVISIBLE.width,
+           height: int = PUPIL_INVISIBLE.height, seconds: float = 3.0
+           ) -> tuple[np.ndarray, np.ndarray]:
+    """Return the probe's stamps (int64 ns) and gaze x, y (px), z (m) of ``kind``.
+
+    Raises:
+        SimulationError: ``kind`` is not one of :data:`KINDS`.
+    """
+    n = int(seconds * RATE_HZ)
+    t = START_NS + (1_000_000_000 // RATE_HZ) * np.arange(n, dtype=np.int64)
+    noise = 0.3 * _px_per_deg(width, height)
+    if kind == 'fixation':
+        centre = np.array([500.0 * width / PUPIL_INVISIBLE.width,
+                           520.0 * height / PUPIL_INVISIBLE.height])
+        xy = centre + rng.normal(0.0, noise, (n, 2))
+        return t, np.column_stack([xy, 1.5 + rng.normal(0.0, 0.02, n)])
+    if kind != 'scan':
+        raise SimulationError(f'probe: unknown stream {kind!r}; known: {KINDS}')
+    k = np.arange(n) // int(0.2 * RATE_HZ)
+    points = np.column_stack([rng.uniform(0, width, k[-1] + 1),
+                              rng.uniform(0, height, k[-1] + 1),
+                              rng.uniform(2.0, 12.0, k[-1] + 1)])
+    xyz = points[k]
+    xyz[:, :2] += rng.normal(0.0, noise, (n, 2))
+    return t, xyz
+
+
+def meets_goal(kind: str, share: float) -> bool:
+    """Whether ``share`` of "object" evaluations meets the probe's goal for ``kind``."""
+    return share >= FIXATION_MIN_OBJECT if kind == 'fixation' else share <= SCAN_MAX_OBJECT
