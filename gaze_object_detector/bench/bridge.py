@@ -17,8 +17,6 @@ is reported beside it (on a loaded machine it shows scheduling stalls, not loss)
 from __future__ import annotations
 
 from collections.abc import Sequence
-import dataclasses
-import math
 import os
 from pathlib import Path
 import subprocess
@@ -28,6 +26,8 @@ import threading
 import time
 from typing import Any
 
+from gaze_object_detector.bench.rates import (at, percentiles_ms, RateResult, stop,
+                                              sustained_lines, until_not_sustained)
 from gaze_object_detector.core.errors import GazeDetectorError
 from gaze_object_detector.ros.harness import BackgroundNode
 import numpy as np
@@ -35,23 +35,6 @@ import numpy as np
 DEFAULT_RATES = (200.0, 500.0, 1000.0, 2000.0, 4000.0)
 WIDTH, HEIGHT = 1280, 720
 _SEQ_SCALE = 2 ** 20            # nx = seq / 2**20: x = nx * 1280 is exact, seq = x * 2**20 / W
-
-
-@dataclasses.dataclass
-class RateResult:
-    """One target at one rate."""
-
-    target: str
-    rate: float
-    sent: int
-    received: int
-    p50_ms: float
-    p99_ms: float
-
-    @property
-    def sustained(self) -> bool:
-        """Every sample arrived."""
-        return self.received >= self.sent
 
 
 class _FakeCapture:
@@ -195,25 +178,19 @@ def run_bridge_bench(rates: Sequence[float] | None = None, seconds: float = 3.0,
             try:
                 seq = _wait_connected(fake, receiver, child, sent, seq)
                 time.sleep(0.3)
-                for rate in rates:
+
+                def measure(rate: float, target: str = target) -> RateResult:
+                    nonlocal seq
                     first = seq
                     seq = _publish(fake, sent, first, rate, seconds)
                     time.sleep(0.3)     # late samples
                     lat = receiver.received[first:seq] - sent[first:seq]
-                    lat = lat[np.isfinite(lat)]
-                    p50, p99 = (np.percentile(lat, [50, 99]) * 1e3) if len(lat) else \
-                        (math.nan, math.nan)
-                    results.append(RateResult(target, rate, seq - first, len(lat),
-                                              float(p50), float(p99)))
-                    if rate > 200.0 and not results[-1].sustained:
-                        break
+                    return RateResult(target, rate, seq - first,
+                                      int(np.isfinite(lat).sum()), *percentiles_ms(lat))
+
+                results += until_not_sustained(rates, measure)
             finally:
-                child.terminate()
-                try:
-                    child.wait(timeout=10)
-                except subprocess.TimeoutExpired:
-                    child.kill()
-                    child.wait()
+                stop(child)
     except GazeDetectorError as err:
         raise GazeDetectorError(f'{err}; its log: {log.read_text()[-2000:]}') from None
     finally:
@@ -232,26 +209,15 @@ def _report(results: list[RateResult], seconds: float, domain: int) -> str:
              '', f'  {"target":<8}{"rate Hz":>9}{"sent":>8}{"received":>10}{"p50 ms":>9}'
                  f'{"p99 ms":>9}  no loss']
     for r in results:
-        lines.append(f'  {r.target:<8}{r.rate:>9.0f}{r.sent:>8}{r.received:>10}'
+        lines.append(f'  {r.target:<8}{r.rate:>9.0f}{r.sent:>8}{r.answered:>10}'
                      f'{r.p50_ms:>9.3f}{r.p99_ms:>9.3f}  {"yes" if r.sustained else "no"}')
-
-    def at(target: str, rate: float) -> RateResult | None:
-        return next((r for r in results if r.target == target and r.rate == rate), None)
-
-    relay, bridge = at('relay', 200.0), at('bridge', 200.0)
+    relay, bridge = at(results, 'relay', 200.0), at(results, 'bridge', 200.0)
     if relay and bridge:
         lines += ['', f'  at 200 Hz: bridge p50 {bridge.p50_ms:.3f} ms = relay '
                       f'{relay.p50_ms:.3f} ms {bridge.p50_ms - relay.p50_ms:+.3f} ms (goal '
                       f'< +0.3); p99 {bridge.p99_ms:.3f} vs {relay.p99_ms:.3f} ms']
-    for name in ('relay', 'bridge'):
-        ok = [r for r in results if r.target == name and r.sustained]
-        tried = [r for r in results if r.target == name]
-        lines.append(f'  sustained without loss, {name}: ' + (
-            'none' if not ok else f'{ok[-1].rate:.0f} Hz' + (
-                ' (the highest rate tried)' if ok[-1] is tried[-1] else
-                f'; not {tried[-1].rate:.0f} Hz ({tried[-1].received} of '
-                f'{tried[-1].sent})')) + (' (goal 1000)' if name == 'bridge' else ''))
-    return '\n'.join(lines)
+    return '\n'.join(lines + sustained_lines(results, lambda r: 'no loss',
+                                             {'bridge': ' (goal 1000)'}))
 
 
 def _relay_main(argv: list[str]) -> int:

@@ -32,7 +32,6 @@ under 20 ms.
 from __future__ import annotations
 
 from collections.abc import Sequence
-import dataclasses
 import math
 import os
 from pathlib import Path
@@ -43,6 +42,8 @@ import time
 from typing import Any
 
 from gaze_object_detector.bags.format import header_stamp_ns
+from gaze_object_detector.bench.rates import (at, percentiles_ms, RateResult, stop,
+                                              sustained_lines, until_not_sustained)
 from gaze_object_detector.core.errors import GazeDetectorError
 from gaze_object_detector.ros.harness import BackgroundNode, localhost_by_default
 import numpy as np
@@ -53,39 +54,6 @@ SUSTAINED_SHARE = 0.99
 SUSTAINED_P99_S = 0.020
 _T0_NS = 1000 * 1_000_000_000
 _STEP_NS = 5_000_000
-
-
-@dataclasses.dataclass
-class RateResult:
-    """One node under test at one gaze rate."""
-
-    target: str
-    rate: float
-    sent: int
-    expected: float
-    answered: int
-    received: int | None
-    p50_ms: float
-    p99_ms: float
-    cpu_share: float
-
-    @property
-    def share(self) -> float:
-        """Answered share of the expected answers (one per sample, or per evaluation)."""
-        return min(self.answered / self.expected, 1.0) if self.expected else 0.0
-
-    @property
-    def input_share(self) -> float:
-        """Share of the sent samples the node counted (its diagnostics); echo: answered."""
-        if self.received is None:
-            return self.share
-        return self.received / self.sent if self.sent else 0.0
-
-    @property
-    def sustained(self) -> bool:
-        """At least 99% of the input taken and answered, and p99 under 20 ms."""
-        return (self.input_share >= SUSTAINED_SHARE and self.share >= SUSTAINED_SHARE - 0.02
-                and self.p99_ms < 1e3 * SUSTAINED_P99_S)
 
 
 def _cpu_seconds(pid: int) -> float:
@@ -265,10 +233,7 @@ def _measure(driver: _Driver, child: subprocess.Popen, target: str,
     first, last = driver.publish(xyz, rate, seconds)
     cpu1, wall1 = _cpu_seconds(child.pid), time.perf_counter()
     time.sleep(0.3)   # late answers
-    sent = driver.sent[first:last]
-    lat = driver.received[first:last] - sent
-    lat = lat[np.isfinite(lat)]
-    p50, p99 = (np.percentile(lat, [50, 99]) * 1e3) if len(lat) else (math.nan, math.nan)
+    lat = driver.received[first:last] - driver.sent[first:last]
     n = last - first
     if answer_kind()[2]:   # one stamped answer per evaluation, detected or not
         expected = float(n) if eval_rate is None else n / _samples_per_answer(eval_rate)
@@ -276,34 +241,26 @@ def _measure(driver: _Driver, child: subprocess.Popen, target: str,
         expected = n * float(detects.mean()) / _samples_per_answer(eval_rate)
     else:   # exactly the windows of this phase that the bundle detects offline
         expected = float(detects[np.arange(first, last) % len(detects)].sum())
-    return RateResult(target, rate, n, expected, len(lat), None, float(p50), float(p99),
-                      (cpu1 - cpu0) / max(wall1 - wall0, 1e-9))
-
-
-def _stop(child: subprocess.Popen) -> None:
-    child.terminate()
-    try:
-        child.wait(timeout=10)
-    except subprocess.TimeoutExpired:
-        child.kill()
-        child.wait()
+    return RateResult(target, rate, n, int(np.isfinite(lat).sum()), *percentiles_ms(lat),
+                      expected=expected, cpu_share=(cpu1 - cpu0) / max(wall1 - wall0, 1e-9),
+                      min_share=SUSTAINED_SHARE, max_p99_ms=1e3 * SUSTAINED_P99_S)
 
 
 def _rates(driver: _Driver, child: subprocess.Popen, target: str, eval_rate: float | None,
            xyz: np.ndarray, detects: np.ndarray, rates: Sequence[float],
            seconds: float) -> list[RateResult]:
     """Measure one node under test at each rate until one is not sustained (after 200)."""
-    results = []
     before = driver.node_received() if eval_rate is not None else 0
-    for rate in rates:
+
+    def measure(rate: float) -> RateResult:
+        nonlocal before
         result = _measure(driver, child, target, eval_rate, xyz, detects, rate, seconds)
         if eval_rate is not None:
             after = driver.node_received()
             result.received, before = after - before, after
-        results.append(result)
-        if rate > 200.0 and not result.sustained:
-            break
-    return results
+        return result
+
+    return until_not_sustained(rates, measure)
 
 
 def run_node_bench(model_path: str | os.PathLike | None = None,
@@ -357,7 +314,7 @@ def run_node_bench(model_path: str | os.PathLike | None = None,
                 results += _rates(driver, child, target, eval_rate, xyz, detects, rates,
                                   seconds)
             finally:
-                _stop(child)
+                stop(child)
     except GazeDetectorError as err:
         raise GazeDetectorError(f'{err}; its log: {log.read_text()[-2000:]}') from None
     finally:
@@ -395,23 +352,12 @@ def _report(results: list[RateResult], bundle: Any, path: str,
                      f'{100 * r.share:>9.1f}%{r.p50_ms:>9.3f}{r.p99_ms:>9.3f}'
                      f'{100 * r.cpu_share:>7.1f}  {"yes" if r.sustained else "no"}')
 
-    def at(target: str, rate: float) -> RateResult | None:
-        return next((r for r in results if r.target == target and r.rate == rate), None)
-
-    echo, det = at('echo', 200.0), at('detector', 200.0)
+    echo, det = at(results, 'echo', 200.0), at(results, 'detector', 200.0)
     if echo and det:
         lines += ['', f'  at 200 Hz, evaluating every sample: detector p50 {det.p50_ms:.3f} ms '
                       f'= echo floor {echo.p50_ms:.3f} ms {det.p50_ms - echo.p50_ms:+.3f} ms '
                       f'(goal <= +0.5), p99 {det.p99_ms:.3f} ms (goal < 5); CPU '
                       f'{100 * det.cpu_share:.1f}% vs {100 * echo.cpu_share:.1f}% of one core']
-    for name in dict.fromkeys(r.target for r in results):
-        tried = [r for r in results if r.target == name]
-        ok = [r for r in tried if r.sustained]
-        top = ok[-1] if ok else None
-        lines.append(f'  sustained {name}: ' + (
-            'none' if top is None else
-            f'{top.rate:.0f} Hz ({100 * top.input_share:.1f}% taken, p99 {top.p99_ms:.2f} ms, '
-            f'CPU {100 * top.cpu_share:.0f}%)' + (
-                ' - the highest rate tried' if top is tried[-1] else
-                f'; not {tried[-1].rate:.0f} Hz')))
-    return '\n'.join(lines)
+    return '\n'.join(lines + sustained_lines(results, lambda top: (
+        f'{100 * top.input_share:.1f}% taken, p99 {top.p99_ms:.2f} ms, '
+        f'CPU {100 * top.cpu_share:.0f}%')))

@@ -95,6 +95,27 @@ def _run_bench_bag(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_bench_bridge(bench: argparse._SubParsersAction) -> None:
+    b = bench.add_parser('bridge', help='Pupil Core bridge: fake Pupil samples -> '
+                                        'PointStamped latency and sustained rate, beside a '
+                                        'bare ZMQ -> rclpy relay')
+    b.add_argument('--seconds', type=positive_float, default=3.0,
+                   help='seconds per rate (default 3)')
+    b.add_argument('--rates', type=positive_float, nargs='+', default=None, metavar='HZ',
+                   help='rates to try (default 200 500 1000 2000 4000, stopping at the first '
+                        'with loss)')
+    b.add_argument('--domain-id', type=positive_int, default=None,
+                   help='ROS domain id (default: derived from the process id)')
+    b.set_defaults(func=_run_bench_bridge)
+
+
+def _run_bench_bridge(args: argparse.Namespace) -> int:
+    from gaze_object_detector.bench.bridge import run_bridge_bench
+
+    print(run_bridge_bench(rates=args.rates, seconds=args.seconds, domain_id=args.domain_id))
+    return 0
+
+
 def _add_bench_commands(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser('bench', help='benchmarks that print figures (ratios against a '
                                      'baseline measured in the same run)')
@@ -106,8 +127,7 @@ def _add_bench_commands(sub: argparse._SubParsersAction) -> None:
     _add_bench_node(bench)
     _add_bench_models(bench)
     _add_bench_bag(bench)
-    from gaze_object_detector.cli.bridge import add_bench_bridge  # the bridges' own verb
-    add_bench_bridge(bench)
+    _add_bench_bridge(bench)
 
 
 def _run_bench_heatmap(args: argparse.Namespace) -> int:

@@ -1,10 +1,8 @@
-"""The ``bridge`` verbs (``bridge pupil-core|neon``) and ``bench bridge``."""
+"""The ``bridge`` verbs: ``bridge pupil-core|neon``."""
 
 from __future__ import annotations
 
 import argparse
-
-from gaze_object_detector.cli.args import positive_float, positive_int
 
 #: Verb -> (module under gaze_object_detector.ros.bridges, example ROS arguments).
 BRIDGES = {
@@ -35,25 +33,3 @@ def register(sub: argparse._SubParsersAction) -> None:
                         f'--ros-args goes to ROS, e.g. --ros-args {example} '
                         '-r gaze:=/tracker/gaze')
         b.set_defaults(func=_run_bridge)
-
-
-def add_bench_bridge(bench: argparse._SubParsersAction) -> None:
-    """Add ``bench bridge`` to the ``bench`` sub-parsers (cli/bench.py calls this)."""
-    b = bench.add_parser('bridge', help='Pupil Core bridge: fake Pupil samples -> '
-                                        'PointStamped latency and sustained rate, beside a '
-                                        'bare ZMQ -> rclpy relay')
-    b.add_argument('--seconds', type=positive_float, default=3.0,
-                   help='seconds per rate (default 3)')
-    b.add_argument('--rates', type=positive_float, nargs='+', default=None, metavar='HZ',
-                   help='rates to try (default 200 500 1000 2000 4000, stopping at the first '
-                        'with loss)')
-    b.add_argument('--domain-id', type=positive_int, default=None,
-                   help='ROS domain id (default: derived from the process id)')
-    b.set_defaults(func=_run_bench_bridge)
-
-
-def _run_bench_bridge(args: argparse.Namespace) -> int:
-    from gaze_object_detector.bench.bridge import run_bridge_bench
-
-    print(run_bridge_bench(rates=args.rates, seconds=args.seconds, domain_id=args.domain_id))
-    return 0
