@@ -17,16 +17,16 @@ is reported beside it (on a loaded machine it shows scheduling stalls, not loss)
 from __future__ import annotations
 
 from collections.abc import Sequence
+from contextlib import closing
 import os
 from pathlib import Path
 import subprocess
 import sys
-import tempfile
 import threading
 import time
 from typing import Any
 
-from gaze_object_detector.bench.rates import (at, percentiles_ms, RateResult, stop,
+from gaze_object_detector.bench.rates import (at, child_log, percentiles_ms, RateResult, stop,
                                               sustained_lines, until_not_sustained)
 from gaze_object_detector.core.errors import GazeDetectorError
 from gaze_object_detector.ros.harness import BackgroundNode
@@ -164,15 +164,11 @@ def run_bridge_bench(rates: Sequence[float] | None = None, seconds: float = 3.0,
     domain = domain_id if domain_id is not None else 120 + (os.getpid() + 37) % 100
     namespace = f'/bench_bridge_{os.getpid()}'
     capacity = int(2 * (sum(rates) * seconds + 2000)) + 16
-    switch = sys.getswitchinterval()
-    sys.setswitchinterval(1e-4)
-    fake = _FakeCapture()
-    receiver = _Receiver(domain, namespace, capacity)
     sent = np.full(capacity, np.nan)
     results: list[RateResult] = []
-    log = Path(tempfile.mkstemp(prefix='bench_bridge_', suffix='.log')[1])
     seq = 0
-    try:
+    with child_log('bench_bridge_') as log, closing(_FakeCapture()) as fake, \
+            closing(_Receiver(domain, namespace, capacity)) as receiver:
         for target in ('relay', 'bridge'):
             child = _start_child(target, fake.port, namespace, domain, log)
             try:
@@ -191,13 +187,6 @@ def run_bridge_bench(rates: Sequence[float] | None = None, seconds: float = 3.0,
                 results += until_not_sustained(rates, measure)
             finally:
                 stop(child)
-    except GazeDetectorError as err:
-        raise GazeDetectorError(f'{err}; its log: {log.read_text()[-2000:]}') from None
-    finally:
-        receiver.close()
-        fake.close()
-        sys.setswitchinterval(switch)
-    log.unlink(missing_ok=True)
     return _report(results, seconds, domain)
 
 

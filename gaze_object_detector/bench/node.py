@@ -32,17 +32,17 @@ under 20 ms.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from contextlib import closing
 import math
 import os
 from pathlib import Path
 import subprocess
 import sys
-import tempfile
 import time
 from typing import Any
 
 from gaze_object_detector.bags.format import header_stamp_ns
-from gaze_object_detector.bench.rates import (at, percentiles_ms, RateResult, stop,
+from gaze_object_detector.bench.rates import (at, child_log, percentiles_ms, RateResult, stop,
                                               sustained_lines, until_not_sustained)
 from gaze_object_detector.core.errors import GazeDetectorError
 from gaze_object_detector.ros.harness import BackgroundNode, localhost_by_default
@@ -299,12 +299,9 @@ def run_node_bench(model_path: str | os.PathLike | None = None,
     namespace = f'/bench_node_{os.getpid()}'
     warmup = 2.0
     capacity = int(len(targets) * (sum(r * seconds for r in rates) + 200 * warmup)) + 16
-    switch = sys.getswitchinterval()
-    sys.setswitchinterval(1e-4)   # the answer thread must not wait 5 ms for the GIL
-    driver = _Driver(domain, namespace, reliable, depth, capacity)
     results: list[RateResult] = []
-    log = Path(tempfile.mkstemp(prefix='bench_node_', suffix='.log')[1])
-    try:
+    with child_log('bench_node_') as log, \
+            closing(_Driver(domain, namespace, reliable, depth, capacity)) as driver:
         for target, eval_rate in targets:
             child = _start_child(eval_rate, path, reliable, depth, namespace, domain, log)
             try:
@@ -315,12 +312,6 @@ def run_node_bench(model_path: str | os.PathLike | None = None,
                                   seconds)
             finally:
                 stop(child)
-    except GazeDetectorError as err:
-        raise GazeDetectorError(f'{err}; its log: {log.read_text()[-2000:]}') from None
-    finally:
-        driver.close()
-        sys.setswitchinterval(switch)
-    log.unlink(missing_ok=True)
     return _report(results, bundle, path, centre, float(detects.mean()), reliable, depth,
                    seconds, domain)
 

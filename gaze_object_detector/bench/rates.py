@@ -6,11 +6,16 @@ not sustained, and prints one row per (target, rate) and one "sustained" line pe
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+import contextlib
 import dataclasses
 import math
+from pathlib import Path
 import subprocess
+import sys
+import tempfile
 
+from gaze_object_detector.core.errors import GazeDetectorError
 import numpy as np
 
 
@@ -83,6 +88,25 @@ def until_not_sustained(rates: Sequence[float],
         if rate > 200.0 and not results[-1].sustained:
             break
     return results
+
+
+@contextlib.contextmanager
+def child_log(prefix: str) -> Iterator[Path]:
+    """Run a bench: yield the log file of its children, with a short GIL switch interval.
+
+    The thread that receives the answers must not wait 5 ms for the GIL. A
+    :class:`GazeDetectorError` inside gets the log's tail appended; a clean run removes it.
+    """
+    switch = sys.getswitchinterval()
+    sys.setswitchinterval(1e-4)
+    log = Path(tempfile.mkstemp(prefix=prefix, suffix='.log')[1])
+    try:
+        yield log
+    except GazeDetectorError as err:
+        raise GazeDetectorError(f'{err}; its log: {log.read_text()[-2000:]}') from None
+    finally:
+        sys.setswitchinterval(switch)
+    log.unlink(missing_ok=True)
 
 
 def stop(child: subprocess.Popen) -> None:
