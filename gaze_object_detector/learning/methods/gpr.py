@@ -16,7 +16,6 @@ PARAMS: dict[str, dict[str, dict[str, Any]]] = {
     'paper': {'regressor': {'active_set_size': 2000}},
     'tuned': {'regressor': {'active_set_size': 2000}},
 }
-SEARCH: dict[str, dict[str, list[Any]]] = {}
 
 
 def make(role: str, params: dict[str, Any], n_features: int, random_state: int = 0,

@@ -17,7 +17,6 @@ ROLES = ('classifier', 'regressor')
 _BEST = {'classifier': {'n_estimators': 20, 'min_samples_leaf': 20, 'max_depth': 10},
          'regressor': {'n_estimators': 20, 'min_samples_leaf': 10, 'max_depth': 10}}
 PARAMS: dict[str, dict[str, dict[str, Any]]] = {'paper': _BEST, 'tuned': _BEST}
-SEARCH: dict[str, dict[str, list[Any]]] = {}
 
 
 def cube(n_features: int) -> tuple[int, ...]:
