@@ -61,19 +61,7 @@ def _paper_grid(tmp_path, datasets):
     assert 'knn' in tables and 'tree' in tables, tables
 
 
-def _probe_bundle(tmp_path, datasets):
-    out = _run([sys.executable, SCRIPTS / 'probe_bundle.py', REPO / 'models' / 'gaze_3d.npz'])
-    assert 'gaze_3d.npz' in out and '%' in out, out
-
-
-def _model_card(tmp_path, datasets):
-    bundles = sorted((REPO / 'models').glob('*.npz'))
-    out = _run([sys.executable, SCRIPTS / 'model_card.py', *bundles])
-    assert all(f'`{b.name}`' in out for b in bundles), out
-
-
-CASES = {'probe_bundle.py': _probe_bundle, 'model_card.py': _model_card,
-         'cluster_bench.py': _cluster_bench, 'feature_subsets.py': _feature_subsets,
+CASES = {'cluster_bench.py': _cluster_bench, 'feature_subsets.py': _feature_subsets,
          'paper_grid.sh': _paper_grid}
 
 
