@@ -53,6 +53,7 @@ setup(
             'replay = gaze_object_detector.cli.ros:replay_main',
             'pupil_core_bridge = gaze_object_detector.ros.bridges.pupil_core:main',
             'neon_bridge = gaze_object_detector.ros.bridges.neon:main',
+            'scene_overlay = gaze_object_detector.ros.overlay_node:main',
         ],
     },
 )

@@ -15,7 +15,7 @@ PKG = Path(__file__).resolve().parents[1] / 'gaze_object_detector'
 NAME = 'gaze_object_detector'
 
 #: Floor of each top-level part (higher may import lower or equal, never higher).
-RANK = {'_fs': 0, 'core': 0, 'resources': 1, 'data': 1, 'learning': 2, 'bags': 2,
+RANK = {'_fs': 0, 'core': 0, 'resources': 1, 'data': 1, 'learning': 2, 'bags': 2, 'render': 2,
         'ros': 3, 'bench': 4, 'cli': 5}
 MAX_MODULE_LINES = 450
 MAX_FUNCTION_LINES = 60

@@ -55,6 +55,7 @@ class FakePupil:
             self.port = self.rep.bind_to_random_port('tcp://127.0.0.1')
         self.pub_port = self.pub.bind_to_random_port('tcp://127.0.0.1')
         self.requests: list[str] = []
+        self.notifications: list[dict] = []
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._serve, daemon=True)
         self._thread.start()
@@ -69,9 +70,13 @@ class FakePupil:
         while not self._stop.is_set():
             if not poller.poll(20):
                 continue
-            command = self.rep.recv_string()
+            parts = self.rep.recv_multipart()
+            command = parts[0].decode()
             self.requests.append(command)
-            if command == 'SUB_PORT':
+            if command.startswith('notify.') and len(parts) == 2:
+                self.notifications.append(msgpack.unpackb(parts[1], raw=False))
+                self.rep.send_string('Notification received.')
+            elif command == 'SUB_PORT':
                 self.rep.send_string(str(self.pub_port))
             elif command == 'PUB_PORT':
                 self.rep.send_string('0')
@@ -83,6 +88,14 @@ class FakePupil:
     def send(self, topic: str, datum: dict) -> None:
         """Publish one message as Pupil Capture does (multipart topic, msgpack)."""
         self.pub.send_multipart([topic.encode(), msgpack.packb(datum, use_bin_type=True)])
+
+    def send_frame(self, ts: float, data: bytes, width: int, height: int, fmt: str = 'jpeg',
+                   index: int = 0) -> None:
+        """Publish a scene frame as the Frame Publisher does: topic, msgpack header, bytes."""
+        header = {'topic': 'frame.world', 'width': width, 'height': height, 'index': index,
+                  'timestamp': ts, 'format': fmt}
+        self.pub.send_multipart([b'frame.world', msgpack.packb(header, use_bin_type=True),
+                                 data])
 
     def close(self) -> None:
         self._stop.set()

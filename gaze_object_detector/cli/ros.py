@@ -1,4 +1,4 @@
-"""Verbs that run ROS: ``detector``, ``convert``, ``replay``, ``demo``; the ``replay`` script."""
+"""Verbs that run ROS: ``detector``, ``overlay``, ``convert``, ``replay``, ``demo``."""
 
 from __future__ import annotations
 
@@ -19,12 +19,26 @@ def _add_node_commands(sub: argparse._SubParsersAction) -> None:
                     '--ros-args -p model_path:=my_bundle.npz -r gaze:=/tracker/gaze '
                     '--params-file config/detector.yaml')
     p.set_defaults(func=_run_detector)
+    p = sub.add_parser(
+        'overlay', help='run the scene overlay node (as `ros2 run gaze_object_detector '
+                        'scene_overlay`): scene video with gaze and detections drawn',
+        description='Run the scene_overlay node: it draws gaze, box, flag and score on '
+                    'scene_image(/compressed) and publishes scene_overlay(/compressed). '
+                    'Everything after --ros-args goes to ROS, e.g. --ros-args -r '
+                    'gaze:=/tracker/gaze -p trail_s:=1.0')
+    p.set_defaults(func=_run_overlay)
 
 
 def _run_detector(args: argparse.Namespace) -> int:
     from gaze_object_detector.ros.detector_node import main as node_main
 
     return node_main(['gaze-object-detector', *args.ros_args])
+
+
+def _run_overlay(args: argparse.Namespace) -> int:
+    from gaze_object_detector.ros.overlay_node import main as overlay_main
+
+    return overlay_main(['gaze-object-detector overlay', *args.ros_args])
 
 
 REPLAY_HELP = 'publish a bag with its recorded timing and QoS (no rosbag2 needed)'
@@ -137,6 +151,9 @@ def _add_bag_commands(sub: argparse._SubParsersAction) -> None:
                    help='plot detections and box centres against the ground truth')
     p.add_argument('--json', type=Path, metavar='FILE.json',
                    help='also write the summary and per-frame lists as JSON')
+    p.add_argument('--overlay', type=Path, metavar='FILE.gif|FILE.mp4',
+                   help='draw the first 10 s of the first bag: gaze, the published box, flag '
+                        'and score on a synthetic scene (the ground-truth box on grey)')
     p.add_argument('--quiet', action='store_true', help='no progress line')
     p.set_defaults(func=_run_demo)
 
@@ -182,14 +199,18 @@ def _run_replay(args: argparse.Namespace) -> int:
     stats = bag_player.replay(args.bag, rate=args.rate, loop=args.loop, clock=args.clock,
                               start_s=args.start, topics=args.topics, wait_for=wait_for,
                               wait_timeout_s=timeout, progress=not args.quiet,
-                              ros_args=args.ros_args, depth=args.depth)
+                              ros_args=args.ros_args, depth=args.depth,
+                              scene_video=args.scene_video)
     print(stats.summary())
     return 130 if stats.interrupted else 0
 
 
 def _run_demo(args: argparse.Namespace) -> int:
     from gaze_object_detector.ros import demo
+    from gaze_object_detector.ros.demo_overlay import check_overlay_path, write_overlay
 
+    if args.overlay:
+        check_overlay_path(args.overlay)   # a bad name fails now, not after the run
     result = demo.run_demo(bags=args.bag, model=args.model, rate=args.rate,
                            eval_rate_hz=args.eval_rate, domain_id=args.domain_id,
                            progress=not args.quiet)
@@ -198,6 +219,8 @@ def _run_demo(args: argparse.Namespace) -> int:
         print(f'plot: {demo.plot_result(result, args.plot)}')
     if args.json:
         print(f'json: {demo.write_json(result, args.json)}')
+    if args.overlay:
+        print(f'overlay: {write_overlay(result, args.overlay)}')
     return 0
 
 

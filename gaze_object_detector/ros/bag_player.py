@@ -271,10 +271,20 @@ class BagPlayer:
         return stats
 
 
+def _scene_hook(node: Any, bag: Path | str) -> Callable[[str, int, bytes, int], None]:
+    from gaze_object_detector.ros.scene_video import SyntheticSceneVideo
+
+    info = bag_format.bag_recording_info(bag)
+    if info is None:
+        raise BagError(f'{bag}: --scene-video needs a bag written by `gaze-object-detector '
+                       'convert` (it stores the ground truth and the scene size)')
+    return SyntheticSceneVideo(node, info['width'], info['height']).on_publish
+
+
 def replay(bag: Path | str, rate: float = 1.0, loop: bool = False, clock: bool = False,
            start_s: float = 0.0, topics: Sequence[str] | None = None, wait_for: int = 1,
            wait_timeout_s: float = 10.0, progress: bool = True, ros_args: Sequence[str] = (),
-           depth: int | None = None) -> ReplayStats:
+           depth: int | None = None, scene_video: bool = False) -> ReplayStats:
     """Replay a bag on its own node (``gaze_bag_replay``) in a private rclpy context.
 
     Args:
@@ -290,6 +300,7 @@ def replay(bag: Path | str, rate: float = 1.0, loop: bool = False, clock: bool =
         progress: Print a progress line on stderr.
         ros_args: ROS arguments (``--ros-args ...``) for the node.
         depth: Publisher history depth instead of the recorded one.
+        scene_video: Also publish synthetic scene frames (:class:`.SyntheticSceneVideo`).
 
     Raises:
         BagError: not a bag, unreadable data, a rate or start outside the allowed range.
@@ -316,7 +327,8 @@ def replay(bag: Path | str, rate: float = 1.0, loop: bool = False, clock: bool =
                           'a detector that starts later misses the first messages',
                           file=sys.stderr, flush=True)
             try:
-                stats = player.play(loop=loop, progress=progress)
+                stats = player.play(loop=loop, progress=progress,
+                                    on_publish=_scene_hook(node, bag) if scene_video else None)
             except BagError:
                 if progress:
                     print(file=sys.stderr)   # end the progress line before the error line

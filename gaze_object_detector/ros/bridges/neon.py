@@ -8,8 +8,12 @@ to the ROS clock with the library's time echo (``TimeOffsetEstimator``; of its r
 the shortest is kept, again every ``clock_period_s``) and streams the gaze sensor's RTSP
 stream with ``RTSPGazeStreamer``. Every datum becomes a PointStamped: x, y are already scene
 pixels (origin top-left), z is NaN (the Real-Time API gives no gaze depth), and a datum with
-``worn == False`` is all NaN. With ``publish_scene_video`` the scene camera's frames go to
-``scene_image`` (sensor_msgs/Image, bgr8) stamped with the frame's own time.
+``worn == False`` is all NaN. With ``publish_scene_video`` the scene camera's frames (decoded
+by the library from the device's video stream) are encoded as JPEG in a worker thread and go
+to ``scene_image/compressed``, and with ``scene_video_raw`` also to ``scene_image``
+(sensor_msgs/Image, bgr8), stamped with the frame's own time on the gaze clock mapping
+(:mod:`..scene_video`). A frame that arrives while the previous one is still being encoded
+is skipped (counted), so a slow machine drops frames instead of falling behind.
 """
 
 from __future__ import annotations
@@ -20,10 +24,12 @@ import math
 import sys
 from typing import Any, AsyncIterator
 
+from gaze_object_detector.render.codec import ImageError
 from gaze_object_detector.ros.bridges.base import (BridgeError, BridgeNode, TrackerUnavailable)
 from gaze_object_detector.ros.bridges.clock import (best_round_trip, ClockEstimate,
                                                     ClockOffsetEstimator)
 from gaze_object_detector.ros.harness import run_node
+from gaze_object_detector.ros.scene_video import declare_scene_video
 
 NODE_NAME = 'neon_bridge'
 NAN = math.nan
@@ -118,9 +124,11 @@ class NeonBridge(BridgeNode):
                                  high=65535)
         self.discover = self.declare('discover', False, 'find the device by mDNS when '
                                      'address is empty (off by default)')
-        self.publish_scene_video = self.declare(
-            'publish_scene_video', False, 'also publish the scene camera on scene_image '
-            '(sensor_msgs/Image bgr8, stamped with the frame time)')
+        try:
+            self.scene = declare_scene_video(self, self.frame_id)
+        except ImageError as err:
+            raise BridgeError(str(err)) from None
+        self.scene_skipped = 0
         if not self.address.strip() and not self.discover:
             raise BridgeError("parameter address: give the Companion device's address "
                               '(-p address:=<its IP>) or -p discover:=true')
@@ -129,11 +137,7 @@ class NeonBridge(BridgeNode):
                                           resolution_ns=_MS)
         self.info: DeviceInfo | None = None
         self._last_t = -1
-        self._pub_image = None
-        if self.publish_scene_video:
-            from sensor_msgs.msg import Image
-
-            self._pub_image = self.create_publisher(Image, 'scene_image', self.qos_depth)
+        self._last_frame_t = -1
 
     # ------------------------------------------------------------------ reader thread
 
@@ -164,7 +168,7 @@ class NeonBridge(BridgeNode):
         await self.estimate_clock(address, info.time_echo_port)
         tasks = [asyncio.ensure_future(self._watch_stop()),
                  asyncio.ensure_future(self._keep_clock(address, info.time_echo_port))]
-        if self._pub_image is not None and info.world_url:
+        if self.scene is not None and info.world_url:
             tasks.append(asyncio.ensure_future(self._stream_scene(info.world_url)))
         try:
             async with RTSPGazeStreamer(info.gaze_url) as streamer:
@@ -228,27 +232,43 @@ class NeonBridge(BridgeNode):
 
     async def _stream_scene(self, url: str) -> None:
         from pupil_labs.realtime_api.streaming.video import RTSPVideoFrameStreamer
-        from sensor_msgs.msg import Image
 
         async with RTSPVideoFrameStreamer(url) as streamer:
-            async for frame in streamer.receive():
-                est = self.clock.estimate
-                if self.stopping or est is None:
-                    continue
-                bgr = frame.bgr_buffer()
-                msg = Image(height=bgr.shape[0], width=bgr.shape[1], encoding='bgr8',
-                            step=bgr.shape[1] * 3, data=bgr.tobytes())
-                msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(
-                    est.to_ros(frame.timestamp_unix_ns), 1_000_000_000)
-                msg.header.frame_id = self.frame_id
-                self._pub_image.publish(msg)
+            await self.consume_scene(streamer.receive(), self.clock)
+
+    async def consume_scene(self, frames: AsyncIterator[Any],
+                            clock: ClockOffsetEstimator) -> None:
+        """Publish the frames of a library video iterator (``VideoFrame``) as scene video."""
+        busy: asyncio.Future | None = None
+        async for frame in frames:
+            est = clock.estimate
+            if self.stopping:
+                break
+            if est is None:
+                continue
+            if busy is not None and not busy.done():
+                self.scene_skipped += 1
+                continue
+            t_ns = est.to_ros(int(frame.timestamp_unix_ns))
+            if t_ns <= self._last_frame_t:
+                self.stats.duplicates += 1
+                continue
+            self._last_frame_t = t_ns
+            busy = asyncio.ensure_future(asyncio.to_thread(
+                self.scene.publish_pixels, t_ns, frame.bgr_buffer(), 'bgr8'))
+        if busy is not None:
+            await busy
 
     def diagnostic_values(self) -> dict[str, Any]:
         """Add the device, its model and scene size."""
         info = self.info
-        return {'device': f'{self.address or "(mDNS)"}:{self.port}',
-                'model': info.model if info else 'unknown',
-                'image size': f'{info.width}x{info.height}' if info else 'unknown'}
+        values = {'device': f'{self.address or "(mDNS)"}:{self.port}',
+                  'model': info.model if info else 'unknown',
+                  'image size': f'{info.width}x{info.height}' if info else 'unknown'}
+        if self.scene is not None:
+            values['scene frames published'] = self.scene.published
+            values['scene frames skipped (encoder busy)'] = self.scene_skipped
+        return values
 
 
 def main(args: list[str] | None = None) -> int:

@@ -10,6 +10,14 @@ bottom-left), ``confidence``, ``timestamp`` (Pupil time, s) and, from the 3D map
 same conversion as ``import pupil-core``) and a stamp on the ROS clock. When Remote stops
 answering (a liveness probe each second without gaze, and the clock rounds) the bridge
 reconnects with backoff.
+
+With ``publish_scene_video`` the bridge also subscribes to ``frame.world``, the Frame
+Publisher plugin's scene frames (``[topic, msgpack header, frame bytes]``; the header has
+``format``, ``width``, ``height``, ``timestamp``). Unless ``frame_format`` is empty it first
+asks Pupil Remote to start that plugin in ``frame_format`` (a ``start_plugin``
+notification). JPEG frames are passed on as they are; BGR and gray frames are encoded
+(:mod:`..scene_video`); YUV frames are dropped with a warning. Frames are stamped on the
+same clock mapping as gaze.
 """
 
 from __future__ import annotations
@@ -19,8 +27,11 @@ import sys
 import time
 from typing import Any
 
+from gaze_object_detector.render.codec import ImageError
 from gaze_object_detector.ros.bridges.base import (BridgeError, BridgeNode, TrackerUnavailable)
 from gaze_object_detector.ros.harness import run_node
+from gaze_object_detector.ros.scene_video import declare_scene_video
+import numpy as np
 
 try:
     import msgpack
@@ -30,6 +41,9 @@ except ImportError:   # the detector runs without them; the bridge says what is 
 
 NODE_NAME = 'pupil_core_bridge'
 NAN = math.nan
+WORLD_TOPIC = b'frame.world'
+#: Frame Publisher formats the bridge reads (``yuv`` is not among them).
+FRAME_FORMATS = ('jpeg', 'bgr', 'gray')
 
 
 def gaze_to_pixels(datum: dict, width: int, height: int, min_confidence: float
@@ -87,6 +101,17 @@ class PupilCoreBridge(BridgeNode):
         if not self.topic.startswith('gaze'):
             raise BridgeError(f'parameter topic: {self.topic!r} is not a gaze topic (use '
                               "'gaze.' or e.g. 'gaze.3d.01.')")
+        self.frame_format = self.declare(
+            'frame_format', 'jpeg', "with publish_scene_video: start Pupil Capture's Frame "
+            "Publisher in this format (jpeg, bgr or gray; '' leaves the plugin as it is)")
+        if self.frame_format not in ('', *FRAME_FORMATS):
+            raise BridgeError(f'parameter frame_format: {self.frame_format!r} is not one of '
+                              "jpeg, bgr, gray or ''")
+        try:
+            self.scene = declare_scene_video(self, self.frame_id)
+        except ImageError as err:
+            raise BridgeError(str(err)) from None
+        self._last_frame_t = -1
         if zmq is None or msgpack is None:
             raise BridgeError('the Pupil Core bridge needs pyzmq and msgpack: pip install '
                               '-r requirements.txt (or apt install python3-zmq '
@@ -113,6 +138,17 @@ class PupilCoreBridge(BridgeNode):
             raise TrackerUnavailable(f'Pupil Remote answered {answer[:40]!r} to t (expected '
                                      'Pupil time in seconds)') from None
 
+    def _start_frame_publisher(self, req: Any) -> None:
+        """Ask Pupil Remote to start the Frame Publisher in ``frame_format``."""
+        note = {'subject': 'start_plugin', 'name': 'Frame_Publisher',
+                'args': {'format': self.frame_format}}
+        try:
+            req.send_multipart([b'notify.start_plugin', msgpack.packb(note, use_bin_type=True)])
+            req.recv_string()
+        except zmq.Again:
+            raise TrackerUnavailable(f'Pupil Remote at {self.endpoint} did not answer the '
+                                     'start_plugin notification') from None
+
     def _measure(self, req: Any) -> None:
         self.clock.measure(self.ros_now_ns, lambda: self._pupil_time_ns(req))
 
@@ -134,6 +170,10 @@ class PupilCoreBridge(BridgeNode):
             self._measure(req)
             sub.connect(f'tcp://{self.host}:{sub_port}')
             sub.setsockopt_string(zmq.SUBSCRIBE, self.topic)
+            if self.scene is not None:
+                if self.frame_format:
+                    self._start_frame_publisher(req)
+                sub.setsockopt(zmq.SUBSCRIBE, WORLD_TOPIC)
             self.stats.connects += 1
             self.state = 'streaming'
             est = self.clock.estimate
@@ -166,6 +206,9 @@ class PupilCoreBridge(BridgeNode):
 
     def handle_message(self, frames: list[bytes]) -> None:
         """Convert and publish one ``[topic, payload, ...]`` message (drops bad ones)."""
+        if frames and frames[0] == WORLD_TOPIC:
+            self.handle_frame(frames)
+            return
         try:
             topic = frames[0]
             datum = msgpack.unpackb(frames[1], raw=False)
@@ -184,10 +227,44 @@ class PupilCoreBridge(BridgeNode):
         self._last[topic] = t_ns
         self.publish_gaze(t_ns, x, y, z)
 
+    def handle_frame(self, frames: list[bytes]) -> None:
+        """Publish one ``frame.world`` message as a scene frame (drops bad ones)."""
+        if self.scene is None:
+            return
+        try:
+            header = msgpack.unpackb(frames[1], raw=False)
+            t_ns = self.clock.estimate.to_ros(int(round(float(header['timestamp']) * 1e9)))
+            if t_ns <= self._last_frame_t:
+                self.stats.duplicates += 1
+                return
+            self._publish_frame(t_ns, header, frames[2])
+            self._last_frame_t = t_ns
+        except Exception as err:  # noqa: B902 - a bad frame must never stop the reader
+            self.stats.malformed += 1
+            self.get_logger().warning(
+                f'scene frame dropped ({type(err).__name__}: {err}); {self.stats.malformed} '
+                'malformed messages so far', throttle_duration_sec=5.0)
+
+    def _publish_frame(self, t_ns: int, header: dict, data: bytes) -> None:
+        fmt = header.get('format')
+        if fmt == 'jpeg':
+            self.scene.publish_jpeg(t_ns, bytes(data))
+            return
+        if fmt not in ('bgr', 'gray'):
+            raise ImageError(f'Frame Publisher format {fmt!r} is not supported (set it to '
+                             'JPEG or BGR, or -p frame_format:=jpeg)')
+        width, height = int(header['width']), int(header['height'])
+        shape = (height, width, 3) if fmt == 'bgr' else (height, width)
+        pixels = np.frombuffer(data, np.uint8, count=math.prod(shape)).reshape(shape)
+        self.scene.publish_pixels(t_ns, pixels, 'bgr8' if fmt == 'bgr' else 'mono8')
+
     def diagnostic_values(self) -> dict[str, Any]:
-        """Add the Pupil Remote endpoint and the image size."""
-        return {'Pupil Remote': self.endpoint, 'topic': self.topic,
-                'image size': f'{self.width}x{self.height}'}
+        """Add the Pupil Remote endpoint, the image size and the scene frames published."""
+        values = {'Pupil Remote': self.endpoint, 'topic': self.topic,
+                  'image size': f'{self.width}x{self.height}'}
+        if self.scene is not None:
+            values['scene frames published'] = self.scene.published
+        return values
 
     def destroy_node(self) -> None:
         """Stop the reader, then close the ZMQ context."""

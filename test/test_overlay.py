@@ -1,0 +1,140 @@
+"""The overlay's pieces: image codec, drawing (pixels read back), pairing by stamp, the scene.
+
+The node itself, fed through the Pupil Core bridge from a fake Pupil Capture, is tested in
+test_bridges.py; here it also runs on the legacy topics and on ``replay --scene-video``.
+"""
+
+from __future__ import annotations
+
+import math
+
+from gaze_object_detector.data.simulate.scene import (BACKGROUND, OBJECT_EDGE, OBJECT_FILL,
+                                                      render_scene)
+from gaze_object_detector.render import codec
+from gaze_object_detector.render.overlay import (BOX, draw_overlay, GAZE, OverlayContent,
+                                                 TEXT, TEXT_BACK, TRAIL)
+from gaze_object_detector.render.pairing import OverlayPairing
+import numpy as np
+import pytest
+
+PIL = pytest.importorskip('PIL.Image')
+MS = 1_000_000
+
+
+def _noise(h: int, w: int, seed: int = 0) -> np.ndarray:
+    return np.random.default_rng(seed).integers(0, 256, (h, w, 3), dtype=np.uint8)
+
+
+@pytest.mark.parametrize('encoding', ['bgr8', 'rgb8', 'mono8'])
+def test_to_rgb_reads_each_encoding_with_row_padding(encoding: str) -> None:
+    rgb = _noise(5, 7)
+    if encoding == 'mono8':
+        rgb[:] = rgb[:, :, :1]
+    channels = codec.ENCODINGS[encoding]
+    pixels = {'bgr8': rgb[:, :, ::-1], 'rgb8': rgb, 'mono8': rgb[:, :, :1]}[encoding]
+    step = 7 * channels + 3   # padded rows
+    data = bytearray(5 * step)
+    for r in range(5):
+        data[r * step:r * step + 7 * channels] = np.ascontiguousarray(pixels[r]).tobytes()
+    np.testing.assert_array_equal(codec.to_rgb(bytes(data), 7, 5, step, encoding), rgb)
+
+
+def test_codec_errors_name_what_is_wrong() -> None:
+    with pytest.raises(codec.ImageError, match="'yuv422'"):
+        codec.to_rgb(b'\0' * 100, 5, 5, 10, 'yuv422')
+    with pytest.raises(codec.ImageError, match='99 bytes of data, 150 expected'):
+        codec.to_rgb(b'\0' * 99, 10, 5, 30, 'bgr8')
+    with pytest.raises(codec.ImageError, match='cannot be decoded'):
+        codec.decode_jpeg(b'\xff\xd8 not a jpeg')
+
+
+def test_jpeg_round_trip_is_close() -> None:
+    rgb = np.zeros((48, 64, 3), np.uint8)
+    rgb[:, :32] = (200, 40, 40)
+    rgb[:, 32:] = (30, 160, 220)
+    back = codec.decode_jpeg(codec.encode_jpeg(rgb, 95))
+    assert back.shape == rgb.shape
+    # JPEG is lossy: within 12 levels away from the colour edge.
+    assert np.abs(back[:, :28].astype(int) - rgb[:, :28]).max() <= 12
+    assert np.abs(back[:, 36:].astype(int) - rgb[:, 36:]).max() <= 12
+
+
+def test_draw_overlay_pixels() -> None:
+    scene = np.full((240, 320, 3), 90, np.uint8)
+    trail = np.array([[40.0, 200.0], [120.0, 200.0], [math.nan, math.nan], [300.0, 20.0],
+                      [80.0, 60.0]])
+    content = OverlayContent(trail, (80.0, 60.0), (150.0, 100.0, 250.0, 180.0), True, 0.9)
+    out = draw_overlay(scene, content)
+    assert out.shape == scene.shape and out.dtype == np.uint8
+    assert scene.max() == 90   # the input is not changed
+    assert tuple(out[60, 80]) == GAZE                        # the gaze point
+    assert tuple(out[200, 80]) == TRAIL                      # on the trail's first run
+    assert tuple(out[140, 150]) == BOX and tuple(out[180, 200]) == BOX   # box outline
+    assert tuple(out[140, 200]) == (90, 90, 90)              # inside the box: untouched
+    # The NaN breaks the trail: nothing between (120, 200) and (300, 20).
+    assert tuple(out[110, 210]) == (90, 90, 90)
+    corner = out[:40, :200].reshape(-1, 3)
+    assert (corner == TEXT).all(axis=1).any() and (corner == TEXT_BACK).all(axis=1).any()
+    assert content.label() == 'object  score 0.90'
+    # Not detected: no box, whatever box is given.
+    out = draw_overlay(scene, OverlayContent(trail, None, (150.0, 100.0, 250.0, 180.0), False))
+    assert tuple(out[140, 150]) == (90, 90, 90) and tuple(out[60, 80]) != GAZE
+    assert OverlayContent(trail, None, None, None).label() == 'no detection yet'
+
+
+def test_pairing_is_by_stamp_not_by_arrival() -> None:
+    p = OverlayPairing(trail_s=0.5, max_wait_s=0.3, detection_max_age_s=0.5)
+    p.add_frame(1000 * MS, 'frame', wall_s=0.0)
+    # Later-stamped output arrives first; the frame must take the one stamped before it.
+    p.add_detection(1030 * MS, True, 0.2, (0.0, 0.0, 1.0, 1.0))
+    p.add_detection(980 * MS, True, 0.8, (10.0, 10.0, 20.0, 20.0))
+    for t in (1010, 990, 400, 600, 499, 1000):   # gaze out of order too
+        p.add_gaze(t * MS, float(t), float(t))
+    # Gaze and detections have passed 1000 ms: the frame is complete before max_wait_s.
+    [(t, frame, content)] = p.ready(wall_s=0.01)
+    assert (t, frame) == (1000 * MS, 'frame')
+    p2 = OverlayPairing()
+    p2.add_frame(1000 * MS, 'f', 0.0)
+    p2.add_gaze(999 * MS, 1.0, 1.0)
+    p2.add_detection(999 * MS, False, 0.1, None)
+    assert p2.ready(0.01) == []          # gaze and detections not yet past the frame
+    assert len(p2.ready(0.31)) == 1      # waited max_wait_s: drawn with what arrived
+    assert content.detected is True and content.score == pytest.approx(0.8)
+    assert content.box == (10.0, 10.0, 20.0, 20.0)
+    np.testing.assert_array_equal(content.trail[:, 0], [600.0, 990.0, 1000.0])
+    assert content.gaze == (1000.0, 1000.0)
+
+
+def test_pairing_waits_and_ages() -> None:
+    p = OverlayPairing(trail_s=0.5, max_wait_s=0.3, detection_max_age_s=0.1)
+    p.add_detection(100 * MS, True, 0.5, (1.0, 2.0, 3.0, 4.0))
+    p.add_frame(500 * MS, 'a', wall_s=0.0)
+    p.add_gaze(501 * MS, math.nan, math.nan)
+    assert p.ready(0.1) == []    # detections (stamped per evaluation) not past 500 ms yet
+    p.add_detection(520 * MS, False, 0.1, None)
+    [(t, frame, content)] = p.ready(0.1)
+    assert (t, frame) == (500 * MS, 'a')
+    assert content.detected is None   # the one before is 400 ms old: more than 0.1 s
+    assert content.gaze is None       # the newest sample is invalid (a blink)
+    legacy = OverlayPairing(wait_for_detections=False)
+    legacy.add_frame(10 * MS, 'b', 0.0)
+    legacy.add_gaze(11 * MS, 5.0, 5.0)
+    assert len(legacy.ready(0.0)) == 1   # legacy boxes come only when detected: no wait
+
+
+def test_pairing_holds_at_most_max_frames() -> None:
+    p = OverlayPairing(max_frames=3)
+    for k in range(5):
+        p.add_frame(k * MS, k, 0.0)
+    assert p.pending == 3 and p.dropped_frames == 2
+    assert [f for _, f, _ in p.ready(0.0, flush=True)] == [2, 3, 4]
+
+
+def test_render_scene() -> None:
+    img = render_scene(64, 48, (10.2, 5.0, 30.0, 20.0))
+    assert img.shape == (48, 64, 3) and img.dtype == np.uint8
+    assert tuple(img[0, 0]) == BACKGROUND and tuple(img[40, 60]) == BACKGROUND
+    assert tuple(img[5, 10]) == OBJECT_EDGE and tuple(img[12, 20]) == OBJECT_FILL
+    assert tuple(img[20, 20]) == BACKGROUND   # x2, y2 exclusive
+    assert (render_scene(8, 8, (math.nan, 0, 1, 1)) == BACKGROUND).all(axis=2).all()
+    assert (render_scene(8, 8, (20, 20, 30, 30)) == BACKGROUND).all(axis=2).all()
