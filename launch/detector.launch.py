@@ -6,6 +6,7 @@ Usage::
     ros2 launch gaze_object_detector detector.launch.py params_file:=/path/to/my.yaml \
         gaze_topic:=/eye_tracker/gaze namespace:=person1
     ros2 launch gaze_object_detector detector.launch.py use_sim_time:=true   # bag + --clock
+    ros2 launch gaze_object_detector detector.launch.py overlay:=true   # + scene_overlay
 """
 
 import os
@@ -13,6 +14,7 @@ import os
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
+from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 from launch_ros.parameter_descriptions import ParameterValue
@@ -31,6 +33,9 @@ def generate_launch_description():
                               description='gaze input topic (geometry_msgs/PointStamped)'),
         DeclareLaunchArgument('use_sim_time', default_value='false',
                               description='use /clock (e.g. replay --clock) as ROS time'),
+        DeclareLaunchArgument('overlay', default_value='false',
+                              description='also start scene_overlay: gaze and detections drawn on '
+                                          'scene_image (e.g. from replay --scene-video)'),
         Node(
             package='gaze_object_detector',
             executable='detector',
@@ -43,5 +48,14 @@ def generate_launch_description():
             remappings=[('gaze', LaunchConfiguration('gaze_topic'))],
             output='screen',
             emulate_tty=True,
+        ),
+        Node(
+            package='gaze_object_detector', executable='scene_overlay', name='scene_overlay',
+            namespace=LaunchConfiguration('namespace'),
+            parameters=[{'use_sim_time': ParameterValue(LaunchConfiguration('use_sim_time'),
+                                                        value_type=bool)}],
+            remappings=[('gaze', LaunchConfiguration('gaze_topic'))],
+            condition=IfCondition(LaunchConfiguration('overlay')),
+            output='screen', emulate_tty=True,
         ),
     ])

@@ -13,7 +13,8 @@ bundle trained at another resolution: see docs/bridges.md.
 
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
-from launch.substitutions import LaunchConfiguration
+from launch.conditions import IfCondition
+from launch.substitutions import LaunchConfiguration, PythonExpression
 from launch_ros.actions import Node
 from launch_ros.parameter_descriptions import ParameterValue
 
@@ -43,6 +44,9 @@ def generate_launch_description():
         DeclareLaunchArgument('gaze_topic', default_value='gaze'),
         DeclareLaunchArgument('use_sim_time', default_value='false',
                               description='use /clock as ROS time (both nodes)'),
+        DeclareLaunchArgument('overlay', default_value='false',
+                              description='also start scene_overlay (and publish_scene_video: '
+                                          'gaze and detections drawn on the scene video)'),
         Node(
             package='gaze_object_detector', executable='neon_bridge', name='neon_bridge',
             namespace=LaunchConfiguration('namespace'),
@@ -52,8 +56,9 @@ def generate_launch_description():
                 'address': LaunchConfiguration('address'),
                 'port': ParameterValue(LaunchConfiguration('port'), value_type=int),
                 'discover': ParameterValue(LaunchConfiguration('discover'), value_type=bool),
-                'publish_scene_video': ParameterValue(
-                    LaunchConfiguration('publish_scene_video'), value_type=bool),
+                'publish_scene_video': ParameterValue(PythonExpression([
+                    "'", LaunchConfiguration('publish_scene_video'), "'.lower() == 'true' or '",
+                    LaunchConfiguration('overlay'), "'.lower() == 'true'"]), value_type=bool),
                 'frame_id': LaunchConfiguration('frame_id'),
             }],
             remappings=[('gaze', LaunchConfiguration('gaze_topic'))],
@@ -73,6 +78,15 @@ def generate_launch_description():
                                                value_type=int),
             }],
             remappings=[('gaze', LaunchConfiguration('gaze_topic'))],
+            output='screen', emulate_tty=True,
+        ),
+        Node(
+            package='gaze_object_detector', executable='scene_overlay', name='scene_overlay',
+            namespace=LaunchConfiguration('namespace'),
+            parameters=[{'use_sim_time': ParameterValue(LaunchConfiguration('use_sim_time'),
+                                                        value_type=bool)}],
+            remappings=[('gaze', LaunchConfiguration('gaze_topic'))],
+            condition=IfCondition(LaunchConfiguration('overlay')),
             output='screen', emulate_tty=True,
         ),
     ])

@@ -13,6 +13,7 @@ resolution: see docs/bridges.md.
 
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
+from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 from launch_ros.parameter_descriptions import ParameterValue
@@ -40,6 +41,9 @@ def generate_launch_description():
         DeclareLaunchArgument('gaze_topic', default_value='gaze'),
         DeclareLaunchArgument('use_sim_time', default_value='false',
                               description='use /clock as ROS time (both nodes)'),
+        DeclareLaunchArgument('overlay', default_value='false',
+                              description='also start scene_overlay (the bridge then publishes '
+                                          'the scene video; gaze and detections drawn on it)'),
         Node(
             package='gaze_object_detector', executable='pupil_core_bridge',
             name='pupil_core_bridge', namespace=LaunchConfiguration('namespace'),
@@ -52,6 +56,8 @@ def generate_launch_description():
                 'frame_id': LaunchConfiguration('frame_id'),
                 'image_width': width,
                 'image_height': height,
+                'publish_scene_video': ParameterValue(LaunchConfiguration('overlay'),
+                                                      value_type=bool),
             }],
             remappings=[('gaze', LaunchConfiguration('gaze_topic'))],
             output='screen', emulate_tty=True,
@@ -63,6 +69,14 @@ def generate_launch_description():
                          'image_width': width, 'image_height': height,
                          'use_sim_time': sim_time}],
             remappings=[('gaze', LaunchConfiguration('gaze_topic'))],
+            output='screen', emulate_tty=True,
+        ),
+        Node(
+            package='gaze_object_detector', executable='scene_overlay', name='scene_overlay',
+            namespace=LaunchConfiguration('namespace'),
+            parameters=[{'use_sim_time': sim_time}],
+            remappings=[('gaze', LaunchConfiguration('gaze_topic'))],
+            condition=IfCondition(LaunchConfiguration('overlay')),
             output='screen', emulate_tty=True,
         ),
     ])

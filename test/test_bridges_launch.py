@@ -21,7 +21,10 @@ MODULES = {
     'pupil_core_bridge': ['ros/bridges/pupil_core.py', 'ros/bridges/base.py'],
     'neon_bridge': ['ros/bridges/neon.py', 'ros/bridges/base.py'],
     'detector': ['ros/detector_node.py'],
+    'scene_overlay': ['ros/overlay_node.py'],
 }
+for _bridge in ('pupil_core_bridge', 'neon_bridge'):   # the scene video parameters
+    MODULES[_bridge].append('ros/scene_video.py')
 #: Parameters every rclpy node declares itself.
 BUILTIN = {'use_sim_time'}
 
@@ -73,7 +76,7 @@ def test_launch_file_names_real_executables_and_parameters(name: str, bridge: st
     path = ROOT / 'launch' / name
     py_compile.compile(str(path), doraise=True)
     nodes = dict(launched_nodes(path))
-    assert set(nodes) == {bridge, 'detector'}
+    assert set(nodes) == {bridge, 'detector', 'scene_overlay'}
     scripts = console_scripts()
     for executable, params in nodes.items():
         assert executable in scripts, f'{executable} is not installed by setup.py'
