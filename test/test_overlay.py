@@ -7,6 +7,9 @@ test_bridges.py; here it also runs on the legacy topics and on ``replay --scene-
 from __future__ import annotations
 
 import math
+import os
+import threading
+import time
 
 from gaze_object_detector.data.simulate.scene import (BACKGROUND, OBJECT_EDGE, OBJECT_FILL,
                                                       render_scene)
@@ -138,3 +141,69 @@ def test_render_scene() -> None:
     assert tuple(img[20, 20]) == BACKGROUND   # x2, y2 exclusive
     assert (render_scene(8, 8, (math.nan, 0, 1, 1)) == BACKGROUND).all(axis=2).all()
     assert (render_scene(8, 8, (20, 20, 30, 30)) == BACKGROUND).all(axis=2).all()
+
+
+def test_replay_scene_video_through_the_overlay(tmp_path) -> None:
+    """A bag replayed with its synthetic scene: the overlay draws the bag's gaze on it."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+    from sensor_msgs.msg import Image
+
+    from gaze_object_detector.bags import format as bag_format
+    from gaze_object_detector.data.simulate.simulation import simulate_recording
+    from gaze_object_detector.ros.bag_player import BagPlayer
+    from gaze_object_detector.ros.overlay_node import SceneOverlay
+    from gaze_object_detector.ros.scene_video import SyntheticSceneVideo
+
+    rec = simulate_recording('lean', 's1', seed=3, minutes=0.1)
+    path = bag_format.write_bag(rec, tmp_path)
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=(os.getpid() * 13) % 80 + 101)
+    got: list[Image] = []
+    try:
+        player_node = rclpy.create_node('replayer', context=context)   # not spun
+        # A loaded test machine may draw slowly: let frames wait for their gaze.
+        overlay = SceneOverlay(context=context, parameter_overrides=[
+            Parameter('max_wait_s', value=5.0)])
+        io = rclpy.create_node('collector', context=context)
+        io.create_subscription(Image, 'scene_overlay', got.append, 100)
+        executor = SingleThreadedExecutor(context=context)
+        for node in (overlay, io):
+            executor.add_node(node)
+        thread = threading.Thread(target=executor.spin, daemon=True)
+        thread.start()
+        scene = SyntheticSceneVideo(player_node, rec.width, rec.height)
+        with BagPlayer(path, player_node, rate=1.0) as player:
+            assert player.wait_for_subscribers(1, 20.0, topics=['/gaze'])
+            deadline = time.monotonic() + 20
+            while scene.publisher.compressed.get_subscription_count() < 1:
+                assert time.monotonic() < deadline, 'the overlay did not subscribe'
+                time.sleep(0.01)
+            player.play(on_publish=scene.on_publish)
+        deadline = time.monotonic() + 20
+        while len(got) < 20 or overlay.pairing.pending:
+            assert time.monotonic() < deadline, f'{len(got)} overlay frames'
+            time.sleep(0.02)
+        assert scene.publisher.published == len(rec.frame_t)
+        boxes = dict(zip(rec.box_t.tolist(), rec.boxes.tolist()))
+        hits = checked = 0
+        for msg in got:
+            t = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            assert t in set(rec.frame_t.tolist()) and (msg.width, msg.height) == (
+                rec.width, rec.height)
+            rgb = codec.to_rgb(msg.data, msg.width, msg.height, msg.step, msg.encoding)
+            assert abs(rgb[-1, -1].astype(int) - BACKGROUND).max() <= 4   # the grey scene
+            if t in boxes:
+                x1, y1, x2, y2 = (int(round(v)) for v in boxes[t])
+                inside = rgb[y1 + 5:y2 - 5, x1 + 5:x2 - 5].reshape(-1, 3).astype(int)
+                assert (abs(inside - OBJECT_FILL).max(axis=1) <= 8).any()
+            i = int(np.searchsorted(rec.gaze_t, t, side='right')) - 1
+            x, y = rec.gaze_xyz[i, :2]
+            if i >= 0 and np.isfinite(x) and 0 <= x < rec.width and 0 <= y < rec.height:
+                checked += 1
+                hits += tuple(rgb[int(y), int(x)]) == GAZE
+        assert checked and hits >= 0.8 * checked, (hits, checked)
+    finally:
+        executor.shutdown(timeout_sec=1.0)
+        rclpy.try_shutdown(context=context)
