@@ -10,7 +10,8 @@
 * Status: the library's ``Status.from_dict`` on a status shaped as the HTTP API returns it.
 
 The whole connection (HTTP, time echo, RTSP session, reconnect) against a loopback fake
-device is in test_bridges_neon_device.py; mDNS discovery and the scene video are not tested.
+device is in test_bridges_neon_device.py; mDNS discovery and the RTSP video session are not
+tested (the scene frames are the library's ``VideoFrame`` around real PyAV frames).
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ import threading
 import time
 
 from geometry_msgs.msg import PointStamped
+import numpy as np
 import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
@@ -102,7 +104,7 @@ def refused_port():
 class Harness:
     """The Neon bridge and a collecting subscriber in a private context."""
 
-    def __init__(self, port: int) -> None:
+    def __init__(self, port: int, **params: object) -> None:
         k = next(_counter)
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=(os.getpid() * 13 + k) % 80 + 101)
@@ -110,7 +112,8 @@ class Harness:
         self.bridge = neon.NeonBridge(
             context=self.context, namespace=ns, parameter_overrides=[
                 Parameter('address', value='127.0.0.1'), Parameter('port', value=port),
-                Parameter('qos_depth', value=1000), Parameter('reconnect_max_s', value=1.0)])
+                Parameter('qos_depth', value=1000), Parameter('reconnect_max_s', value=1.0),
+                *(Parameter(n, value=v) for n, v in params.items())])
         self.io = rclpy.create_node('collector', namespace=ns, context=self.context)
         self.got: list[PointStamped] = []
         self.io.create_subscription(PointStamped, 'gaze', self.got.append,
@@ -248,3 +251,60 @@ def test_missing_address_is_a_bridge_error() -> None:
             neon.NeonBridge(context=context)
     finally:
         rclpy.try_shutdown(context=context)
+
+
+def test_scene_frames_become_jpeg_and_raw(refused_port: int) -> None:
+    """Library VideoFrames -> scene_image/compressed (JPEG) and scene_image, frame-stamped."""
+    import av
+    from gaze_object_detector.render import codec
+    from pupil_labs.realtime_api.streaming.video import VideoFrame
+    from rclpy.qos import qos_profile_sensor_data
+    from sensor_msgs.msg import CompressedImage, Image
+
+    bgr = np.zeros((120, 160, 3), np.uint8)
+    bgr[:, :80] = (0, 0, 220)       # red on the left (BGR order)
+    bgr[:, 80:] = (200, 100, 0)
+    t0 = 1_700_000_000.5
+    frames = [VideoFrame(av.VideoFrame.from_ndarray(bgr, format='bgr24'), t0 + k / 30)
+              for k in range(3)]
+    frames.append(frames[0])        # a repeat: dropped
+
+    async def stream():
+        for k, frame in enumerate(frames):
+            yield frame
+            end = time.monotonic() + 20
+            while h.bridge.scene.published < min(k + 1, 3):   # the encoder thread is done
+                assert time.monotonic() < end, 'the frame was not encoded'
+                await asyncio.sleep(0.01)
+
+    clock = ClockOffsetEstimator()
+    clock.adopt(ClockEstimate(offset_ns=1_000, uncertainty_ns=1, rtt_ns=2, round_trips=1,
+                              measured_at_ns=0))
+    h = Harness(refused_port, publish_scene_video=True, scene_video_raw=True)
+    jpeg: list[CompressedImage] = []
+    raw: list[Image] = []
+    h.io.create_subscription(CompressedImage, 'scene_image/compressed', jpeg.append,
+                             qos_profile_sensor_data)
+    h.io.create_subscription(Image, 'scene_image', raw.append, qos_profile_sensor_data)
+    try:
+        end = time.monotonic() + 20
+        while h.bridge.count_subscribers(f'{h.bridge.get_namespace()}/scene_image') < 1:
+            assert time.monotonic() < end, 'the scene subscriber did not match'
+            time.sleep(0.01)
+        asyncio.run(h.bridge.consume_scene(stream(), clock))
+        while len(jpeg) < 3 or len(raw) < 3:
+            assert time.monotonic() < end, f'{len(jpeg)} JPEG, {len(raw)} raw frames'
+            time.sleep(0.01)
+        assert h.bridge.stats.duplicates == 1 and h.bridge.scene_skipped == 0
+        for k, (c, r) in enumerate(zip(jpeg, raw)):
+            stamp = c.header.stamp.sec * 1_000_000_000 + c.header.stamp.nanosec
+            assert abs(stamp - (frames[k].timestamp_unix_ns + 1_000)) <= 1
+            assert (r.header.stamp, r.encoding, r.width, r.height) == (c.header.stamp, 'bgr8',
+                                                                       160, 120)
+            assert bytes(r.data) == bgr.tobytes()
+            rgb = codec.decode_jpeg(c.data).astype(int)
+            assert c.format == 'jpeg' and rgb.shape == (120, 160, 3)
+            assert abs(rgb[:, :70] - (220, 0, 0)).max() <= 12
+            assert abs(rgb[:, 90:] - (0, 100, 200)).max() <= 12
+    finally:
+        h.close()
