@@ -68,6 +68,9 @@ def _add_replay_arguments(p: argparse.ArgumentParser) -> None:
                         'slow reliable subscribers keep up; with --rate 0 the default is '
                         'the largest topic of the bag)')
     p.add_argument('--quiet', action='store_true', help='no progress line')
+    p.add_argument('--scene-video', action='store_true',
+                   help='also publish a synthetic scene (the ground-truth box on grey) on '
+                        'scene_image/compressed, for the scene_overlay node')
     p.set_defaults(func=_run_replay)
 
 

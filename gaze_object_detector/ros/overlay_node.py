@@ -15,7 +15,9 @@ the newest score is shown; ``detections`` carries the score of each box itself.
 from __future__ import annotations
 
 import math
+import queue
 import sys
+import threading
 import time
 from typing import Any
 
@@ -70,6 +72,12 @@ class SceneOverlay(Node):
                                      self._on_detections, 100)
         self.create_subscription(PolygonStamped, 'object_bbox_stamped', self._on_box, 100)
         self.create_subscription(Float32, 'object_score', self._on_score, 100)
+        # Decoding and drawing run in a worker thread: the executor takes one message per
+        # subscription per round, so slow callbacks would hold the gaze back.
+        self._work: queue.Queue = queue.Queue(maxsize=2)
+        self.frames_skipped = 0
+        self._worker = threading.Thread(target=self._draw_loop, daemon=True)
+        self._worker.start()
         self.create_timer(0.01, self._flush, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def _declare(self, name: str, default: Any, description: str, low: float | None = None,
@@ -128,29 +136,57 @@ class SceneOverlay(Node):
 
     def _add_frame(self, msg: Any, decode: Any) -> None:
         t = conversions.stamp_ns(msg.header.stamp)
-        try:
-            if t is None:
-                raise codec.ImageError(f'stamp nanosec {msg.header.stamp.nanosec} is out of '
-                                       'range')
-            rgb = decode(msg)
-        except codec.ImageError as err:
-            self.bad_frames += 1
-            self.get_logger().warning(f'scene frame dropped: {err} ({self.bad_frames} so far)',
-                                      throttle_duration_sec=5.0)
+        if t is None:
+            self._bad(f'stamp nanosec {msg.header.stamp.nanosec} is out of range')
             return
         self.frames_in += 1
-        self.pairing.add_frame(t, (rgb, msg.header.frame_id), time.monotonic())
+        self.pairing.add_frame(t, (msg, decode), time.monotonic())
+
+    def _bad(self, why: str) -> None:
+        self.bad_frames += 1
+        self.get_logger().warning(f'scene frame dropped: {why} ({self.bad_frames} so far)',
+                                  throttle_duration_sec=5.0)
 
     # ------------------------------------------------------------------ output
 
     def _flush(self) -> None:
-        for t, (rgb, frame_id), content in self.pairing.ready(time.monotonic()):
+        for item in self.pairing.ready(time.monotonic()):
+            try:
+                self._work.put_nowait(item)
+            except queue.Full:   # drawing is behind: skip this frame
+                self.frames_skipped += 1
+
+    def _draw_loop(self) -> None:
+        while True:
+            item = self._work.get()
+            if item is None:
+                return
+            t, (msg, decode), content = item
+            try:
+                rgb = decode(msg)
+            except codec.ImageError as err:
+                self._bad(str(err))
+                continue
+            frame_id = msg.header.frame_id
             drawn = draw_overlay(rgb, content)
             self._pub.publish(scene_video.image_message(drawn[:, :, ::-1], 'bgr8', t, frame_id))
             if self._pub_jpeg is not None:
                 self._pub_jpeg.publish(scene_video.compressed_message(
                     codec.encode_jpeg(drawn, self.jpeg_quality), t, frame_id))
             self.frames_out += 1
+
+    def destroy_node(self) -> None:
+        """Stop the drawing thread, then destroy the node."""
+        work = getattr(self, '_work', None)
+        if work is not None:
+            while True:
+                try:
+                    work.get_nowait()
+                except queue.Empty:
+                    break
+            work.put(None)
+            self._worker.join(timeout=5.0)
+        super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:
