@@ -207,3 +207,74 @@ def test_replay_scene_video_through_the_overlay(tmp_path) -> None:
     finally:
         executor.shutdown(timeout_sec=1.0)
         rclpy.try_shutdown(context=context)
+
+
+@pytest.mark.parametrize('command', [
+    ['-m', 'gaze_object_detector.ros.overlay_node'],
+    ['-m', 'gaze_object_detector.cli.main', 'overlay']])
+def test_overlay_bad_parameter_is_one_fatal_line(command: list[str]) -> None:
+    import subprocess
+    import sys
+
+    env = dict(os.environ, ROS_DOMAIN_ID=str(os.getpid() % 80 + 101))
+    proc = subprocess.run([sys.executable, *command, '--ros-args', '-p', 'trail_s:=-1.0'],
+                          env=env, capture_output=True, text=True, timeout=60)
+    out = proc.stdout + proc.stderr
+    assert proc.returncode == 1 and out.count('[FATAL]') == 1 and 'trail_s' in out, out
+    assert 'Traceback' not in out
+
+
+def test_overlay_node_reads_rgb8_and_mono8_and_survives_bad_images() -> None:
+    """Raw Image input in each encoding; a bad one is dropped and the node goes on."""
+    import rclpy
+    from geometry_msgs.msg import PointStamped
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import qos_profile_sensor_data
+    from sensor_msgs.msg import Image
+
+    from gaze_object_detector.ros.overlay_node import SceneOverlay
+    from gaze_object_detector.ros.scene_video import image_message
+
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=(os.getpid() * 17) % 80 + 101)
+    got: list[Image] = []
+    executor = SingleThreadedExecutor(context=context)
+    try:
+        overlay = SceneOverlay(context=context)
+        io = rclpy.create_node('io', context=context)
+        io.create_subscription(Image, 'scene_overlay', got.append, 10)
+        pub_img = io.create_publisher(Image, 'scene_image', qos_profile_sensor_data)
+        pub_gaze = io.create_publisher(PointStamped, 'gaze', qos_profile_sensor_data)
+        for node in (overlay, io):
+            executor.add_node(node)
+        thread = threading.Thread(target=executor.spin, daemon=True)
+        thread.start()
+        deadline = time.monotonic() + 20
+        while pub_img.get_subscription_count() < 1 or pub_gaze.get_subscription_count() < 1:
+            assert time.monotonic() < deadline
+            time.sleep(0.01)
+        rgb = _noise(40, 60, 1)
+        bad = image_message(rgb, 'rgb8', 1 * MS, 'cam')
+        bad.encoding = 'yuv422'
+        frames = [bad, image_message(rgb, 'rgb8', 2 * MS, 'cam'),
+                  image_message(rgb[:, :, 0], 'mono8', 3 * MS, 'cam')]
+        for frame in frames:
+            pub_img.publish(frame)
+            time.sleep(0.05)
+        gaze = PointStamped()
+        gaze.header.stamp.nanosec = 10 * MS        # after the frames: they are complete
+        gaze.point.x = gaze.point.y = math.nan
+        while len(got) < 2 or overlay.bad_frames < 1:
+            pub_gaze.publish(gaze)
+            assert time.monotonic() < deadline, (len(got), overlay.bad_frames)
+            time.sleep(0.05)
+        by_stamp = {m.header.stamp.nanosec: m for m in got}
+        for t, want in ((2 * MS, rgb), (3 * MS, np.repeat(rgb[:, :, :1], 3, axis=2))):
+            m = by_stamp[t]
+            out = codec.to_rgb(m.data, m.width, m.height, m.step, m.encoding)
+            assert m.encoding == 'bgr8' and m.header.frame_id == 'cam'
+            rows = slice(25, 40)   # below the text label: the input as it was
+            np.testing.assert_array_equal(out[rows], want[rows])
+    finally:
+        executor.shutdown(timeout_sec=1.0)
+        rclpy.try_shutdown(context=context)

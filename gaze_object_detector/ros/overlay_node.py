@@ -74,7 +74,7 @@ class SceneOverlay(Node):
         self.create_subscription(Float32, 'object_score', self._on_score, 100)
         # Decoding and drawing run in a worker thread: the executor takes one message per
         # subscription per round, so slow callbacks would hold the gaze back.
-        self._work: queue.Queue = queue.Queue(maxsize=2)
+        self._work: queue.Queue = queue.Queue(maxsize=10)   # at most 10 frames behind
         self.frames_skipped = 0
         self._worker = threading.Thread(target=self._draw_loop, daemon=True)
         self._worker.start()
