@@ -278,3 +278,27 @@ def test_overlay_node_reads_rgb8_and_mono8_and_survives_bad_images() -> None:
     finally:
         executor.shutdown(timeout_sec=1.0)
         rclpy.try_shutdown(context=context)
+
+
+def test_overlay_and_scene_video_need_no_sklearn_scipy_matplotlib() -> None:
+    """The overlay node, the scene video and the synthetic scene import with those blocked."""
+    import subprocess
+    import sys
+
+    code = '''
+import importlib.abc, sys
+class Block(importlib.abc.MetaPathFinder):
+    def find_spec(self, name, path=None, target=None):
+        if name.split('.')[0] in ('sklearn', 'scipy', 'matplotlib'):
+            raise ImportError('blocked: ' + name)
+sys.meta_path.insert(0, Block())
+import gaze_object_detector.ros.overlay_node, gaze_object_detector.ros.scene_video
+import gaze_object_detector.data.simulate.scene, gaze_object_detector.ros.bridges.pupil_core
+from gaze_object_detector.render.overlay import draw_overlay, OverlayContent
+import numpy as np
+draw_overlay(np.zeros((8, 8, 3), np.uint8), OverlayContent(np.zeros((0, 2)), None, None, None))
+print('ok')
+'''
+    proc = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 0 and proc.stdout.strip() == 'ok', proc.stderr
