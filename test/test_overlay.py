@@ -285,7 +285,7 @@ def test_overlay_and_scene_video_need_no_sklearn_scipy_matplotlib() -> None:
     import subprocess
     import sys
 
-    code = '''
+    code = """
 import importlib.abc, sys
 class Block(importlib.abc.MetaPathFinder):
     def find_spec(self, name, path=None, target=None):
@@ -298,7 +298,7 @@ from gaze_object_detector.render.overlay import draw_overlay, OverlayContent
 import numpy as np
 draw_overlay(np.zeros((8, 8, 3), np.uint8), OverlayContent(np.zeros((0, 2)), None, None, None))
 print('ok')
-'''
+"""
     proc = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                           timeout=120)
     assert proc.returncode == 0 and proc.stdout.strip() == 'ok', proc.stderr
