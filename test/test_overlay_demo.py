@@ -51,14 +51,27 @@ def test_demo_overlay_frames_follow_the_published_detections(bags, tmp_path) -> 
     folder, rec = bags
     result = demo.run_demo(bags=folder, rate=5.0, domain_id=DOMAIN_ID, progress=False)
     frames = overlay_frames(result, seconds=10.0, fps=10.0, scale=1.0)
-    assert frames and frames[0].shape == (rec.height, rec.width, 3)
-    # A box is drawn exactly on the frames whose paired evaluation detected an object.
-    ev = np.flatnonzero(result.eval_recording == 0)
-    drawn = [bool(_near(f, BOX, 0).sum() > 50) for f in frames]
-    if result.eval_detected[ev].any():
-        assert any(drawn)
-    else:
-        assert not any(drawn)
+    assert frames and frames[0][1].shape == (rec.height, rec.width, 3)
+    # Each frame shows the newest published evaluation stamped at or before it (within
+    # 0.5 s): its box outline where it detected an object, no box colour where it did not.
+    stamps = result.eval_stamp[result.eval_recording == 0]
+    boxes = 0
+    for t, rgb in frames:
+        i = int(np.searchsorted(stamps, t, side='right')) - 1
+        if i < 0 or t - stamps[i] > 500_000_000:
+            continue
+        if result.eval_detected[i]:
+            x1, y1, x2, y2 = result.eval_box[i]
+            cx, cy = int(round((x1 + x2) / 2)), int(round((y1 + y2) / 2))
+            left, top = int(round(min(x1, x2))), int(round(min(y1, y2)))
+            if 0 <= left < rec.width and 0 <= cy < rec.height:
+                assert tuple(rgb[cy, left]) in (BOX, GAZE), t   # the gaze is drawn on top
+                boxes += 1
+            if 0 <= top < rec.height and 0 <= cx < rec.width:
+                assert tuple(rgb[top, cx]) in (BOX, GAZE), t
+        else:
+            assert not _near(rgb, BOX, 0).any(), t
+    assert boxes, 'no frame with a detection to check'
     mp4 = write_overlay(result, tmp_path / 'overlay.mp4', seconds=2.0)
     av = pytest.importorskip('av')
     with av.open(str(mp4)) as container:

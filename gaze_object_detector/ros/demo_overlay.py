@@ -27,11 +27,11 @@ SUFFIXES = ('.gif', '.mp4')
 
 
 def overlay_frames(result: DemoResult, bag_index: int = 0, seconds: float = 10.0,
-                   fps: float = 10.0, scale: float = 0.5) -> list[np.ndarray]:
+                   fps: float = 10.0, scale: float = 0.5) -> list[tuple[int, np.ndarray]]:
     """Draw ``seconds`` of bag ``bag_index`` from its first evaluation, ``fps`` frames a second.
 
     Returns:
-        RGB arrays, scaled by ``scale``.
+        ``(frame stamp ns, RGB array scaled by scale)`` per frame.
     """
     from gaze_object_detector.bags.format import read_bag_recording
 
@@ -63,7 +63,7 @@ def overlay_frames(result: DemoResult, bag_index: int = 0, seconds: float = 10.0
         scene = render_scene(rec.width, rec.height, tuple(gt.tolist())
                              if np.isfinite(gt).all() else None)
         drawn = draw_overlay(scene, pairing.content_at(t))
-        frames.append(np.asarray(pil.fromarray(drawn).resize(size)))   # type: ignore
+        frames.append((t, np.asarray(pil.fromarray(drawn).resize(size))))   # type: ignore
     return frames
 
 
@@ -97,7 +97,7 @@ def write_overlay(result: DemoResult, path: Path | str, seconds: float = 10.0,
     """
     path = Path(path)
     av = check_overlay_path(path)
-    frames = overlay_frames(result, 0, seconds, fps, scale)
+    frames = [rgb for _, rgb in overlay_frames(result, 0, seconds, fps, scale)]
     if not frames:
         raise OutputError(f'demo --overlay {path}: no scene frame to draw')
     if av is None:
