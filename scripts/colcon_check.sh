@@ -15,7 +15,7 @@ cd "$WS"
 PATH="$REPO/.venv/bin:$PATH" "$REPO/.venv/bin/colcon" build --packages-select gaze_object_detector \
   --event-handlers console_direct- > "$WS/colcon.log" 2>&1 || { cat "$WS/colcon.log"; exit 1; }
 fail=0
-for exe in detector replay gaze-object-detector pupil_core_bridge neon_bridge; do
+for exe in detector replay gaze-object-detector pupil_core_bridge neon_bridge scene_overlay; do
   if [[ -x "install/gaze_object_detector/lib/gaze_object_detector/$exe" ]]; then
     echo "colcon: lib/gaze_object_detector/$exe ok"
   else
