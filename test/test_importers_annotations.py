@@ -414,7 +414,7 @@ def test_box_tracks_bad_rows_name_file_and_line(tmp_path):
     with pytest.raises(RecordingError, match=r"gt.txt:2: column 'bb_top': 'ten' is not a"):
         box_tracks.load(path, {'gaze': folder})
     write_csv(path, None, [[1, 1, 10]])
-    with pytest.raises(RecordingError, match=r"gt.txt:1: column 'bb_top' is empty"):
+    with pytest.raises(RecordingError, match=r"gt.txt:1: 3 fields, fewer than the header's 6"):
         box_tracks.load(path, {'gaze': folder})
     write_csv(path, ['frame', 'who', 'x', 'y'], [[1, 2, 3, 4]])
     with pytest.raises(RecordingError, match=r'gt.txt:1: need columns frame, id'):
@@ -455,7 +455,7 @@ def test_cloud_enrichment_option_errors_are_one_line(tmp_path, capsys):
     out = tmp_path / 'dataset'
     cases = [
         (['pupil-cloud-face-mapper', str(tmp_path), '--timeseries', str(REAL), '--margin', '-1'],
-         '--margin must be >= 0 pixels, got -1.0'),
+         "argument --margin: '-1' is not a number in [0, 65536]"),
         (['pupil-cloud-face-mapper', str(tmp_path / 'nope'), '--timeseries', str(REAL)],
          'Face Mapper enrichment folder not found'),
         (['pupil-cloud-marker-mapper', str(tmp_path / 'nope'), '--timeseries', str(REAL)],
@@ -463,8 +463,12 @@ def test_cloud_enrichment_option_errors_are_one_line(tmp_path, capsys):
         (['pupil-cloud-marker-mapper', str(tmp_path), '--timeseries', str(tmp_path / 'none')],
          'timeseries export folder not found (--timeseries)'),
     ]
-    for argv, message in cases:
-        assert main(['import', *argv, '--out', str(out)]) == 1, argv
+    for k, (argv, message) in enumerate(cases):
+        try:
+            rc = main(['import', *argv, '--out', str(out)])
+        except SystemExit as usage:   # an option out of range: a usage error
+            rc = usage.code
+        assert rc == (2 if k == 0 else 1), argv
         err = capsys.readouterr().err
         assert err.startswith('error: ') and message in err and 'Traceback' not in err, err
         assert len(err.strip().splitlines()) == 1 and not out.exists()

@@ -288,7 +288,7 @@ def _first_time(value):
     (_latin1, r'boxes.csv:2: not UTF-8 text \(byte 0xe9'),
     (_first_time(str(2**63)), r"gaze.csv:2: column 'timestamp_ns': timestamp 9223372036854775808"
                               r' is outside \[0, 2\*\*62\)'),
-    (_first_time('1e308'), r"gaze.csv:2: column 'timestamp_ns': timestamp 1000000000000000010"),
+    (_first_time('1e308'), r"gaze.csv:2: column 'timestamp_ns': timestamp 1e308 is outside"),
     (_rate(scene_rate_hz='INF'), r'recording.json: invalid JSON: Infinity is not standard JSON'),
     (_rate(scene_rate_hz=30, scene_start_ns='soon'), r'scene_start_ns must be an integer'),
     (lambda f: (f / 'recording.json').write_text('[' * 100_000 + ']' * 100_000),

@@ -3,31 +3,27 @@
 from __future__ import annotations
 
 import argparse
-from typing import Any
+from typing import Any, NoReturn
 
 from gaze_object_detector.core.errors import GazeDetectorError
+from gaze_object_detector.core.numbers import POSITIVE, POSITIVE_INT
 
 
-def positive_int(text: str) -> int:
-    """Argparse type: an integer >= 1."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'{text!r} is not an integer') from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f'{text!r} must be at least 1')
-    return value
+class Parser(argparse.ArgumentParser):
+    """The command line's parser: a usage error is one ``error:`` line (exit 2), like others.
+
+    Sub-command parsers are of this class too (argparse makes them of the parent's class).
+    """
+
+    def error(self, message: str) -> NoReturn:
+        """Print ``error: MESSAGE (see PROG --help)`` and exit with 2."""
+        self.exit(2, f'error: {message} (see {self.prog} --help)\n')
 
 
-def positive_float(text: str) -> float:
-    """Argparse type: a number > 0."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'{text!r} is not a number') from None
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f'{text!r} must be > 0')
-    return value
+#: Argparse type: an integer in [1, 1_000_000] (counts, sizes, depths).
+positive_int = POSITIVE_INT
+#: Argparse type: a finite number in (0, 1e9] (durations, rates).
+positive_float = POSITIVE
 
 
 def add_feature_args(parser: argparse.ArgumentParser, window_default: int | None = 300,

@@ -9,6 +9,7 @@ from pathlib import Path
 from gaze_object_detector.cli.args import (add_feature_args, feature_config, positive_float,
                                            positive_int)
 from gaze_object_detector.core.errors import GazeDetectorError
+from gaze_object_detector.core.numbers import SEED, SHARE
 
 
 def _add_data_commands(sub: argparse._SubParsersAction) -> None:
@@ -68,10 +69,15 @@ def _run_features(args: argparse.Namespace) -> int:
 def _run_import(args: argparse.Namespace) -> int:
     import sys
 
-    from gaze_object_detector.data.recording import write_recording
+    from gaze_object_detector._fs import check_output
+    from gaze_object_detector.data.recording import check_writable, write_recording
 
     options = {k: v for k, v in vars(args).items() if k not in ('func', 'importer')}
+    inputs = [args.source] + [v for k, v in options.items() if isinstance(v, Path) and k != 'out']
     result = args.importer.load(args.source, options)
+    for recording in result.recordings:   # every check before the first write
+        target = check_writable(recording, args.out, overwrite=args.force)
+        check_output(target, inputs, force=True, what='recording folder')
     for line in result.dropped:
         print(f'warning: {line}', file=sys.stderr)
     for recording in result.recordings:
@@ -100,8 +106,8 @@ def _add_simulate_commands(sub: argparse._SubParsersAction) -> None:
                    help='minutes per recording (5)')
     p.add_argument('--subjects', type=positive_int, default=5,
                    help='number of subjects, assigned round robin (5)')
-    p.add_argument('--seed', type=int, default=0, help='random seed (0)')
-    p.add_argument('--object-share', type=float, default=0.27,
+    p.add_argument('--seed', type=SEED, default=0, help='random seed, 0 to 2**32-1 (0)')
+    p.add_argument('--object-share', type=SHARE, default=0.27,
                    help='fraction of scene frames with a looked-at object (0.27)')
     p.add_argument('--no-protocol', dest='protocol', action='store_false',
                    help='no calibration/validation phases at the start and end')
@@ -115,7 +121,7 @@ def _add_simulate_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument('--real', type=Path, default=None,
                    help='Pupil Cloud export folder (gaze.csv, fixations.csv, blinks.csv); '
                         "default: the source tree's test/data/pupil_invisible_example")
-    p.add_argument('--seed', type=int, default=0, help='seed of the simulated recordings (0)')
+    p.add_argument('--seed', type=SEED, default=0, help='seed of the simulated recordings (0)')
     p.add_argument('--recordings', type=positive_int, default=5,
                    help='simulated recordings to compare (5)')
     p.add_argument('--minutes', type=positive_float, default=5.0,

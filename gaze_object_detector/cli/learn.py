@@ -6,8 +6,9 @@ import argparse
 from pathlib import Path
 import sys
 
-from gaze_object_detector.cli.args import (add_feature_args, feature_config, positive_float,
-                                           positive_int, split_methods)
+from gaze_object_detector.cli.args import (add_feature_args, feature_config, positive_int,
+                                           split_methods)
+from gaze_object_detector.core.numbers import FOLDS, FOLDS_OR_OFF, JOBS, MEGABYTES, SEED, UNIT
 from gaze_object_detector.learning.registry import CLASSIFIERS, PRESETS, REGRESSORS
 
 
@@ -25,7 +26,7 @@ def _add_learning_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument('--grids', type=positive_int, nargs='+',
                    default=[5, 10, 15, 20, 25, 30, 35, 40, 45, 50], metavar='G')
     p.add_argument('--dims', type=int, nargs='+', choices=(2, 3), default=[2, 3])
-    p.add_argument('--cv', type=positive_int, default=5, help='folds (default 5)')
+    p.add_argument('--cv', type=FOLDS, default=5, help='folds, 2 to 100 (default 5)')
     p.add_argument('--group-by', nargs='+', choices=('none', 'recording', 'subject'),
                    default=['none', 'recording'],
                    help="fold schemes: 'none' = random (the paper), 'recording' / "
@@ -33,7 +34,8 @@ def _add_learning_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument('--preset', choices=PRESETS, default='paper')
     p.add_argument('--stride', type=positive_int, default=1,
                    help='use every k-th window (default 1: one window per scene frame)')
-    p.add_argument('--jobs', type=int, default=1, help='parallel tasks (joblib; -1 = all)')
+    p.add_argument('--jobs', type=JOBS, default=1,
+                   help='parallel tasks (joblib; -1 = all CPUs; default 1)')
     _add_protocol_phases(p)
     _add_label(p, 'window')
     p.add_argument('--train-scenario', metavar='A', default=None,
@@ -61,9 +63,10 @@ def _add_train_predict_bundle(sub: argparse._SubParsersAction) -> None:
     p.add_argument('--regressor', choices=REGRESSORS, default='tree')
     p.add_argument('--preset', choices=PRESETS, default='paper')
     add_feature_args(p)
-    p.add_argument('--cv', type=int, default=0,
-                   help='also store k-fold CV figures (random and by recording) (default 0)')
-    p.add_argument('--seed', type=int, default=0, help='random state (default 0)')
+    p.add_argument('--cv', type=FOLDS_OR_OFF, default=0,
+                   help='also store k-fold CV figures (random and by recording), 2 to 100 '
+                        'folds; 0 = none (default 0)')
+    p.add_argument('--seed', type=SEED, default=0, help='random state, 0 to 2**32-1 (default 0)')
     p.add_argument('--stride', type=positive_int, default=1,
                    help='train on every k-th window (default 1)')
     _add_protocol_phases(p)
@@ -78,8 +81,8 @@ def _add_train_predict_bundle(sub: argparse._SubParsersAction) -> None:
     p.add_argument('dataset', type=Path)
     p.add_argument('--out', type=Path, required=True, help='CSV file')
     p.add_argument('--force', action='store_true', help='replace an existing CSV file')
-    p.add_argument('--threshold', type=float, default=None,
-                   help="detected = score > THRESHOLD (default: the bundle's operating "
+    p.add_argument('--threshold', type=UNIT, default=None,
+                   help="detected = score > THRESHOLD, in [0, 1] (default: the bundle's operating "
                         "threshold, else the classifier's own rule)")
     p.add_argument('--allow-resolution-mismatch', action='store_true',
                    help="accept recordings at another resolution than the bundle's: their "
@@ -119,7 +122,7 @@ def _add_label(p: argparse.ArgumentParser, default: str) -> None:
 def _add_max_bundle_mb(p: argparse.ArgumentParser) -> None:
     from gaze_object_detector.core.bundle import DEFAULT_MAX_BYTES
 
-    p.add_argument('--max-bundle-mb', type=positive_float, default=DEFAULT_MAX_BYTES / 1e6,
+    p.add_argument('--max-bundle-mb', type=MEGABYTES, default=DEFAULT_MAX_BYTES / 1e6,
                    metavar='MB', help='refuse bundles whose arrays take more than this many '
                                       f'MB decompressed (default {DEFAULT_MAX_BYTES / 1e6:g})')
 

@@ -17,6 +17,7 @@ import sys
 
 from gaze_object_detector import __version__
 from gaze_object_detector.cli import bench, bridge, data, learn, ros
+from gaze_object_detector.cli.args import Parser
 from gaze_object_detector.cli.run import run_command
 
 #: The verb groups, in the order ``--help`` lists them.
@@ -27,7 +28,7 @@ GROUPS = (data, learn, ros, bridge, bench)
 
 def build_parser() -> argparse.ArgumentParser:
     """Build the full argument parser (all sub-commands)."""
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog='gaze-object-detector',
         description='Gaze-based object detection (Weber et al., 2022) for ROS 2 Jazzy.')
     parser.add_argument('--version', action='version', version=f'%(prog)s {__version__}')

@@ -207,13 +207,14 @@ class Bundle:
 
 def _flat_arrays(bundle: Bundle) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     arrays: dict[str, np.ndarray] = {}
-    models = {}
+    models, n_cells = {}, bundle.config.n_cells
     for role, model in (('classifier', bundle.classifier_model),
                         ('regressor', bundle.regressor_model)):
         for name, arr in model['arrays'].items():
             arrays[f'{role}__{name}'] = np.ascontiguousarray(arr)
         models[role] = {'kind': model['kind'], 'classifier': bool(model['classifier']),
-                        'params': model.get('params', {}), 'arrays': sorted(model['arrays'])}
+                        'params': model.get('params', {}), 'arrays': sorted(model['arrays']),
+                        'n_features': n_cells}
     return arrays, models
 
 
@@ -390,8 +391,7 @@ def _models(path: Path, meta: dict[str, Any],
         missing = [n for n in names if f'{role}__{n}' not in data]
         if missing:
             raise BundleError(f'bundle {path}: {role} arrays missing: {missing}')
-        models[role] = {'kind': spec.get('kind'), 'classifier': spec.get('classifier'),
-                        'params': spec.get('params', {}),
+        models[role] = {**spec, 'params': spec.get('params', {}),  # kind, classifier, n_features
                         'arrays': {n: data[f'{role}__{n}'] for n in names}}
     return models
 

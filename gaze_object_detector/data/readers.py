@@ -17,8 +17,9 @@ the problem:
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 import csv
+import decimal
 import io
 import json
 import math
@@ -66,6 +67,11 @@ def check_regular_file(path: Path) -> None:
         raise RecordingError(f'{path}: is {_kind(mode)}, not a file')
 
 
+def present(path: Path) -> bool:
+    """Whether an optional file is there: it exists, or is a (broken) symlink to be reported."""
+    return path.exists() or path.is_symlink()
+
+
 def read_text(path: Path | str) -> str:
     """Return the UTF-8 text of a regular file (BOM stripped)."""
     path = Path(path)
@@ -91,29 +97,44 @@ class CsvTable:
         rows: ``(line number, cells)`` per data row; every row has ``len(fields)`` cells.
     """
 
-    def __init__(self, path: Path | str, required: Sequence[str] = ()) -> None:
-        """Read ``path``; raise RecordingError if a ``required`` column is missing."""
+    def __init__(self, path: Path | str, required: Sequence[str] = (),
+                 headerless: Callable[[list[str]], Sequence[str] | None] | None = None) -> None:
+        """Read ``path``; raise RecordingError if a ``required`` column is missing.
+
+        ``headerless`` is for formats whose header is optional (MOT): given the first row,
+        it returns the column names when that row is data, or None when it is the header.
+        """
         self.path = Path(path)
         reader = csv.reader(io.StringIO(read_text(self.path), newline=''))
+        start = 1
         try:
             header = next(reader, None)
-            self.fields = [f.strip() for f in header or []]
+            names = headerless(header) if headerless is not None and header else None
+            self.fields = [f.strip() for f in (names or header or [])]
             self.rows: list[tuple[int, list[str]]] = []
+            if names is not None and header:
+                self._add(1, header)
+            start = reader.line_num + 1
             for cells in reader:
-                if not cells:
-                    continue
-                if len(cells) != len(self.fields):
-                    what = 'fewer' if len(cells) < len(self.fields) else 'more'
-                    raise RecordingError(
-                        f'{self.path}:{reader.line_num}: {len(cells)} fields, {what} than the '
-                        f"header's {len(self.fields)} ({','.join(self.fields)})")
-                self.rows.append((reader.line_num, cells))
+                self._add(start, cells)
+                start = reader.line_num + 1
         except csv.Error as err:
-            raise RecordingError(f'{self.path}:{reader.line_num}: bad CSV: {err}') from err
+            raise RecordingError(f'{self.path}:{start}: bad CSV: {err} (in the record starting '
+                                 'at this line)') from err
         missing = [c for c in required if c not in self.fields]
         if missing:
             raise RecordingError(f'{self.path}:1: missing column(s) {missing}; found '
                                  f'{self.fields}')
+
+    def _add(self, line: int, cells: list[str]) -> None:
+        if not cells:
+            return
+        if len(cells) != len(self.fields):
+            what = 'fewer' if len(cells) < len(self.fields) else 'more'
+            raise RecordingError(
+                f'{self.path}:{line}: {len(cells)} fields, {what} than the '
+                f"header's {len(self.fields)} ({','.join(self.fields)[:200]})")
+        self.rows.append((line, cells))
 
     def has(self, column: str | None) -> bool:
         """Whether the header has ``column``."""
@@ -173,18 +194,26 @@ def check_time(value: int, where: str) -> int:
 
 
 def parse_time(text: str, path: Path, line: int, column: str) -> int:
-    """Parse an integer timestamp in ns (``1.6e18`` is allowed: a whole number)."""
+    """Parse an integer timestamp in ns, exactly (``1.6e18`` is allowed: a whole number).
+
+    The text is read as a decimal, never through a float: ``1600000000000000638.9`` is an
+    error, not ``...640``.
+    """
     text = text.strip()
     try:
         value = int(text)
     except ValueError:
         try:
-            number = float(text)
-        except ValueError:
-            number = math.nan
-        if not math.isfinite(number) or number != int(number):
+            number = decimal.Decimal(text)
+            whole = number.is_finite() and number == number.to_integral_value()
+        except decimal.InvalidOperation:
+            whole = False
+        if not whole:
             raise RecordingError(f'{path}:{line}: column {column!r}: {text[:40]!r} is not an '
-                                 'integer timestamp') from None
+                                 'integer timestamp (ns)') from None
+        if number.adjusted() >= 19:   # 10**19 > 2**62: out of range, never int() a 1e308
+            raise RecordingError(f'{path}:{line}: column {column!r}: timestamp {text[:40]} is '
+                                 'outside [0, 2**62) ns')
         value = int(number)
     return check_time(value, f'{path}:{line}: column {column!r}')
 

@@ -30,6 +30,7 @@ import dataclasses
 import json
 import logging
 import math
+import os
 from pathlib import Path
 import re
 from typing import Any
@@ -37,7 +38,7 @@ from typing import Any
 from gaze_object_detector._fs import atomic_dir, remove_stale_temporaries
 from gaze_object_detector.core.errors import RecordingError
 from gaze_object_detector.data.readers import (check_order, check_time, CsvTable,
-                                               MAX_TIME_NS, read_json_object)
+                                               MAX_TIME_NS, present, read_json_object)
 import numpy as np
 
 GAZE_FILE = 'gaze.csv'
@@ -45,6 +46,8 @@ BOXES_FILE = 'boxes.csv'
 META_FILE = 'recording.json'
 GAZE_COLUMNS = ('timestamp_ns', 'x', 'y', 'z')
 BOX_COLUMNS = ('timestamp_ns', 'x1', 'y1', 'x2', 'y2', 'label')
+#: The files of a recording folder (nothing else is written or replaced there).
+RECORDING_FILES = (GAZE_FILE, BOXES_FILE, META_FILE)
 
 #: Scene camera resolutions (width, height) of Pupil Labs trackers.
 PUPIL_INVISIBLE_RESOLUTION = (1088, 1080)
@@ -197,6 +200,9 @@ def read_gaze_csv(path: Path | str, time_col: str = 'timestamp_ns',
                   z_col: str | None = 'z') -> tuple[np.ndarray, np.ndarray]:
     """Read a native ``gaze.csv`` (or any CSV with those columns).
 
+    The ``z`` column is required (a dataset without depth says so with empty cells, never
+    by leaving the column out); ``z_col=None`` reads a CSV without depth.
+
     Returns:
         ``(t_ns int64 (n,), xyz float64 (n, 3))``; empty or non-finite values are NaN.
 
@@ -204,11 +210,11 @@ def read_gaze_csv(path: Path | str, time_col: str = 'timestamp_ns',
         RecordingError: missing column, bad row, non-numeric value, timestamps out of
             range or not increasing.
     """
-    table = CsvTable(path, [time_col, x_col, y_col])
+    table = CsvTable(path, [time_col, x_col, y_col] + ([z_col] if z_col else []))
     t, lines = table.times(time_col)
     check_order(t, lines, table.path, time_col)
     n = len(t)
-    z = table.floats(z_col) if z_col is not None and table.has(z_col) else np.full(n, np.nan)
+    z = table.floats(z_col) if z_col is not None else np.full(n, np.nan)
     xyz = np.column_stack([table.floats(x_col), table.floats(y_col), z]).reshape(-1, 3)
     xyz[~np.isfinite(xyz)] = np.nan
     return t, xyz
@@ -236,6 +242,17 @@ def read_boxes_csv(path: Path | str, width: int = MAX_SIDE_PX, height: int = MAX
     return t, boxes, labels
 
 
+def check_gaze_count(count: int, where: Path | str) -> None:
+    """The rule that makes a recording usable: at least :data:`MIN_GAZE_SAMPLES` samples.
+
+    Applied by the reader and, before anything is written, by :func:`write_recording`, so an
+    import or a simulation never reports success for a recording no reader accepts.
+    """
+    if count < MIN_GAZE_SAMPLES:
+        raise RecordingError(f'{where}: {count} gaze sample(s); a recording needs at least '
+                             f'{MIN_GAZE_SAMPLES} (with distinct, increasing timestamps)')
+
+
 def _size(meta: dict[str, Any], key: str, meta_path: Path) -> int:
     value = meta.get(key)
     if (not isinstance(value, int) or isinstance(value, bool)
@@ -259,11 +276,9 @@ def read_recording(folder: Path | str) -> Recording:
     width, height = _size(meta, 'width', meta_path), _size(meta, 'height', meta_path)
     gaze_path = folder / GAZE_FILE
     gaze_t, gaze_xyz = read_gaze_csv(gaze_path)
-    if len(gaze_t) < MIN_GAZE_SAMPLES:
-        raise RecordingError(f'{gaze_path}: {len(gaze_t)} gaze sample(s); a recording needs '
-                             f'at least {MIN_GAZE_SAMPLES}')
+    check_gaze_count(len(gaze_t), gaze_path)
     boxes_path = folder / BOXES_FILE
-    if boxes_path.exists() or boxes_path.is_symlink():
+    if present(boxes_path):
         box_t, boxes, labels = read_boxes_csv(boxes_path, width, height)
     else:
         box_t, boxes, labels = np.zeros(0, np.int64), np.zeros((0, 4)), ()
@@ -339,7 +354,13 @@ def list_recordings(dataset: Path | str) -> list[str]:
         folders = sorted(p for p in dataset.iterdir() if p.is_dir() and not _hidden(p))
     except OSError as err:
         raise RecordingError(f'{dataset}: cannot list: {err.strerror}') from err
+    seen: dict[str, str] = {}
     for folder in folders:
+        real = os.path.realpath(folder)
+        if real in seen:
+            raise RecordingError(f'{folder}: is the same folder as {dataset / seen[real]} (a '
+                                 'symbolic link); a recording may be in a dataset once')
+        seen[real] = folder.name
         if not (folder / META_FILE).exists():
             has = [f for f in (GAZE_FILE, BOXES_FILE) if (folder / f).exists()]
             what = f'has {" and ".join(has)} but no {META_FILE}' if has else \
@@ -378,6 +399,33 @@ def remove_stale(folder: Path, prefix: str, kind: str) -> list[Path]:
     return stale
 
 
+def check_writable(recording: Recording, dataset: Path | str, overwrite: bool = False) -> Path:
+    """Check that ``recording`` can be written into ``dataset``; return its folder.
+
+    The recording must be usable (:func:`check_gaze_count`); an existing folder needs
+    ``overwrite`` and may hold only a recording's own files (``gaze.csv``, ``boxes.csv``,
+    ``recording.json``): a replace never deletes anything else.
+
+    Raises:
+        RecordingError: naming the recording folder and the problem.
+    """
+    target = Path(dataset) / recording.recording_id
+    check_gaze_count(len(recording.gaze_t), f'recording {recording.recording_id!r}')
+    if not (target.exists() or target.is_symlink()):
+        return target
+    if not overwrite:
+        raise RecordingError(f'{target}: already exists (use overwrite/--force to replace it)')
+    if target.is_symlink() or not target.is_dir():
+        raise RecordingError(f'{target}: is not a recording folder (a file or a link); '
+                             'refusing to replace it')
+    others = sorted(p.name for p in target.iterdir() if p.name not in RECORDING_FILES)
+    if others:
+        raise RecordingError(f'{target}: holds files that are not part of a recording '
+                             f'({", ".join(others[:5])}); --force would delete them: move '
+                             'them out first')
+    return target
+
+
 def write_recording(recording: Recording, dataset: Path | str, overwrite: bool = False) -> Path:
     """Write ``recording`` as ``dataset/<recording_id>/``, atomically.
 
@@ -387,12 +435,11 @@ def write_recording(recording: Recording, dataset: Path | str, overwrite: bool =
     Floats are written with ``repr``, so a write/read round trip is exact.
 
     Raises:
-        RecordingError: the folder exists and ``overwrite`` is false.
+        RecordingError: :func:`check_writable` refuses it.
     """
     dataset = Path(dataset)
     target = dataset / recording.recording_id
-    if target.exists() and not overwrite:
-        raise RecordingError(f'{target}: already exists (use overwrite/--force to replace it)')
+    check_writable(recording, dataset, overwrite)
     remove_stale(dataset, recording.recording_id, TMP_KIND)
     with atomic_dir(target, TMP_KIND) as tmp:
         with (tmp / GAZE_FILE).open('w', encoding='utf-8', newline='') as out:

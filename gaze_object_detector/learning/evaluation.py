@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 import warnings
 
-from gaze_object_detector._fs import atomic_file
+from gaze_object_detector._fs import atomic_file, check_output
 from gaze_object_detector.core.errors import ModelError
 from gaze_object_detector.core.heatmap import FeatureConfig
 from gaze_object_detector.learning.cv import (cached_windows, folds, GridOptions, is_shift,
@@ -32,13 +32,6 @@ PAPER_GRIDS = (5, 10, 15, 20, 25, 30, 35, 40, 45, 50)
 
 __all__ = ['cached_windows', 'evaluate', 'folds', 'GridOptions', 'PAPER_GRIDS',
            'PAPER_WINDOWS', 'plan', 'run_task', 'SCHEMES', 'Task', 'task_signature']
-
-
-def _done(path: Path, signature: str) -> bool:
-    try:
-        return bool(json.loads(path.read_text()).get('signature') == signature)
-    except (OSError, ValueError):
-        return False
 
 
 def run_task(task: Task, dataset: Path | list[Path], out: Path, cv: int = 5, preset: str = 'paper',
@@ -116,7 +109,7 @@ def evaluate(dataset: Path | str | list[Path], out: Path | str, classifiers: lis
         ``{'computed': n, 'skipped': n, 'failed': {task: error}, 'results': [...],
         'files': [...]}``.
     """
-    from gaze_object_detector.learning.runner import run_grid
+    from gaze_object_detector.learning.runner import result_path, run_grid, valid_result
 
     datasets = [Path(dataset)] if isinstance(dataset, (str, Path)) else \
         [Path(d) for d in dataset]
@@ -124,6 +117,7 @@ def evaluate(dataset: Path | str | list[Path], out: Path | str, classifiers: lis
     for folder in datasets:
         if not folder.is_dir():
             raise ModelError(f'dataset folder not found: {folder}')
+    check_output(out, datasets, force=True, what='output folder')  # resumable: may exist
     dataset = datasets[0] if len(datasets) == 1 else datasets
     options = options or GridOptions()
     if scheduler is not None and jobs != 1:
@@ -131,8 +125,8 @@ def evaluate(dataset: Path | str | list[Path], out: Path | str, classifiers: lis
                          'Dask worker runs one task per thread)')
     tasks = plan(classifiers, regressors, windows, grids, dims,
                  list(schemes) + options.shift_schemes())
-    todo = [t for t in tasks if not _done(out / 'results' / f'{t.name}.json',
-                                          task_signature(t, cv, preset, stride, options))]
+    todo = [t for t in tasks if valid_result(result_path(out, t), task_signature(
+        t, cv, preset, stride, options), dataclasses.asdict(t)) is None]
     # Features are cached first (one configuration at a time), then the tasks fit in parallel.
     settings = TaskSettings(dataset, out, cv, preset, stride, options)
     tally = run_grid(task_grid(todo, settings), jobs, scheduler, progress)
@@ -189,7 +183,8 @@ def result_or_gap(task: Task, settings: TaskSettings) -> dict[str, Any]:
     """Return a task's valid result, or a gap (``'missing': 'failed'`` or ``'missing'``)."""
     from gaze_object_detector.learning.runner import error_path, result_path, valid_result
 
-    result = valid_result(result_path(settings.out, task), _signature(task, settings))
+    result = valid_result(result_path(settings.out, task), _signature(task, settings),
+                          dataclasses.asdict(task))
     if result is not None:
         return result
     return {**dataclasses.asdict(task), 'seconds': FeatureConfig(window=task.window).seconds,

@@ -85,14 +85,40 @@ def error_path(out: Path, task: Any) -> Path:
     return out / 'errors' / f'{task.name}.json'
 
 
-def valid_result(path: Path, signature: str) -> dict[str, Any] | None:
-    """Return the result stored in ``path`` if readable and of ``signature``, else None."""
+#: What a result file must hold to be resumed, besides its signature and its task's fields.
+RESULT_FIELDS: dict[str, type | tuple[type, ...]] = {
+    'mean': list, 'sd': list, 'metrics': list, 'fold_scores': list, 'n_windows': int,
+    'n_folds': int, 'seconds': (int, float), 'fit_seconds': (int, float), 'preset': str}
+
+
+def _figures(values: Any) -> bool:
+    return isinstance(values, list) and all(
+        v is None or (isinstance(v, (int, float)) and not isinstance(v, bool)) for v in values)
+
+
+def valid_result(path: Path, signature: str,
+                 task: dict[str, Any] | None = None) -> dict[str, Any] | None:
+    """Return the result stored in ``path`` if it can be resumed, else None (redo the task).
+
+    The one check of a result file: a readable JSON object of ``signature``, holding the
+    ``task`` fields unchanged and every :data:`RESULT_FIELDS` entry with its type, with as
+    many ``mean`` and ``sd`` figures (numbers or null) as ``metrics`` names.
+    """
     try:
-        result = json.loads(path.read_text())
-    except (OSError, ValueError):
+        result = json.loads(path.read_text(encoding='utf-8'))
+    except (OSError, ValueError, RecursionError):
         return None
-    return result if isinstance(result, dict) and result.get('signature') == signature \
-        else None
+    if not isinstance(result, dict) or result.get('signature') != signature:
+        return None
+    if any(result.get(k) != v for k, v in (task or {}).items()):
+        return None
+    if not all(isinstance(result.get(k), t) and not isinstance(result.get(k), bool)
+               for k, t in RESULT_FIELDS.items()):
+        return None
+    if not (_figures(result['mean']) and _figures(result['sd'])
+            and len(result['mean']) == len(result['sd']) == len(result['metrics'])):
+        return None
+    return result
 
 
 def by_config(todo: Sequence[Any]) -> dict[tuple[int, int, int], list[Any]]:

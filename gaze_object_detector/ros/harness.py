@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 import os
+import re
 import threading
 import time
 
@@ -43,19 +44,28 @@ def wait_until(condition: Callable[[], object], timeout_s: float, what: str) -> 
 def run_node(factory: Callable[[], object], name: str, args: list[str] | None = None) -> int:
     """Run a node as the Jazzy ``main()``: spin until Ctrl-C; return the exit code.
 
-    A :class:`GazeDetectorError` from ``factory`` (bad configuration) is one ``[FATAL]
-    cannot start: ...`` line and 1; Ctrl-C or an external shutdown is 0.
+    A bad configuration is one ``[FATAL] cannot start: ...`` line and 1: bad ROS arguments
+    (``--params-file`` missing or not YAML, ``-p`` without ``:=``), a parameter override of
+    the wrong type, or a :class:`GazeDetectorError` from ``factory``. Ctrl-C or an external
+    shutdown is 0.
     """
     import rclpy
+    from rclpy.exceptions import ParameterException
     from rclpy.executors import ExternalShutdownException
 
-    rclpy.init(args=args)
+    logger = rclpy.logging.get_logger(name)
+    try:
+        rclpy.init(args=args)
+    except RuntimeError as err:   # rclpy's RCLError: the ROS arguments did not parse
+        logger.fatal(f'cannot start: bad ROS arguments {ros_arguments(args)}: '
+                     f'{rcl_message(err)}')
+        return 1
     node = None
     try:
         node = factory()
         rclpy.spin(node)  # type: ignore[arg-type]
-    except GazeDetectorError as err:
-        rclpy.logging.get_logger(name).fatal(f'cannot start: {err}')
+    except (GazeDetectorError, ParameterException) as err:
+        logger.fatal(f'cannot start: {one_line(str(err))}')
         return 1
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
@@ -64,6 +74,30 @@ def run_node(factory: Callable[[], object], name: str, args: list[str] | None = 
             node.destroy_node()  # type: ignore[attr-defined]
         rclpy.try_shutdown()
     return 0
+
+
+#: Longest text of a foreign error put into a ``[FATAL]`` line.
+MAX_MESSAGE_CHARS = 400
+
+
+def one_line(text: str) -> str:
+    """``text`` as one line of at most :data:`MAX_MESSAGE_CHARS` characters."""
+    flat = ' '.join(text.split())
+    return flat if len(flat) <= MAX_MESSAGE_CHARS else flat[:MAX_MESSAGE_CHARS] + ' ...'
+
+
+def rcl_message(err: BaseException) -> str:
+    """The reason in an RCLError, without rcl's source locations (``, at src/x.c:12``)."""
+    return one_line(re.sub(r',? at \S+\.c:\d+', '', str(err)))
+
+
+def ros_arguments(args: list[str] | None) -> str:
+    """The ``--ros-args ...`` part of ``args`` (or of ``sys.argv``), quoted for a message."""
+    import sys
+
+    argv = list(sys.argv if args is None else args)
+    cut = argv.index('--ros-args') if '--ros-args' in argv else len(argv)
+    return one_line(repr(' '.join(argv[cut:])))
 
 
 class BackgroundNode:

@@ -35,5 +35,7 @@ def lean_model(model: dict[str, Any], n_features: int) -> LeanModel:
         raise ValueError(f'unknown model kind {kind!r}; known: {sorted(KINDS)}')
     if not isinstance(model.get('arrays'), dict):
         raise ValueError('model arrays missing')
+    if model.get('n_features') not in (None, n_features):   # bundles store it: grid check
+        raise ValueError(f"the model was trained on {model['n_features']!r} features")
     return cls.from_arrays(model['arrays'], {'classifier': model.get('classifier'),
                                              'params': model.get('params') or {}}, n_features)

@@ -23,13 +23,13 @@ the frame has no box. The stored box is the track's box clipped to the image.
 from __future__ import annotations
 
 import argparse
-import csv
 import dataclasses
 import math
 from pathlib import Path
 from typing import Any
 
 from gaze_object_detector.core.errors import RecordingError
+from gaze_object_detector.core.numbers import FRAME_BASE, PIXELS, SIDE_PX
 from gaze_object_detector.data.importers import framing
 from gaze_object_detector.data.importers.base import ImportResult
 from gaze_object_detector.data.importers.pupil_cloud import import_pupil_cloud
@@ -50,16 +50,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--gaze', required=True, type=Path, metavar='DIR',
                         help='the gaze recording: native folder, Pupil Cloud export, or '
                              'Pupil Core export folder')
-    parser.add_argument('--margin', type=float, default=10.0, metavar='PX',
+    parser.add_argument('--margin', type=PIXELS, default=10.0, metavar='PX',
                         help='grow boxes by PX when testing the median gaze point '
                              '(default 10)')
-    parser.add_argument('--frame-base', type=int, default=1,
+    parser.add_argument('--frame-base', type=FRAME_BASE, default=1,
                         help='number of the first scene frame in the track file '
                              '(MOT: 1, the default)')
     parser.add_argument('--label', default='object',
                         help='label prefix when the file has no label column: '
                              '"<label> <id>" (default: object)')
-    parser.add_argument('--resolution', type=int, nargs=2, metavar=('W', 'H'),
+    parser.add_argument('--resolution', type=SIDE_PX, nargs=2, metavar=('W', 'H'),
                         help='scene resolution (Pupil Core gaze; overrides Pupil Cloud)')
     parser.add_argument('--id', dest='recording_id',
                         help='recording id (default: the id of the gaze recording)')
@@ -74,13 +74,11 @@ def load(source: Path, options: dict[str, Any]) -> ImportResult:
     source = Path(source)
     if options.get('gaze') is None:
         raise RecordingError(f'{FORMAT} needs --gaze DIR (the gaze recording)')
-    margin = float(options.get('margin', 10.0))
-    if not margin >= 0:
-        raise RecordingError(f'--margin must be >= 0 pixels, got {margin!r}')
+    margin = float(PIXELS.check(options.get('margin', 10.0), '--margin'))
     rec = read_gaze(Path(options['gaze']), options)
     drops = framing.DropCounter()
     tracks = read_tracks(source, str(options.get('label') or 'object'), drops)
-    base = int(options.get('frame_base', 1))
+    base = FRAME_BASE.check(options.get('frame_base', 1), '--frame-base')
     by_frame: dict[int, list[tuple[int, tuple[float, float, float, float], str]]] = {}
     for frame, track, box, label in tracks:
         index = frame - base
@@ -123,34 +121,23 @@ def read_tracks(path: Path, prefix: str, drops: framing.DropCounter
     """Rows of a track file as ``(frame, track id, (x1, y1, x2, y2), label)``.
 
     A file whose first cell is a number is MOT style without header; otherwise the first
-    row names the columns.
+    row names the columns. Every row has as many cells as the first (``CsvTable``'s rule).
 
     Raises:
         RecordingError: missing file, a row with too few cells, bad numbers, negative size.
     """
-    if not path.is_file():
-        raise RecordingError(f'{path}: file not found')
+    table = framing.read_table(path, [], headerless=_mot_columns)
+    return _rows(table, prefix, drops)
+
+
+def _mot_columns(first: list[str]) -> list[str] | None:
+    """MOT column names (then ``col8``, ...) when the first row is data (a number first)."""
     try:
-        with path.open(newline='', encoding='utf-8-sig') as handle:
-            reader = csv.reader(handle)
-            records, start = [], 1
-            for cells in reader:
-                if cells and any(c.strip() for c in cells):
-                    records.append((start, [c.strip() for c in cells]))
-                start = reader.line_num + 1
-    except OSError as err:
-        raise RecordingError(f'{path}: cannot read: {err.strerror}') from err
-    except (csv.Error, UnicodeDecodeError) as err:
-        raise RecordingError(f'{path}: not a readable CSV file: {err}') from err
-    if not records:
-        return []
-    try:
-        float(records[0][1][0])
-        columns = list(MOT_COLUMNS)
+        float(first[0])
     except ValueError:
-        columns, records = records[0][1], records[1:]
-    rows = [framing.Row(line, dict(zip(columns, cells))) for line, cells in records]
-    return _rows(framing.Table(path, columns, rows), prefix, drops)
+        return None
+    extra = [f'col{k + 1}' for k in range(len(MOT_COLUMNS), len(first))]
+    return list(MOT_COLUMNS[:max(len(first), 6)]) + extra   # conf (7th) is optional
 
 
 def _rows(table: framing.Table, prefix: str, drops: framing.DropCounter

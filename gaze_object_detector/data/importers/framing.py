@@ -17,16 +17,17 @@ Rules shared by those importers (``docs/importers.md`` states them for users):
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Sequence
-import csv
+from collections.abc import Callable, Iterator, Sequence
 import dataclasses
-import json
 import math
 from pathlib import Path
 from typing import Any
 
 from gaze_object_detector.core.errors import RecordingError
+from gaze_object_detector.core.numbers import SIDE_PX
 from gaze_object_detector.data.importers.pupil_cloud import import_pupil_cloud
+from gaze_object_detector.data.readers import (CsvTable, MAX_TIME_NS, parse_float, parse_time,
+                                               present, read_json_object)
 from gaze_object_detector.data.recording import Recording
 import numpy as np
 
@@ -44,85 +45,74 @@ class Row:
 
 @dataclasses.dataclass
 class Table:
-    """A CSV file read whole: its path, its column names and its rows."""
+    """A CSV file read whole by :class:`~..readers.CsvTable`: path, column names and rows.
+
+    Cells are read by one rule each: :meth:`number` (finite; empty is missing),
+    :meth:`integer` (whole, ``|n| < 2**62``), :meth:`time` (ns timestamps as
+    :func:`~..readers.parse_time`), :meth:`boolean` and :meth:`text`.
+    """
 
     path: Path
     columns: list[str]
     rows: list[Row]
 
     def number(self, row: Row, column: str, missing: float = math.nan) -> float:
-        """Return the cell as a float; an empty cell is ``missing``."""
-        text = (row.cells.get(column) or '').strip()
+        """Return the cell as a finite float; an empty cell is ``missing``."""
+        text = self.text(row, column)
         if text == '':
             return missing
-        try:
-            return float(text)
-        except ValueError:
-            raise RecordingError(f'{self.path}:{row.line}: column {column!r}: {text!r} is '
-                                 'not a number') from None
+        value = parse_float(text, self.path, row.line, column)
+        if not math.isfinite(value):
+            raise RecordingError(f'{self.path}:{row.line}: column {column!r}: {text[:40]!r} is '
+                                 'not a finite number')
+        return value
 
     def integer(self, row: Row, column: str) -> int:
-        """Return the cell as a whole number (``12`` or ``12.0``; empty or fractional: error)."""
-        text = (row.cells.get(column) or '').strip()
+        """Return the cell as a whole number (``12`` or ``12.0``) of magnitude below 2**62."""
+        text = self.text(row, column)
         try:
-            return int(text)
+            value = int(text)
         except ValueError:
-            pass
-        value = self.number(row, column)
-        if not math.isfinite(value) or value != int(value):
-            raise RecordingError(f'{self.path}:{row.line}: column {column!r}: {text!r} is '
-                                 'not an integer')
-        return int(value)
+            number = self.number(row, column)
+            if not math.isfinite(number) or number != int(number):
+                raise RecordingError(f'{self.path}:{row.line}: column {column!r}: {text!r} is '
+                                     'not an integer') from None
+            value = int(number)
+        if not -MAX_TIME_NS < value < MAX_TIME_NS:
+            raise RecordingError(f'{self.path}:{row.line}: column {column!r}: {text[:40]} is '
+                                 'outside (-2**62, 2**62)')
+        return value
+
+    def time(self, row: Row, column: str) -> int:
+        """Return the cell as an integer timestamp in ns (in ``[0, 2**62)``)."""
+        return parse_time(self.text(row, column), self.path, row.line, column)
 
     def boolean(self, row: Row, column: str) -> bool:
         """Return the cell as a boolean: ``True``/``False`` (any case), ``1``/``0``."""
-        text = (row.cells.get(column) or '').strip().lower()
+        text = self.text(row, column).lower()
         if text in _TRUE:
             return True
         if text in _FALSE:
             return False
-        raise RecordingError(f'{self.path}:{row.line}: column {column!r}: {text!r} is not a '
-                             'boolean (allowed: True, False, 1, 0)')
+        raise RecordingError(f'{self.path}:{row.line}: column {column!r}: {text[:40]!r} is not '
+                             'a boolean (allowed: True, False, 1, 0)')
 
     def text(self, row: Row, column: str) -> str:
         """Return the cell stripped of white space ('' when the column is absent)."""
         return (row.cells.get(column) or '').strip()
 
 
-def read_table(path: Path, required: Sequence[str]) -> Table:
-    """Read a CSV file with a header row; every name in ``required`` must be a column.
+def read_table(path: Path, required: Sequence[str],
+               headerless: Callable[[list[str]], Sequence[str] | None] | None = None) -> Table:
+    """Read a CSV file with :class:`~..readers.CsvTable` (its rules: regular UTF-8 file, every
+    row exactly the header's fields); every name in ``required`` must be a column.
 
     Raises:
-        RecordingError: file missing or unreadable, a required column missing, a row with
-            more cells than the header.
+        RecordingError: naming the file and line of the first problem.
     """
-    if not path.is_file():
-        raise RecordingError(f'{path}: file not found')
-    try:
-        with path.open(newline='', encoding='utf-8-sig') as handle:
-            return _read_rows(path, csv.reader(handle), required)
-    except OSError as err:
-        raise RecordingError(f'{path}: cannot read: {err.strerror}') from err
-    except (csv.Error, UnicodeDecodeError) as err:
-        raise RecordingError(f'{path}: not a readable CSV file: {err}') from err
-
-
-def _read_rows(path: Path, reader: Any, required: Sequence[str]) -> Table:
-    header = next(reader, None)
-    columns = [c.strip() for c in header or []]
-    missing = [c for c in required if c not in columns]
-    if missing:
-        raise RecordingError(f'{path}:1: missing column(s) {missing}; found {columns}')
-    rows: list[Row] = []
-    start = reader.line_num + 1
-    for cells in reader:
-        if cells and any(c.strip() for c in cells):
-            if len(cells) > len(columns):
-                raise RecordingError(f'{path}:{start}: {len(cells)} cells but the header '
-                                     f'has {len(columns)} columns')
-            rows.append(Row(start, dict(zip(columns, cells))))
-        start = reader.line_num + 1
-    return Table(path, columns, rows)
+    table = CsvTable(path, required, headerless)
+    rows = [Row(line, dict(zip(table.fields, cells))) for line, cells in table.rows]
+    return Table(table.path, table.fields, rows)
 
 
 def frame_of_samples(sample_t: np.ndarray, frame_t: np.ndarray) -> np.ndarray:
@@ -183,19 +173,14 @@ def resolution_option(options: dict[str, Any]) -> tuple[int, int] | None:
     """Return ``options['resolution']`` as ``(width, height)``, None when not given.
 
     Raises:
-        RecordingError: not two positive integers.
+        GazeDetectorError: not two integers in ``numbers.SIDE_PX``'s range.
     """
     value = options.get('resolution')
     if value is None:
         return None
-    try:
-        width, height = (int(v) for v in value)
-    except (TypeError, ValueError):
-        raise RecordingError(f'--resolution: expected W H (two positive integers), '
-                             f'got {value!r}') from None
-    if width <= 0 or height <= 0:
-        raise RecordingError(f'--resolution: expected W H (two positive integers), '
-                             f'got {value!r}')
+    if not isinstance(value, (list, tuple)) or len(value) != 2:
+        raise RecordingError(f'--resolution: expected W H (two integers), got {value!r}')
+    width, height = (SIDE_PX.check(v, '--resolution') for v in value)
     return width, height
 
 
@@ -307,11 +292,9 @@ def cloud_timeseries(path: Path, resolution: tuple[int, int] | None) -> dict[str
 
 
 def _info_id(info: Path) -> str:
-    try:
-        data = json.loads(info.read_text(encoding='utf-8')) if info.is_file() else {}
-    except (OSError, json.JSONDecodeError) as err:
-        raise RecordingError(f'{info}: cannot read: {err}') from err
-    return str(data.get('recording_id', '')) if isinstance(data, dict) else ''
+    if not present(info):
+        return ''
+    return str(read_json_object(info).get('recording_id', ''))
 
 
 def valid_at(recording: Recording, sample_t: np.ndarray) -> np.ndarray:
@@ -356,7 +339,7 @@ def enrichment_sections(table: Table, on_column: str, timeseries: dict[str, Reco
     appended when the recording has several sections.
     """
     keys = [(table.text(r, 'recording id'), table.text(r, 'section id')) for r in table.rows]
-    times = np.array([table.integer(r, 'timestamp [ns]') for r in table.rows], dtype=np.int64)
+    times = np.array([table.time(r, 'timestamp [ns]') for r in table.rows], dtype=np.int64)
     on = np.array([table.boolean(r, on_column) for r in table.rows], dtype=bool)
     groups = list(group_by(keys))
     sections_of: dict[str, int] = {}

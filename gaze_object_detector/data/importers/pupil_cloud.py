@@ -14,9 +14,10 @@ import re
 from typing import Any
 
 from gaze_object_detector.core.errors import RecordingError
+from gaze_object_detector.core.numbers import SIDE_PX
 from gaze_object_detector.data.importers.base import ImportResult
 from gaze_object_detector.data.importers.box_csv import add_box_arguments, attach_boxes
-from gaze_object_detector.data.readers import check_order, CsvTable, read_json_object
+from gaze_object_detector.data.readers import check_order, CsvTable, present, read_json_object
 from gaze_object_detector.data.recording import (PUPIL_INVISIBLE_RESOLUTION, PUPIL_NEON_RESOLUTION,
                                                  Recording)
 import numpy as np
@@ -29,7 +30,7 @@ TIME = 'timestamp [ns]'
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the options of this format (recording naming, resolution, external boxes)."""
     add_naming_arguments(parser)
-    parser.add_argument('--resolution', type=int, nargs=2, metavar=('W', 'H'),
+    parser.add_argument('--resolution', type=SIDE_PX, nargs=2, metavar=('W', 'H'),
                         help='scene resolution (default: Invisible 1088x1080, or Neon '
                              '1600x1200 when info.json says Neon)')
     add_box_arguments(parser)
@@ -76,7 +77,7 @@ def read_pupil_cloud(export_dir: Path | str, recording_id: str | None = None,
     if not export_dir.is_dir():
         raise RecordingError(f'{export_dir}: export folder not found')
     info_path = export_dir / 'info.json'
-    info = read_json_object(info_path) if info_path.exists() else {}
+    info = read_json_object(info_path) if present(info_path) else {}
     gaze = CsvTable(export_dir / 'gaze.csv', [TIME, 'gaze x [px]', 'gaze y [px]'])
     t, lines = gaze.times(TIME)
     check_order(t, lines, gaze.path, TIME)

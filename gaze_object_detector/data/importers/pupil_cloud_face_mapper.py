@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from gaze_object_detector.core.errors import RecordingError
+from gaze_object_detector.core.numbers import PIXELS, SIDE_PX
 from gaze_object_detector.data.importers import framing
 from gaze_object_detector.data.importers.base import ImportResult
 import numpy as np
@@ -43,10 +44,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='Pupil Cloud timeseries export of the same recording(s)')
     parser.add_argument('--label', default='face',
                         help='object label of the face boxes (default: face)')
-    parser.add_argument('--margin', type=float, default=0.0, metavar='PX',
+    parser.add_argument('--margin', type=PIXELS, default=0.0, metavar='PX',
                         help='grow face boxes by PX when choosing the face looked at '
                              '(default 0; the stored box is not grown)')
-    parser.add_argument('--resolution', type=int, nargs=2, metavar=('W', 'H'),
+    parser.add_argument('--resolution', type=SIDE_PX, nargs=2, metavar=('W', 'H'),
                         help='scene camera resolution (default: from info.json)')
 
 
@@ -56,9 +57,7 @@ def load(source: Path, options: dict[str, Any]) -> ImportResult:
     Raises:
         RecordingError: naming the file and line of the first problem.
     """
-    margin = float(options.get('margin') or 0.0)
-    if not margin >= 0:
-        raise RecordingError(f'--margin must be >= 0 pixels, got {margin!r}')
+    margin = float(PIXELS.check(options.get('margin') or 0.0, '--margin'))
     source = Path(source)
     timeseries = framing.enrichment_timeseries(source, options, FORMAT, 'Face Mapper')
     drops = framing.DropCounter()
@@ -87,7 +86,7 @@ def read_faces(source: Path) -> tuple[np.ndarray, list[tuple[float, float, float
     times: list[int] = []
     boxes: list[tuple[float, float, float, float]] = []
     for row in table.rows:
-        times.append(table.integer(row, 'timestamp [ns]'))
+        times.append(table.time(row, 'timestamp [ns]'))
         x1, y1, x2, y2 = (table.number(row, c) for c in BOX_COLUMNS)
         if not all(np.isfinite([x1, y1, x2, y2])):
             raise RecordingError(f'{path}:{row.line}: face box has an empty corner '

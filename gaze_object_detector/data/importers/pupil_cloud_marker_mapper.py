@@ -26,6 +26,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from gaze_object_detector.core.numbers import SIDE_PX
 from gaze_object_detector.data.importers import framing
 from gaze_object_detector.data.importers.base import ImportResult
 import numpy as np
@@ -45,7 +46,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='Pupil Cloud timeseries export of the same recording(s)')
     parser.add_argument('--label', default='surface',
                         help='object label of the surface boxes (default: surface)')
-    parser.add_argument('--resolution', type=int, nargs=2, metavar=('W', 'H'),
+    parser.add_argument('--resolution', type=SIDE_PX, nargs=2, metavar=('W', 'H'),
                         help='scene camera resolution (default: from info.json, '
                              'Invisible or Neon)')
 
@@ -100,7 +101,7 @@ def read_surface_positions(path: Path,
     times: list[int] = []
     boxes: list[tuple[float, float, float, float]] = []
     for row in table.rows:
-        t = table.integer(row, 'timestamp [ns]')
+        t = table.time(row, 'timestamp [ns]')
         values = [table.number(row, c) for c in CORNER_COLUMNS]
         if not all(np.isfinite(values)):
             drops.add('surface position rows with empty corners (not localized): no box')

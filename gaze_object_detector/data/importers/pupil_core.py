@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from gaze_object_detector.core.errors import RecordingError
+from gaze_object_detector.core.numbers import SIDE_PX, UNIT
 from gaze_object_detector.data.importers.base import ImportResult
 from gaze_object_detector.data.importers.box_csv import add_box_arguments, attach_boxes
 from gaze_object_detector.data.importers.pupil_cloud import add_naming_arguments, safe_id
@@ -32,11 +33,11 @@ DEFAULT_SCENE_RATE_HZ = 30.0
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the options of this format."""
     add_naming_arguments(parser)
-    parser.add_argument('--resolution', type=int, nargs=2, metavar=('W', 'H'),
+    parser.add_argument('--resolution', type=SIDE_PX, nargs=2, metavar=('W', 'H'),
                         help='scene camera resolution in pixels (required)')
     parser.add_argument('--world-timestamps', type=Path,
                         help='scene frame timestamps CSV (default: 30 Hz over the gaze span)')
-    parser.add_argument('--min-confidence', type=float, default=0.6,
+    parser.add_argument('--min-confidence', type=UNIT, default=0.6,
                         help='samples below this confidence are invalid (0.6)')
     add_box_arguments(parser)
 
@@ -68,6 +69,7 @@ def import_pupil_core(gaze_positions: Path | str, resolution: tuple[int, int],
 def _gaze(path: Path, resolution: tuple[int, int], min_confidence: float,
           dropped: list[str]) -> tuple[np.ndarray, np.ndarray]:
     width, height = resolution
+    UNIT.check(min_confidence, '--min-confidence')
     table = CsvTable(path, ['gaze_timestamp', 'norm_pos_x', 'norm_pos_y'])
     t = np.asarray([seconds_to_ns(v, path, line, 'gaze_timestamp') for v, (line, _)
                     in zip(table.floats('gaze_timestamp'), table.rows)], dtype=np.int64)

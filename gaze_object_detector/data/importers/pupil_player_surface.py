@@ -34,6 +34,7 @@ import re
 from typing import Any
 
 from gaze_object_detector.core.errors import RecordingError
+from gaze_object_detector.core.numbers import SIDE_PX, UNIT
 from gaze_object_detector.data.importers import framing
 from gaze_object_detector.data.importers.base import ImportResult
 from gaze_object_detector.data.importers.pupil_core import import_pupil_core
@@ -53,10 +54,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--surface', action='append', required=True, metavar='NAME',
                         help='surface name (the <NAME> of surf_positions_<NAME>.csv); '
                              'repeat for several surfaces')
-    parser.add_argument('--resolution', type=int, nargs=2, metavar=('W', 'H'),
+    parser.add_argument('--resolution', type=SIDE_PX, nargs=2, metavar=('W', 'H'),
                         help='scene camera resolution, needed when world.intrinsics of the '
                              'recording cannot be read')
-    parser.add_argument('--min-confidence', type=float, default=0.6,
+    parser.add_argument('--min-confidence', type=UNIT, default=0.6,
                         help='gaze below this confidence is invalid and not counted in the '
                              'looked-at vote (default 0.6)')
     parser.add_argument('--id', dest='recording_id',
@@ -161,7 +162,8 @@ def _intrinsics_resolutions(path: Path, msgpack: Any) -> list[tuple[int, int]]:
     for value in (data.values() if isinstance(data, dict) else []):
         size = value.get('resolution') if isinstance(value, dict) else None
         if isinstance(size, (list, tuple)) and len(size) == 2:
-            found.append((int(size[0]), int(size[1])))
+            found.append((SIDE_PX.check(size[0], f'{path}: resolution'),
+                          SIDE_PX.check(size[1], f'{path}: resolution')))
     return found
 
 

@@ -14,14 +14,13 @@ Pure NumPy (matplotlib, Agg backend, only for the optional figure).
 from __future__ import annotations
 
 from collections.abc import Sequence
-import csv
 import dataclasses
 import math
 from pathlib import Path
 from typing import Any
 
-from gaze_object_detector.core.errors import RecordingError
 from gaze_object_detector.data.importers.pupil_cloud import import_pupil_cloud
+from gaze_object_detector.data.readers import CsvTable
 from gaze_object_detector.data.recording import Recording
 from gaze_object_detector.data.simulate.camera import PUPIL_INVISIBLE
 from gaze_object_detector.data.simulate.dataset import simulate_many
@@ -31,6 +30,9 @@ import numpy as np
 PX_PER_DEG = PUPIL_INVISIBLE.px_per_deg
 
 QUANTILES = (5, 25, 50, 75, 95)
+#: Columns read from the export's ``fixations.csv``.
+FIXATION_COLUMNS = ('start timestamp [ns]', 'end timestamp [ns]', 'fixation x [px]',
+                    'fixation y [px]')
 
 
 @dataclasses.dataclass(frozen=True)
@@ -109,24 +111,12 @@ def real_events(export_dir: Path | str) -> tuple[Recording, Events]:
     """
     export_dir = Path(export_dir)
     recording = import_pupil_cloud(export_dir)
-
-    def table(name: str) -> list[dict[str, str]]:
-        path = export_dir / name
-        if not path.is_file():
-            raise RecordingError(f'{path}: file not found (a Pupil Cloud export has it)')
-        with path.open(newline='', encoding='utf-8') as handle:
-            return list(csv.DictReader(handle))
-
-    try:
-        fix = table('fixations.csv')
-        start = np.array([int(r['start timestamp [ns]']) for r in fix])
-        end = np.array([int(r['end timestamp [ns]']) for r in fix])
-        centre = np.array([[float(r['fixation x [px]']), float(r['fixation y [px]'])]
-                           for r in fix]).reshape(-1, 2)
-        blinks = np.array([float(r['duration [ms]']) / 1e3 for r in table('blinks.csv')])
-    except (KeyError, ValueError) as err:
-        raise RecordingError(f'{export_dir}: fixations.csv/blinks.csv: bad or missing '
-                             f'column ({err})') from err
+    fix = CsvTable(export_dir / 'fixations.csv', FIXATION_COLUMNS)
+    start, _ = fix.times('start timestamp [ns]')
+    end, _ = fix.times('end timestamp [ns]')
+    centre = np.column_stack([fix.floats('fixation x [px]'),
+                              fix.floats('fixation y [px]')]).reshape(-1, 2)
+    blinks = CsvTable(export_dir / 'blinks.csv', ['duration [ms]']).floats('duration [ms]') / 1e3
     close = (start[1:] - end[:-1]) < 100e6
     amps = np.hypot(*(centre[1:] - centre[:-1]).T)[close] / PX_PER_DEG
     return recording, Events((end - start) / 1e9, amps, blinks)

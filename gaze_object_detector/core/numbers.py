@@ -1,0 +1,110 @@
+"""Allowed ranges of numbers given by users: options, and numbers read from import sources.
+
+One :class:`NumberRule` per kind of number, applied in one place whether the number comes from
+a command-line option (the rule is the option's argparse ``type``) or from a file (an
+importer calls :meth:`NumberRule.check` with the file and line). NaN and infinities are
+never allowed; integers are Python integers (no float rounding), bounded so that NumPy's
+int64 arithmetic on them cannot overflow. Stdlib only.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+from typing import Any
+
+from gaze_object_detector.core.errors import GazeDetectorError
+
+#: Largest magnitude of an integer option or import number (int64 sums stay exact).
+MAX_INT = 2 ** 62
+
+
+def _text(value: float) -> str:
+    return f'{value:,}'.replace(',', '_') if isinstance(value, int) and abs(value) >= 10 ** 6 \
+        else f'{value:g}' if isinstance(value, float) else str(value)
+
+
+@dataclasses.dataclass(frozen=True)
+class NumberRule:
+    """A range of allowed numbers: ``[lo, hi]`` (``lo`` excluded with ``lo_open``).
+
+    ``extra`` lists single values allowed besides the range (``0`` for "off", ``-1`` for
+    "all"). ``integer`` rules take whole numbers written as integers (``12``, not ``12.0``).
+    """
+
+    lo: float
+    hi: float
+    integer: bool = False
+    lo_open: bool = False
+    extra: tuple[int, ...] = ()
+
+    def describe(self) -> str:
+        """The allowed values in words, e.g. ``an integer in [2, 100] or 0``."""
+        kind = 'an integer' if self.integer else 'a number'
+        left = '(' if self.lo_open else '['
+        text = f'{kind} in {left}{_text(self.lo)}, {_text(self.hi)}]'
+        return text + ''.join(f' or {v}' for v in self.extra)
+
+    def allows(self, value: Any) -> bool:
+        """Whether ``value`` (already a number) follows the rule."""
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            return False
+        if self.integer and not isinstance(value, int):
+            return False
+        if value in self.extra:
+            return True
+        if not math.isfinite(value):
+            return False
+        above = value > self.lo if self.lo_open else value >= self.lo
+        return above and value <= self.hi
+
+    def check(self, value: Any, what: str) -> Any:
+        """Return ``value`` if allowed; else raise GazeDetectorError naming ``what``."""
+        if not self.allows(value):
+            raise GazeDetectorError(f'{what}: {str(value)[:40]!s} is not {self.describe()}')
+        return value
+
+    def parse(self, text: str) -> int | float:
+        """Parse ``text`` by the rule; raise ValueError with the reason."""
+        text = str(text).strip()
+        try:
+            value: int | float = int(text) if self.integer else float(text)
+        except ValueError:
+            raise ValueError(f'{text[:40]!r} is not {self.describe()}') from None
+        if not self.allows(value):
+            raise ValueError(f'{text[:40]!r} is not {self.describe()}')
+        return value
+
+    def __call__(self, text: str) -> int | float:
+        """Argparse ``type``: the parsed number, or an ArgumentTypeError with the reason."""
+        try:
+            return self.parse(text)
+        except ValueError as err:
+            raise argparse.ArgumentTypeError(str(err)) from None
+
+
+#: Counts and sizes (windows, grids, recordings, queue depths, ...).
+POSITIVE_INT = NumberRule(1, 1_000_000, integer=True)
+#: Durations, rates, sizes in physical units.
+POSITIVE = NumberRule(0, 1e9, lo_open=True)
+#: Random seeds (NumPy's and scikit-learn's ``random_state`` take 32 bits).
+SEED = NumberRule(0, 2 ** 32 - 1, integer=True)
+#: Cross-validation folds.
+FOLDS = NumberRule(2, 100, integer=True)
+#: ``train --cv``: folds, or 0 for none.
+FOLDS_OR_OFF = NumberRule(2, 100, integer=True, extra=(0,))
+#: Parallel jobs (joblib): a count, or -1 for every CPU.
+JOBS = NumberRule(1, 1024, integer=True, extra=(-1,))
+#: Bundle size limits in MB.
+MEGABYTES = NumberRule(0, 1e6, lo_open=True)
+#: Probabilities, confidences, operating thresholds.
+UNIT = NumberRule(0, 1)
+#: Pixel margins.
+PIXELS = NumberRule(0, 65536)
+#: Scene image sides in pixels (``data.recording.MAX_SIDE_PX``).
+SIDE_PX = NumberRule(1, 65536, integer=True)
+#: Number of the first scene frame in an annotation file (usually 0 or 1).
+FRAME_BASE = NumberRule(0, 2 ** 31, integer=True)
+#: Fraction of simulated frames with an object.
+SHARE = NumberRule(0, 1, lo_open=True)
