@@ -105,7 +105,7 @@ class CsvTable:
         it returns the column names when that row is data, or None when it is the header.
         """
         self.path = Path(path)
-        reader = csv.reader(io.StringIO(read_text(self.path), newline=''))
+        reader = csv.reader(io.StringIO(read_text(self.path), newline=''), strict=True)
         start = 1
         try:
             header = next(reader, None)
