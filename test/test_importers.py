@@ -7,6 +7,7 @@ from gaze_object_detector.core.errors import RecordingError
 from gaze_object_detector.data.importers import IMPORTERS, option_defaults
 from gaze_object_detector.data.importers.base import ImportResult
 from gaze_object_detector.data.recording import read_recording
+import numpy as np
 import pytest
 
 REAL = Path(__file__).resolve().parent / 'data' / 'pupil_invisible_example'
@@ -107,3 +108,55 @@ def test_convert_from_a_format_with_required_options_is_one_error(tmp_path):
     fake = types.SimpleNamespace(FORMAT='fake', add_arguments=add_arguments)
     with pytest.raises(RecordingError, match=r'fake needs --gaze, which convert --from cannot'):
         option_defaults(fake)
+
+
+# ---------------------------------------------------------- one CSV reader for every importer
+
+
+def _csv(path, text):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(text, encoding='utf-8')
+    return path
+
+
+def test_annotation_tables_follow_the_csv_table_rules(tmp_path):
+    """framing.read_table is CsvTable: short rows, inf, FIFOs are errors at their line."""
+    import os
+
+    from gaze_object_detector.data.importers import framing
+
+    short = _csv(tmp_path / 'short.csv', 'a,b,c\n1,2,3\n1,2\n')
+    with pytest.raises(RecordingError, match=r"short.csv:3: 2 fields, fewer than the header's 3"):
+        framing.read_table(short, ['a'])
+    table = framing.read_table(_csv(tmp_path / 'inf.csv', 'a,b\n1,inf\n2,\n3,nan\n'), ['a'])
+    with pytest.raises(RecordingError, match=r"inf.csv:2: column 'b': 'inf' is not a finite"):
+        table.number(table.rows[0], 'b')
+    assert np.isnan(table.number(table.rows[1], 'b'))        # empty: missing, not an error
+    with pytest.raises(RecordingError, match=r"inf.csv:4: column 'b': 'nan' is not a finite"):
+        table.number(table.rows[2], 'b')
+    fifo = tmp_path / 'fifo.csv'
+    os.mkfifo(fifo)
+    with pytest.raises(RecordingError, match=r'fifo.csv: is a FIFO'):
+        framing.read_table(fifo, [])
+
+
+def test_box_tracks_and_compare_real_read_through_the_csv_table(tmp_path):
+    from gaze_object_detector.data.importers import box_tracks, framing
+    from gaze_object_detector.data.simulate.compare_real import real_events
+
+    gt = _csv(tmp_path / 'gt.txt', '1,1,10,10,5,5,1,1,1\n2,1,10,10,5,5\n')
+    with pytest.raises(RecordingError, match=r"gt.txt:2: 6 fields, fewer than the header's 9"):
+        box_tracks.read_tracks(gt, 'object', framing.DropCounter())
+    gt = _csv(tmp_path / 'gt.txt', 'frame,id,x,y,w,h\n1,1,10,10,inf,5\n')
+    with pytest.raises(RecordingError, match=r"gt.txt:2: column 'w': 'inf' is not a finite"):
+        box_tracks.read_tracks(gt, 'object', framing.DropCounter())
+    export = tmp_path / 'export'
+    import shutil
+
+    shutil.copytree(REAL, export)
+    fixations = export / 'fixations.csv'
+    lines = fixations.read_text(encoding='utf-8').splitlines()
+    lines[3] = ','.join(lines[3].split(',')[:3])
+    fixations.write_text('\n'.join(lines) + '\n', encoding='utf-8')
+    with pytest.raises(RecordingError, match=r'fixations.csv:4: 3 fields, fewer than'):
+        real_events(export)
