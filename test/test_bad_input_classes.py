@@ -105,14 +105,14 @@ def write_csv(path: Path, header: list[str] | None, rows: list[list[object]]) ->
 
 
 def real_export(tmp_path: Path) -> Path:
-    """A copy of the real Pupil Cloud example export, to damage."""
+    """Copy the real Pupil Cloud example export, to damage it."""
     folder = tmp_path / 'export'
     shutil.copytree(REAL, folder)
     return folder
 
 
 def marker_mapper(tmp_path: Path, stamp: object = None, rows: int | None = None) -> Path:
-    """A Marker Mapper enrichment on the real timeseries (first gaze stamp replaced)."""
+    """Write a Marker Mapper enrichment on the real timeseries (first gaze stamp replaced)."""
     world = [line.split(',')[2] for line in
              (REAL / 'world_timestamps.csv').read_text().splitlines()[1:]]
     gaze = [line.split(',')[2] for line in (REAL / 'gaze.csv').read_text().splitlines()[1:]]

@@ -6,7 +6,7 @@ import argparse
 from typing import Any, NoReturn
 
 from gaze_object_detector.core.errors import GazeDetectorError
-from gaze_object_detector.core.numbers import POSITIVE, POSITIVE_INT
+from gaze_object_detector.core.ranges import POSITIVE, POSITIVE_INT
 
 
 class Parser(argparse.ArgumentParser):

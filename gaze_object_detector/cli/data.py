@@ -9,7 +9,7 @@ from pathlib import Path
 from gaze_object_detector.cli.args import (add_feature_args, feature_config, positive_float,
                                            positive_int)
 from gaze_object_detector.core.errors import GazeDetectorError
-from gaze_object_detector.core.numbers import SEED, SHARE
+from gaze_object_detector.core.ranges import SEED, SHARE
 
 
 def _add_data_commands(sub: argparse._SubParsersAction) -> None:

@@ -8,7 +8,7 @@ import sys
 
 from gaze_object_detector.cli.args import (add_feature_args, feature_config, positive_int,
                                            split_methods)
-from gaze_object_detector.core.numbers import FOLDS, FOLDS_OR_OFF, JOBS, MEGABYTES, SEED, UNIT
+from gaze_object_detector.core.ranges import FOLDS, FOLDS_OR_OFF, JOBS, MEGABYTES, SEED, UNIT
 from gaze_object_detector.learning.registry import CLASSIFIERS, PRESETS, REGRESSORS
 
 

@@ -46,7 +46,7 @@ BOXES_FILE = 'boxes.csv'
 META_FILE = 'recording.json'
 GAZE_COLUMNS = ('timestamp_ns', 'x', 'y', 'z')
 BOX_COLUMNS = ('timestamp_ns', 'x1', 'y1', 'x2', 'y2', 'label')
-#: The files of a recording folder (nothing else is written or replaced there).
+#: The files of a recording folder: a replace (``--force``) deletes nothing else.
 RECORDING_FILES = (GAZE_FILE, BOXES_FILE, META_FILE)
 
 #: Scene camera resolutions (width, height) of Pupil Labs trackers.
@@ -198,23 +198,15 @@ class Recording:
 def read_gaze_csv(path: Path | str, time_col: str = 'timestamp_ns',
                   x_col: str = 'x', y_col: str = 'y',
                   z_col: str | None = 'z') -> tuple[np.ndarray, np.ndarray]:
-    """Read a native ``gaze.csv`` (or any CSV with those columns).
+    """Read a native ``gaze.csv``: ``(t_ns int64 (n,), xyz float64 (n, 3))``, NaN if unknown.
 
-    The ``z`` column is required (a dataset without depth says so with empty cells, never
-    by leaving the column out); ``z_col=None`` reads a CSV without depth.
-
-    Returns:
-        ``(t_ns int64 (n,), xyz float64 (n, 3))``; empty or non-finite values are NaN.
-
-    Raises:
-        RecordingError: missing column, bad row, non-numeric value, timestamps out of
-            range or not increasing.
+    The ``z`` column is required (unknown depth is empty cells, never a missing column).
+    Raises RecordingError: missing column, bad row or value, timestamps out of range or order.
     """
     table = CsvTable(path, [time_col, x_col, y_col] + ([z_col] if z_col else []))
     t, lines = table.times(time_col)
     check_order(t, lines, table.path, time_col)
-    n = len(t)
-    z = table.floats(z_col) if z_col is not None else np.full(n, np.nan)
+    z = table.floats(z_col) if z_col is not None else np.full(len(t), np.nan)
     xyz = np.column_stack([table.floats(x_col), table.floats(y_col), z]).reshape(-1, 3)
     xyz[~np.isfinite(xyz)] = np.nan
     return t, xyz
@@ -243,11 +235,7 @@ def read_boxes_csv(path: Path | str, width: int = MAX_SIDE_PX, height: int = MAX
 
 
 def check_gaze_count(count: int, where: Path | str) -> None:
-    """The rule that makes a recording usable: at least :data:`MIN_GAZE_SAMPLES` samples.
-
-    Applied by the reader and, before anything is written, by :func:`write_recording`, so an
-    import or a simulation never reports success for a recording no reader accepts.
-    """
+    """Apply the usable-recording rule (read and written): :data:`MIN_GAZE_SAMPLES` samples."""
     if count < MIN_GAZE_SAMPLES:
         raise RecordingError(f'{where}: {count} gaze sample(s); a recording needs at least '
                              f'{MIN_GAZE_SAMPLES} (with distinct, increasing timestamps)')
@@ -354,13 +342,12 @@ def list_recordings(dataset: Path | str) -> list[str]:
         folders = sorted(p for p in dataset.iterdir() if p.is_dir() and not _hidden(p))
     except OSError as err:
         raise RecordingError(f'{dataset}: cannot list: {err.strerror}') from err
-    seen: dict[str, str] = {}
+    seen: dict[str, Path] = {}
     for folder in folders:
-        real = os.path.realpath(folder)
-        if real in seen:
-            raise RecordingError(f'{folder}: is the same folder as {dataset / seen[real]} (a '
-                                 'symbolic link); a recording may be in a dataset once')
-        seen[real] = folder.name
+        first = seen.setdefault(os.path.realpath(folder), folder)
+        if first != folder:
+            raise RecordingError(f'{folder}: is the same folder as {first} (a symbolic link); '
+                                 'a recording may be in a dataset once')
         if not (folder / META_FILE).exists():
             has = [f for f in (GAZE_FILE, BOXES_FILE) if (folder / f).exists()]
             what = f'has {" and ".join(has)} but no {META_FILE}' if has else \
@@ -400,14 +387,10 @@ def remove_stale(folder: Path, prefix: str, kind: str) -> list[Path]:
 
 
 def check_writable(recording: Recording, dataset: Path | str, overwrite: bool = False) -> Path:
-    """Check that ``recording`` can be written into ``dataset``; return its folder.
+    """Check that ``recording`` is usable and may go to ``dataset``; return its folder.
 
-    The recording must be usable (:func:`check_gaze_count`); an existing folder needs
-    ``overwrite`` and may hold only a recording's own files (``gaze.csv``, ``boxes.csv``,
-    ``recording.json``): a replace never deletes anything else.
-
-    Raises:
-        RecordingError: naming the recording folder and the problem.
+    An existing folder needs ``overwrite`` and may hold only :data:`RECORDING_FILES`: a
+    replace never deletes anything else. Raises RecordingError naming the folder.
     """
     target = Path(dataset) / recording.recording_id
     check_gaze_count(len(recording.gaze_t), f'recording {recording.recording_id!r}')
@@ -415,14 +398,11 @@ def check_writable(recording: Recording, dataset: Path | str, overwrite: bool = 
         return target
     if not overwrite:
         raise RecordingError(f'{target}: already exists (use overwrite/--force to replace it)')
-    if target.is_symlink() or not target.is_dir():
-        raise RecordingError(f'{target}: is not a recording folder (a file or a link); '
-                             'refusing to replace it')
-    others = sorted(p.name for p in target.iterdir() if p.name not in RECORDING_FILES)
+    others = ['(a link or file)'] if target.is_symlink() or not target.is_dir() else \
+        sorted(p.name for p in target.iterdir() if p.name not in RECORDING_FILES)
     if others:
         raise RecordingError(f'{target}: holds files that are not part of a recording '
-                             f'({", ".join(others[:5])}); --force would delete them: move '
-                             'them out first')
+                             f'({", ".join(others[:5])}); --force would delete them')
     return target
 
 

@@ -87,12 +87,12 @@ def one_line(text: str) -> str:
 
 
 def rcl_message(err: BaseException) -> str:
-    """The reason in an RCLError, without rcl's source locations (``, at src/x.c:12``)."""
+    """Return the reason in an RCLError, without rcl's source locations (``, at src/x.c:12``)."""
     return one_line(re.sub(r',? at \S+\.c:\d+', '', str(err)))
 
 
 def ros_arguments(args: list[str] | None) -> str:
-    """The ``--ros-args ...`` part of ``args`` (or of ``sys.argv``), quoted for a message."""
+    """Return the ``--ros-args ...`` part of ``args`` (or ``sys.argv``), quoted for a message."""
     import sys
 
     argv = list(sys.argv if args is None else args)

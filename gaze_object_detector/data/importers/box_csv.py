@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from gaze_object_detector.core.errors import RecordingError
-from gaze_object_detector.core.numbers import FRAME_BASE
+from gaze_object_detector.core.ranges import FRAME_BASE
 from gaze_object_detector.data.readers import CsvTable
 from gaze_object_detector.data.recording import box_problem, MAX_SIDE_PX, Recording
 import numpy as np
@@ -132,6 +132,7 @@ def attach_boxes(recording: Recording, options: dict[str, Any],
         frame_col=None if time_col else options.get('box_frame_col', 'frame'),
         time_col=time_col, coords=options.get('box_cols', ('x1', 'y1', 'x2', 'y2')),
         label_col=options.get('box_label_col', 'label'),
-        frame_base=FRAME_BASE.check(options.get('box_frame_base', 0), '--box-frame-base'), xywh=bool(options.get('box_xywh')),
+        frame_base=FRAME_BASE.check(options.get('box_frame_base', 0), '--box-frame-base'),
+        xywh=bool(options.get('box_xywh')),
         size=(recording.width, recording.height), dropped=dropped)
     return with_boxes(recording, box_t, boxes, labels)

@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from gaze_object_detector.core.errors import RecordingError
-from gaze_object_detector.core.numbers import FRAME_BASE, PIXELS, SIDE_PX
+from gaze_object_detector.core.ranges import FRAME_BASE, PIXELS, SIDE_PX
 from gaze_object_detector.data.importers import framing
 from gaze_object_detector.data.importers.base import ImportResult
 from gaze_object_detector.data.importers.pupil_cloud import import_pupil_cloud

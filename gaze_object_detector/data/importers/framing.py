@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from gaze_object_detector.core.errors import RecordingError
-from gaze_object_detector.core.numbers import SIDE_PX
+from gaze_object_detector.core.ranges import SIDE_PX
 from gaze_object_detector.data.importers.pupil_cloud import import_pupil_cloud
 from gaze_object_detector.data.readers import (CsvTable, MAX_TIME_NS, parse_float, parse_time,
                                                present, read_json_object)
@@ -104,8 +104,9 @@ class Table:
 
 def read_table(path: Path, required: Sequence[str],
                headerless: Callable[[list[str]], Sequence[str] | None] | None = None) -> Table:
-    """Read a CSV file with :class:`~..readers.CsvTable` (its rules: regular UTF-8 file, every
-    row exactly the header's fields); every name in ``required`` must be a column.
+    """Read a CSV file with :class:`~..readers.CsvTable` and its rules.
+
+    Every name in ``required`` must be a column; ``headerless`` as for ``CsvTable``.
 
     Raises:
         RecordingError: naming the file and line of the first problem.
@@ -173,7 +174,7 @@ def resolution_option(options: dict[str, Any]) -> tuple[int, int] | None:
     """Return ``options['resolution']`` as ``(width, height)``, None when not given.
 
     Raises:
-        GazeDetectorError: not two integers in ``numbers.SIDE_PX``'s range.
+        GazeDetectorError: not two integers in ``ranges.SIDE_PX``'s range.
     """
     value = options.get('resolution')
     if value is None:

@@ -14,7 +14,7 @@ import re
 from typing import Any
 
 from gaze_object_detector.core.errors import RecordingError
-from gaze_object_detector.core.numbers import SIDE_PX
+from gaze_object_detector.core.ranges import SIDE_PX
 from gaze_object_detector.data.importers.base import ImportResult
 from gaze_object_detector.data.importers.box_csv import add_box_arguments, attach_boxes
 from gaze_object_detector.data.readers import check_order, CsvTable, present, read_json_object

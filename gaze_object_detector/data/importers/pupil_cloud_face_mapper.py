@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from gaze_object_detector.core.errors import RecordingError
-from gaze_object_detector.core.numbers import PIXELS, SIDE_PX
+from gaze_object_detector.core.ranges import PIXELS, SIDE_PX
 from gaze_object_detector.data.importers import framing
 from gaze_object_detector.data.importers.base import ImportResult
 import numpy as np

@@ -26,7 +26,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from gaze_object_detector.core.numbers import SIDE_PX
+from gaze_object_detector.core.ranges import SIDE_PX
 from gaze_object_detector.data.importers import framing
 from gaze_object_detector.data.importers.base import ImportResult
 import numpy as np

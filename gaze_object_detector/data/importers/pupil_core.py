@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from gaze_object_detector.core.errors import RecordingError
-from gaze_object_detector.core.numbers import SIDE_PX, UNIT
+from gaze_object_detector.core.ranges import SIDE_PX, UNIT
 from gaze_object_detector.data.importers.base import ImportResult
 from gaze_object_detector.data.importers.box_csv import add_box_arguments, attach_boxes
 from gaze_object_detector.data.importers.pupil_cloud import add_naming_arguments, safe_id

@@ -34,7 +34,7 @@ import re
 from typing import Any
 
 from gaze_object_detector.core.errors import RecordingError
-from gaze_object_detector.core.numbers import SIDE_PX, UNIT
+from gaze_object_detector.core.ranges import SIDE_PX, UNIT
 from gaze_object_detector.data.importers import framing
 from gaze_object_detector.data.importers.base import ImportResult
 from gaze_object_detector.data.importers.pupil_core import import_pupil_core

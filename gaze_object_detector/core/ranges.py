@@ -40,7 +40,7 @@ class NumberRule:
     extra: tuple[int, ...] = ()
 
     def describe(self) -> str:
-        """The allowed values in words, e.g. ``an integer in [2, 100] or 0``."""
+        """Describe the allowed values in words, e.g. ``an integer in [2, 100] or 0``."""
         kind = 'an integer' if self.integer else 'a number'
         left = '(' if self.lo_open else '['
         text = f'{kind} in {left}{_text(self.lo)}, {_text(self.hi)}]'
