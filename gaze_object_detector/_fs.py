@@ -50,6 +50,12 @@ def default_mode(path: Path, folder: bool = False) -> None:
     os.chmod(path, (0o777 if folder else 0o666) & ~umask)
 
 
+def name_target(err: BaseException, path: Path) -> None:
+    """Name ``path`` in an OSError that names no file (a write() on a full disk names none)."""
+    if isinstance(err, OSError) and err.filename is None:
+        err.filename = str(path)
+
+
 @contextlib.contextmanager
 def atomic_file(path: Path | str, mode: str = 'w', encoding: str | None = 'utf-8',
                 newline: str | None = None) -> Iterator[IO[Any]]:
@@ -75,9 +81,10 @@ def atomic_file(path: Path | str, mode: str = 'w', encoding: str | None = 'utf-8
             os.fsync(fh.fileno())
         default_mode(Path(tmp))
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as err:
         Path(tmp).unlink(missing_ok=True)
         remove_if_empty(created)
+        name_target(err, path)
         raise
 
 
@@ -132,9 +139,10 @@ def atomic_dir(target: Path | str, kind: str = 'dir') -> Iterator[Path]:
         default_mode(tmp, folder=True)
         yield tmp
         replace_folder(tmp, target)
-    except BaseException:
+    except BaseException as err:
         shutil.rmtree(tmp, ignore_errors=True)
         remove_if_empty(created)
+        name_target(err, target)
         raise
 
 

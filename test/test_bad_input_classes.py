@@ -423,6 +423,25 @@ def test_class11_output_path_that_is_a_file(tmp_path: Path) -> None:
               str(out), 'is a file', inputs=(out,))
 
 
+def test_class11_warnings_before_an_error_are_one_line_each() -> None:
+    """A NumPy RuntimeWarning on the way to an error: one warning line, then one error line."""
+    import argparse
+
+    from gaze_object_detector.cli.run import run_command
+
+    def failing(args: argparse.Namespace) -> int:
+        np.nanmean(np.full(3, np.nan))           # RuntimeWarning: Mean of empty slice
+        raise GazeDetectorError('the real problem')
+
+    parser = argparse.ArgumentParser()
+    parser.set_defaults(func=failing)
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err):
+        assert run_command(parser, []) == 1
+    assert err.getvalue().splitlines() == ['warning: RuntimeWarning: Mean of empty slice',
+                                           'error: the real problem']
+
+
 # ------------------------------------------------------------------ 12: unbounded strings
 
 

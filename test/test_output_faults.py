@@ -46,23 +46,34 @@ def _one_error_line(capsys: pytest.CaptureFixture[str], *words: str) -> str:
     return errors[0]
 
 
-@pytest.mark.parametrize('verb', ['simulate', 'features', 'import'])
+@pytest.mark.parametrize('verb', ['simulate', 'features', 'import', 'evaluate'])
 def test_full_disk_leaves_nothing(verb: str, dataset: Path, tmp_path: Path,
                                   capsys: pytest.CaptureFixture[str]) -> None:
-    """ENOSPC mid-write: exit 1, one line naming the path and the reason, no leftovers."""
+    """ENOSPC mid-write: exit 1, one line naming the path and the reason, no leftovers.
+
+    A write() on a full disk raises an OSError that names no file; ``_fs`` names its target.
+    """
     with _tmpfs(tmp_path / 'full', '8k' if verb == 'features' else '32k') as mnt:
         out = mnt / 'sub' / 'out'
         args = {'simulate': ['simulate', '--out', str(out), '--recordings', '1',
                              '--minutes', '0.5', '--subjects', '1'],
                 'features': ['features', str(dataset), '--window', '100', '--grid', '5',
                              '--out', str(out) + '.npz'],
+                'evaluate': ['evaluate', str(dataset), '--methods', 'clf:tree', '--windows',
+                             '100', '--grids', '5', '--dims', '2', '--cv', '2', '--group-by',
+                             'none', '--out', str(out), '--no-progress'],
                 'import': ['import', 'pupil-cloud',
                            str(Path(__file__).parent / 'data' / 'pupil_invisible_example'),
                            '--out', str(out)]}[verb]
         capsys.readouterr()
         assert main(args) == 1
-        _one_error_line(capsys, 'No space left on device', 'disk is full')
-        assert list(mnt.iterdir()) == [], list(mnt.rglob('*'))
+        _one_error_line(capsys, 'No space left on device', 'disk is full', str(mnt))
+        left = sorted(mnt.rglob('*'))
+        if verb == 'evaluate':   # resumable: its folder stays, with no half-written file
+            assert all(p.is_dir() or p.suffix in ('.json', '.npz') for p in left), left
+            assert not [p for p in left if p.name.startswith('.')], left
+        else:
+            assert left == [], left
 
 
 def test_read_only_output_leaves_nothing(tmp_path: Path,
