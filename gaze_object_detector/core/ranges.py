@@ -3,8 +3,8 @@
 One :class:`NumberRule` per kind of number, applied in one place whether the number comes from
 a command-line option (the rule is the option's argparse ``type``) or from a file (an
 importer calls :meth:`NumberRule.check` with the file and line). NaN and infinities are
-never allowed; integers are Python integers (no float rounding), bounded so that NumPy's
-int64 arithmetic on them cannot overflow. Stdlib only.
+never allowed; integer rules take integers only (``12``, not ``12.0``: no float rounding),
+bounded so that NumPy's int64 arithmetic on them cannot overflow. Stdlib only.
 """
 
 from __future__ import annotations
@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
+import numbers
 from typing import Any
 
 from gaze_object_detector.core.errors import GazeDetectorError
@@ -48,9 +49,9 @@ class NumberRule:
 
     def allows(self, value: Any) -> bool:
         """Whether ``value`` (already a number) follows the rule."""
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
             return False
-        if self.integer and not isinstance(value, int):
+        if self.integer and not isinstance(value, numbers.Integral):
             return False
         if value in self.extra:
             return True

@@ -179,9 +179,9 @@ def resolution_option(options: dict[str, Any]) -> tuple[int, int] | None:
     value = options.get('resolution')
     if value is None:
         return None
-    if not isinstance(value, (list, tuple)) or len(value) != 2:
+    if isinstance(value, (str, bytes)) or not hasattr(value, '__len__') or len(value) != 2:
         raise RecordingError(f'--resolution: expected W H (two integers), got {value!r}')
-    width, height = (SIDE_PX.check(v, '--resolution') for v in value)
+    width, height = (int(SIDE_PX.check(v, '--resolution')) for v in value)
     return width, height
 
 
