@@ -53,12 +53,13 @@ class NumberRule:
             return False
         if self.integer and not isinstance(value, numbers.Integral):
             return False
-        if value in self.extra:
+        number: Any = value   # int or float (NumPy's too); compared exactly
+        if number in self.extra:
             return True
-        if not math.isfinite(value):
+        if not math.isfinite(number):
             return False
-        above = value > self.lo if self.lo_open else value >= self.lo
-        return above and value <= self.hi
+        above = number > self.lo if self.lo_open else number >= self.lo
+        return bool(above and number <= self.hi)
 
     def check(self, value: Any, what: str) -> Any:
         """Return ``value`` if allowed; else raise GazeDetectorError naming ``what``."""
