@@ -31,7 +31,7 @@ setup(
     package_data={package_name: ['py.typed']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
-        ('share/' + package_name, ['package.xml', 'README.md']),
+        ('share/' + package_name, ['package.xml', 'README.md', *glob('requirements*.txt')]),
         ('share/' + package_name + '/config', glob('config/*.yaml')),
         ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
         *data_files_under('models'),
@@ -50,6 +50,7 @@ setup(
         'console_scripts': [
             'gaze-object-detector = gaze_object_detector.cli.main:main',
             'detector = gaze_object_detector.ros.detector_node:main',
+            'lifecycle_detector = gaze_object_detector.ros.lifecycle_detector:main',
             'replay = gaze_object_detector.cli.ros:replay_main',
             'pupil_core_bridge = gaze_object_detector.ros.bridges.pupil_core:main',
             'neon_bridge = gaze_object_detector.ros.bridges.neon:main',

@@ -5,6 +5,7 @@ Usage::
     ros2 launch gaze_object_detector pupil_core.launch.py
     ros2 launch gaze_object_detector pupil_core.launch.py host:=<Pupil Capture machine> \
         image_width:=1280 image_height:=720 model_path:=/path/to/bundle_1280x720.npz
+    ros2 launch gaze_object_detector pupil_core.launch.py model_dims:=2   # 2D gaze mapper
 
 The bridge publishes ``gaze`` (PointStamped, scene pixels of an image_width x image_height
 scene camera); the detector bins it relative to the same size. A bundle trained at another
@@ -33,11 +34,18 @@ def generate_launch_description():
                               description='scene camera width (Pupil Capture world camera)'),
         DeclareLaunchArgument('image_height', default_value='720',
                               description='scene camera height'),
-        DeclareLaunchArgument('frame_id', default_value='scene_camera'),
+        DeclareLaunchArgument('frame_id', default_value='scene_camera',
+                              description='header.frame_id of gaze (the scene camera)'),
         DeclareLaunchArgument('model_path', default_value='',
-                              description="detector bundle ('' = the shipped default)"),
-        DeclareLaunchArgument('namespace', default_value=''),
-        DeclareLaunchArgument('gaze_topic', default_value='gaze'),
+                              description="detector bundle ('' = the shipped one of the "
+                                          'camera and model_dims)'),
+        DeclareLaunchArgument('model_dims', default_value='3',
+                              description='3: the 3D gaze mapper (gaze with depth); 2: the '
+                                          '2D mapper (no depth)'),
+        DeclareLaunchArgument('namespace', default_value='',
+                              description='namespace of both nodes and their topics'),
+        DeclareLaunchArgument('gaze_topic', default_value='gaze',
+                              description='gaze topic between bridge and detector'),
         DeclareLaunchArgument('use_sim_time', default_value='false',
                               description='use /clock as ROS time (both nodes)'),
         Node(
@@ -60,6 +68,8 @@ def generate_launch_description():
             package='gaze_object_detector', executable='detector',
             name='gaze_object_detector', namespace=LaunchConfiguration('namespace'),
             parameters=[{'model_path': LaunchConfiguration('model_path'),
+                         'model_dims': ParameterValue(LaunchConfiguration('model_dims'),
+                                                      value_type=int),
                          'image_width': width, 'image_height': height,
                          'use_sim_time': sim_time}],
             remappings=[('gaze', LaunchConfiguration('gaze_topic'))],

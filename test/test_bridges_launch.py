@@ -120,3 +120,43 @@ def test_launch_file_passes_use_sim_time_to_every_node(name: str) -> None:
         text = ast.unparse(params['use_sim_time'])
         text = names.get(text, text)
         assert text == "ParameterValue(LaunchConfiguration('use_sim_time'), value_type=bool)"
+
+
+LAUNCH_FILES = sorted((ROOT / 'launch').glob('*.launch.py'))
+
+
+def launch_arguments(path: Path) -> dict[str, dict[str, ast.AST]]:
+    """{name: {keyword: value expression}} of the DeclareLaunchArgument(...) calls."""
+    return {node.args[0].value: {k.arg: k.value for k in node.keywords}
+            for node in ast.walk(ast.parse(path.read_text()))
+            if isinstance(node, ast.Call) and getattr(node.func, 'id', None) ==
+            'DeclareLaunchArgument' and node.args and isinstance(node.args[0], ast.Constant)}
+
+
+@pytest.mark.parametrize('path', LAUNCH_FILES, ids=[p.name for p in LAUNCH_FILES])
+def test_every_launch_argument_has_a_description_and_is_used(path: Path) -> None:
+    """``--show-args`` never prints "no description given"; no argument is ignored."""
+    arguments = launch_arguments(path)
+    assert len(arguments) >= 4, path.name   # the reading finds them
+    text = path.read_text()
+    for name, keywords in arguments.items():
+        description = keywords.get('description')
+        assert description is not None, f'{path.name}: {name} has no description'
+        if isinstance(description, ast.Constant):
+            assert str(description.value).strip(), f'{path.name}: {name}: empty description'
+        assert f"LaunchConfiguration('{name}')" in text, f'{path.name}: {name} is unused'
+
+
+@pytest.mark.parametrize('path', LAUNCH_FILES, ids=[p.name for p in LAUNCH_FILES])
+def test_the_shipped_bundle_choice_reaches_the_detector(path: Path) -> None:
+    """Where a launch file lets model_path '' pick the shipped bundle, model_dims picks too.
+
+    ``model_dims:=2`` (Pupil Core's 2D gaze mapper, Neon) must reach the detector, not be
+    silently ignored while the 3D bundle is loaded.
+    """
+    detector = dict(launched_nodes(path)).get('detector')
+    if detector is None or 'model_path' not in detector:
+        pytest.skip(f'{path.name} passes a parameters file, not model_path')
+    assert 'model_dims' in launch_arguments(path), path.name
+    assert ast.unparse(detector['model_dims']) == \
+        "ParameterValue(LaunchConfiguration('model_dims'), value_type=int)"

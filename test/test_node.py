@@ -11,7 +11,6 @@ offline" over DDS).
 from __future__ import annotations
 
 import hashlib
-import itertools
 import math
 import os
 from pathlib import Path
@@ -33,24 +32,17 @@ from gaze_object_detector.resources import default_bundle_path
 from gaze_object_detector.ros import conversions
 from gaze_object_detector.ros import detector_node as node_module
 from gaze_object_detector.ros.detector_node import GazeObjectDetector
-from geometry_msgs.msg import PointStamped, PolygonStamped
+from geometry_msgs.msg import PointStamped
+from node_harness import FRAME, Harness
 import numpy as np
 import pytest
 import rclpy
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
-from rclpy.qos import QoSProfile, ReliabilityPolicy
-from sensor_msgs.msg import Image, RegionOfInterest
-from std_msgs.msg import Bool, Float32
 from std_srvs.srv import SetBool
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = FeatureConfig(dims=3, grid=6, window=100)   # 0.5 s windows, 216 cells: fast
-FRAME = 'scene_camera_test'
-DEPTH = 5000
-QOS = QoSProfile(depth=DEPTH, reliability=ReliabilityPolicy.RELIABLE)
-_counter = itertools.count()
 
 
 # ---------------------------------------------------------------- fixtures: model and data
@@ -101,85 +93,13 @@ def _iou(a: np.ndarray, b: np.ndarray) -> float:
 # ---------------------------------------------------------------- harness
 
 
-class Harness:
-    """A private context, the detector, and a test node that publishes and collects."""
-
-    def __init__(self, bundle_path: Path | str, **params: object) -> None:
-        k = next(_counter)
-        self.namespace = f'/test_node_{os.getpid()}_{k}'
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=(os.getpid() * 7 + k) % 90 + 1)
-        overrides = {'model_path': str(bundle_path), 'reliable': True, 'qos_depth': DEPTH,
-                     **params}
-        self.detector = GazeObjectDetector(
-            context=self.context, namespace=self.namespace,
-            parameter_overrides=[Parameter(n, value=v) for n, v in overrides.items()])
-        self.io = rclpy.create_node('tester', namespace=self.namespace, context=self.context)
-        self.pub = self.io.create_publisher(PointStamped, 'gaze', QOS)
-        self.sent = 0
-        self.got: dict[str, list] = {k: [] for k in ('detected', 'score', 'roi', 'polygon',
-                                                     'image', 'diagnostics', 'detections')}
-        if conversions.VISION_MSGS:
-            self.io.create_subscription(conversions.Detection2DArray, 'detections',
-                                        self.got['detections'].append, QOS)
-        for topic, kind, key in (('object_detected', Bool, 'detected'),
-                                 ('object_score', Float32, 'score'),
-                                 ('object_bbox', RegionOfInterest, 'roi'),
-                                 ('object_bbox_stamped', PolygonStamped, 'polygon'),
-                                 ('gaze_heatmap', Image, 'image'),
-                                 ('/diagnostics', DiagnosticArray, 'diagnostics')):
-            self.io.create_subscription(kind, topic, self.got[key].append, QOS)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.detector)
-        self.executor.add_node(self.io)
-        self.spin_until(lambda: self.pub.get_subscription_count() > 0
-                        and self.io.count_publishers(f'{self.namespace}/gaze_heatmap'))
-
-    def spin_until(self, condition, timeout: float = 20.0) -> None:
-        end = time.monotonic() + timeout
-        while not condition():
-            assert time.monotonic() < end, 'timed out waiting for the node'
-            self.executor.spin_once(timeout_sec=0.05)
-
-    def publish(self, t_ns: np.ndarray, xyz: np.ndarray) -> None:
-        msg = PointStamped()
-        msg.header.frame_id = FRAME
-        for t, (x, y, z) in zip(t_ns.tolist(), xyz.tolist()):
-            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(t), 1_000_000_000)
-            msg.point.x, msg.point.y, msg.point.z = x, y, z
-            self.pub.publish(msg)
-            self.sent += 1
-
-    def feed(self, t_ns: np.ndarray, xyz: np.ndarray) -> None:
-        """Publish and spin until the detector has taken every message published so far."""
-        self.publish(t_ns, xyz)
-        self.spin_until(lambda: self.detector.stats.received >= self.sent)
-
-    def wait_outputs(self, n: int) -> None:
-        self.spin_until(lambda: len(self.got['detected']) >= n)
-        # Boxes are published right after their Bool: let them (and scores) arrive too.
-        want = sum(m.data for m in self.got['detected'])
-        self.spin_until(lambda: len(self.got['polygon']) >= want
-                        and len(self.got['roi']) >= want)
-
-    def close(self) -> None:
-        self.executor.shutdown(timeout_sec=1.0)
-        self.detector.destroy_node()
-        self.io.destroy_node()
-        rclpy.try_shutdown(context=self.context)
-
-
 @pytest.fixture
-def harness_factory():
-    made: list[Harness] = []
-
+def harness_factory(harness):
+    """Make harnesses with the given bundle (``harness_factory(bundle_path, **params)``)."""
     def make(bundle_path: Path | str, **params: object) -> Harness:
-        made.append(Harness(bundle_path, **params))
-        return made[-1]
+        return harness(model_path=str(bundle_path), **params)
 
-    yield make
-    for h in made:
-        h.close()
+    return make
 
 
 def _assert_online_equals_offline(h: Harness, rec: object, lo: int, hi: int, bundle: object,
@@ -333,7 +253,7 @@ def test_parameters_are_validated_and_enable_service(harness_factory, bundle_pat
     assert set_one('publish_heatmap', True).successful
 
     # Disabled through the service: the window fills but nothing is evaluated.
-    srv = h.io.create_client(SetBool, f'{h.namespace}/enable')
+    srv = h.io.create_client(SetBool, f'{h.namespace}/gaze_object_detector/enable')
     assert srv.wait_for_service(timeout_sec=10.0)
     future = srv.call_async(SetBool.Request(data=False))
     h.spin_until(future.done)

@@ -12,12 +12,10 @@ reads "object", a scan does not) uses the SHIPPED default bundle.
 from __future__ import annotations
 
 import dataclasses
-import itertools
 import math
 import os
 from pathlib import Path
 import re
-import time
 
 from gaze_object_detector.core.bundle import load_bundle, save_bundle
 from gaze_object_detector.core.detector import OnlineDetector
@@ -31,21 +29,14 @@ from gaze_object_detector.learning.training import fit_bundle
 from gaze_object_detector.resources import CAMERA_BUNDLES, default_bundle_path
 from gaze_object_detector.ros import conversions
 from gaze_object_detector.ros.detector_node import GazeObjectDetector
-from geometry_msgs.msg import PointStamped, PolygonStamped
+from node_harness import Harness
 import numpy as np
 import pytest
 import rclpy
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
-from rclpy.parameter_client import AsyncParameterClient
-from rclpy.qos import QoSProfile, ReliabilityPolicy
-from std_msgs.msg import Bool, Float32
 
 NS = 1_000_000_000
-DEPTH = 5000
-QOS = QoSProfile(depth=DEPTH, reliability=ReliabilityPolicy.RELIABLE)
 CONFIG = FeatureConfig(dims=2, grid=5, window=60)
-_counter = itertools.count()
 
 #: The goal (issue 13): share of evaluations reading "object" during a steady fixation at
 #: least this, during a scan across the scene at most this ("mostly no object").
@@ -71,91 +62,6 @@ def models_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     for camera, stem in CAMERA_BUNDLES.values():
         train_camera_bundle(folder / f'{stem}_2d.npz', camera)
     return folder
-
-
-class Harness:
-    """A private context, the detector, and a test node that publishes and collects."""
-
-    def __init__(self, **params: object) -> None:
-        k = next(_counter)
-        self.namespace = f'/test_goals_{os.getpid()}_{k}'
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=_domain(k))
-        self.nodes: list = []
-        try:
-            self.detector = GazeObjectDetector(
-                context=self.context, namespace=self.namespace,
-                parameter_overrides=[Parameter(n, value=v) for n, v in
-                                     {'reliable': True, 'qos_depth': DEPTH, **params}.items()])
-        except BaseException:
-            rclpy.try_shutdown(context=self.context)
-            raise
-        self.io = rclpy.create_node('tester', namespace=self.namespace, context=self.context)
-        self.pub = self.io.create_publisher(PointStamped, 'gaze', QOS)
-        self.sent = 0
-        self.got: dict[str, list] = {k: [] for k in ('detected', 'score', 'polygon',
-                                                     'detections')}
-        for topic, kind, key in (('object_detected', Bool, 'detected'),
-                                 ('object_score', Float32, 'score'),
-                                 ('object_bbox_stamped', PolygonStamped, 'polygon')):
-            self.io.create_subscription(kind, topic, self.got[key].append, QOS)
-        if conversions.VISION_MSGS:
-            self.io.create_subscription(conversions.Detection2DArray, 'detections',
-                                        self.got['detections'].append, QOS)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.detector)
-        self.executor.add_node(self.io)
-        self.spin_until(lambda: self.pub.get_subscription_count() > 0
-                        and self.io.count_publishers(f'{self.namespace}/object_detected'))
-
-    def spin_until(self, condition, timeout: float = 30.0) -> None:
-        end = time.monotonic() + timeout
-        while not condition():
-            assert time.monotonic() < end, 'timed out waiting for the node'
-            self.executor.spin_once(timeout_sec=0.05)
-
-    def feed(self, t_ns: np.ndarray, xyz: np.ndarray) -> None:
-        """Publish, then spin until every evaluation's outputs arrived."""
-        msg = PointStamped()
-        msg.header.frame_id = 'scene_camera'
-        for t, (x, y, z) in zip(t_ns.tolist(), xyz.tolist()):
-            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(t), NS)
-            msg.point.x, msg.point.y, msg.point.z = x, y, z
-            self.pub.publish(msg)
-            self.sent += 1
-        online = self.detector.online
-        self.spin_until(lambda: self.detector.stats.received >= self.sent)
-        self.spin_until(lambda: len(self.got['detected']) >= online.evaluations
-                        and len(self.got['score']) >= online.evaluations
-                        and len(self.got['polygon']) >= online.detections - online.bad_boxes
-                        and (not conversions.VISION_MSGS
-                             or len(self.got['detections']) >= online.evaluations))
-
-    def set_parameters(self, **values: object) -> list:
-        client = AsyncParameterClient(self.io, f'{self.namespace}/gaze_object_detector')
-        assert client.wait_for_services(timeout_sec=10.0)
-        future = client.set_parameters([Parameter(n, value=v) for n, v in values.items()])
-        self.spin_until(future.done)
-        return future.result().results
-
-    def close(self) -> None:
-        self.executor.shutdown(timeout_sec=1.0)
-        self.detector.destroy_node()
-        self.io.destroy_node()
-        rclpy.try_shutdown(context=self.context)
-
-
-@pytest.fixture
-def harness():
-    made: list[Harness] = []
-
-    def make(**params: object) -> Harness:
-        made.append(Harness(**params))
-        return made[-1]
-
-    yield make
-    for h in made:
-        h.close()
 
 
 def _start_fails(**params: object) -> GazeDetectorError:

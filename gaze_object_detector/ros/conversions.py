@@ -18,6 +18,7 @@ import struct
 from typing import Any
 
 from gaze_object_detector.core.detector import Detection
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: F401 - the node's publisher type
 from geometry_msgs.msg import Point32, PolygonStamped
 from sensor_msgs.msg import Image, RegionOfInterest
 from std_msgs.msg import Bool, Float32
@@ -216,3 +217,26 @@ class DetectionCdr:
             struct.pack_into('<5d', buf, at['bbox'], (x1 + x2) / 2.0, (y1 + y2) / 2.0, 0.0,
                              x2 - x1, y2 - y1)
         return bytes(buf)
+
+
+class DetectionOutput:
+    """The ``detections`` message of one evaluation: the one adapter for its fast path.
+
+    Plain rclpy (the default): :class:`DetectionMessages` refilled in place, serialized by
+    rclpy at publish. With ``cdr`` in ``GAZE_OBJECT_DETECTOR_FAST_PATHS`` (measured by
+    ``bench node``): :class:`DetectionCdr`'s pre-serialized bytes.
+    """
+
+    def __init__(self) -> None:
+        """Choose the path (requires :data:`VISION_MSGS`)."""
+        import os
+
+        fast = 'cdr' in os.environ.get('GAZE_OBJECT_DETECTOR_FAST_PATHS', '')
+        self._cdr = DetectionCdr() if fast else None
+        self._messages = DetectionMessages()
+
+    def message(self, detection: Detection, stamp: Any, frame_id: str) -> Any:
+        """Return what to publish for ``detection`` (a message, or CDR bytes)."""
+        if self._cdr is not None:
+            return self._cdr.encode(detection, stamp.sec, stamp.nanosec, frame_id)
+        return self._messages.fill(detection, stamp, frame_id)

@@ -6,11 +6,16 @@ depth z in metres or NaN) and feeds every sample to an
 message time, model, box clamp). Per evaluation it publishes ``detections``
 (vision_msgs/Detection2DArray stamped with the newest gaze sample and the input frame_id:
 empty, or one detection with the box in pixels and the score) when ``vision_msgs`` imports.
-With ``publish_legacy`` (default on) also ``object_detected`` (Bool), ``object_score``
-(Float32, when the model gives a score) and, when an object is detected, ``object_bbox``
-(RegionOfInterest) and ``object_bbox_stamped`` (PolygonStamped, the box's corners, stamped);
-``gaze_heatmap`` (mono8 Image) when enabled, and ``/diagnostics`` from a 1 Hz steady-clock
-(wall) timer.
+With ``publish_legacy`` (default: off when vision_msgs imports, else on) also
+``object_detected`` (Bool), ``object_score`` (Float32, when the model gives a score) and,
+when an object is detected, ``object_bbox`` (RegionOfInterest) and ``object_bbox_stamped``
+(PolygonStamped, the box's corners, stamped); ``gaze_heatmap`` (mono8 Image) only with
+``publish_heatmap``, and ``/diagnostics`` from a 1 Hz steady-clock (wall) timer.
+
+:class:`DetectorLogic` is all of that; :class:`GazeObjectDetector` runs it as a plain node
+(everything at construction) and
+:class:`~gaze_object_detector.ros.lifecycle_detector.LifecycleGazeObjectDetector` as a
+managed node (the same steps, one per transition).
 
 Time is the messages' stamps: bag replay at any rate and ``use_sim_time`` give the same
 detections. The node respects the user's ROS environment (``ROS_DOMAIN_ID``, ...).
@@ -19,21 +24,21 @@ detections. The node respects the user's ROS environment (``ROS_DOMAIN_ID``, ...
 from __future__ import annotations
 
 import math
+import os
 import sys
 import time
 from typing import Any
 
-from diagnostic_msgs.msg import DiagnosticArray
-from gaze_object_detector.core.bundle import load_bundle
+from gaze_object_detector.core.bundle import Bundle, load_bundle
 from gaze_object_detector.core.detector import (check_operating, check_resolution,
-                                                DEFAULT_RATE_HZ, DENSE_MAX_CELLS, MAX_RATE_HZ,
-                                                MIN_RATE_HZ, OnlineDetector, OPERATING,
-                                                schedule_problem)
+                                                DEFAULT_RATE_HZ, DENSE_MAX_CELLS, Detection,
+                                                MAX_RATE_HZ, MIN_RATE_HZ, OnlineDetector,
+                                                OPERATING, schedule_problem)
 from gaze_object_detector.core.errors import GazeDetectorError
 from gaze_object_detector.resources import bundle_for, DEFAULT_RESOLUTION
 from gaze_object_detector.ros import conversions
 from gaze_object_detector.ros.conversions import LegacyMessages, stamp_ns
-from gaze_object_detector.ros.diagnostics import DetectorDiagnostics, NodeStats
+from gaze_object_detector.ros.diagnostics import DetectorDiagnostics, NodeStats, Timeline
 from gaze_object_detector.ros.harness import run_node
 from gaze_object_detector.ros.parameters import declare_parameter
 from geometry_msgs.msg import PointStamped, PolygonStamped
@@ -43,90 +48,51 @@ from rclpy.event_handler import QoSSubscriptionEventType, SubscriptionEventCallb
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos_overriding_options import QoSOverridingOptions
 from sensor_msgs.msg import Image, RegionOfInterest
 from std_msgs.msg import Bool, Float32
 from std_srvs.srv import SetBool
 
 NODE_NAME = 'gaze_object_detector'
-__all__ = ['DENSE_MAX_CELLS', 'GazeObjectDetector', 'main', 'NODE_NAME']
+__all__ = ['DENSE_MAX_CELLS', 'DetectorLogic', 'GazeObjectDetector', 'main', 'NODE_NAME']
 _NS = 1_000_000_000
 _SCHEDULE = ('eval_rate_hz', 'min_fill', 'reset_gap_s', 'expected_rate_hz')
 _RUNTIME = (*_SCHEDULE, 'publish_heatmap', 'enabled')
-#: Gaze messages taken per executor wake-up: after the one the executor hands over, the
-#: callback takes what else is queued (up to this many) straight from the subscription.
-#: The executor's round trip (wait set, take, task) costs several times the node's own
-#: work per sample; the bound keeps timers and services served under a flood.
+#: Fast paths to measure (bench node): comma-separated 'drain', 'cdr'; unset = plain rclpy.
+FAST_PATHS_ENV = 'GAZE_OBJECT_DETECTOR_FAST_PATHS'
+#: Gaze messages taken per executor wake-up with the 'drain' fast path.
 DRAIN_MAX = 64
+#: The deprecated QoS parameters: (name, default, the standard override that replaces it).
+_QOS_ALIASES = (('reliable', False, 'reliability:=reliable'), ('qos_depth', 10, 'depth:=N'))
 
 
-class GazeObjectDetector(Node):
-    """ROS 2 node that detects looked-at objects and their boxes from gaze alone."""
+class DetectorLogic:
+    """The detector's parameters, interfaces and callbacks, shared by the plain and the
+    managed node (mixed into a :class:`rclpy.node.Node` or ``LifecycleNode``).
 
-    def __init__(self, **kwargs: Any) -> None:
-        """Declare parameters, load the model bundle, create the ROS interfaces.
+    The steps, in order: :meth:`_declare_settings` (parameters that need no bundle),
+    :meth:`_load` (the bundle, its parameters, the online detector), :meth:`_create_outputs`
+    (publishers, ``~/enable``, the diagnostics timer), :meth:`_subscribe`; and back:
+    :meth:`_unsubscribe`, :meth:`_destroy_outputs`, :meth:`_unload`.
+    """
 
-        Keyword arguments go to :class:`rclpy.node.Node` (``context``, ``namespace``,
-        ``parameter_overrides``, ...).
+    bundle: Bundle | None
+    online: OnlineDetector | None
 
-        Raises:
-            BundleError: The model bundle is missing, corrupt or incompatible (the node is
-                destroyed before the error propagates).
-        """
-        super().__init__(NODE_NAME, **kwargs)
-        try:
-            self._setup()
-        except GazeDetectorError:
-            self.destroy_node()
-            raise
-
-    # ------------------------------------------------------------------ set-up
+    # ------------------------------------------------------------------ parameters
 
     def _declare(self, name: str, default: Any, description: str, read_only: bool = False,
                  low: float | None = None, high: float | None = None) -> Any:
-        """Declare one parameter with its descriptor; return its (start-up) value."""
-        return declare_parameter(self, name, default, description, read_only, low, high)
+        """Declare one parameter with its descriptor; return its value (declared: current)."""
+        if self.has_parameter(name):
+            return self.get_parameter(name).value
+        return declare_parameter(self, name, default, description, read_only, low,
+                                 high)
 
-    def _setup(self) -> None:
-        self._declare_parameters()
-        problem = schedule_problem(self.eval_rate_hz, self.min_fill, self.reset_gap_s,
-                                   self.expected_rate_hz)
-        if problem is not None:
-            raise GazeDetectorError(f'parameter {problem}')
-        self.add_on_set_parameters_callback(self._validate_parameters)
-        self.add_post_set_parameters_callback(self._apply_parameters)
-        cfg = self.bundle.config
-        self.online = OnlineDetector(
-            self.bundle, width=self.width, height=self.height,
-            eval_rate_hz=self.eval_rate_hz, min_fill=self.min_fill,
-            reset_gap_s=self.reset_gap_s, dense_max_cells=DENSE_MAX_CELLS,
-            expected_rate_hz=self.expected_rate_hz)
-        self.online.set_operating(self.threshold, self.min_on_s, self.min_off_s)
-        self.online.enabled = self.enabled
-        self.config = self.online.config
-        self.heatmap = self.online.heatmap
-        if self._mismatch:
-            self.get_logger().warning(self._mismatch)
-        self.stats = NodeStats()
-        self._frame_id = ''
-        self._legacy = LegacyMessages(self.config.grid)
-        self._create_interfaces()
-        self._diagnostics = DetectorDiagnostics(
-            f'{self.get_fully_qualified_name()}: gaze object detector', self.stats,
-            self.online.counters())
-        self._last_input_wall: float | None = None
-        self.create_timer(1.0, self._publish_diagnostics,
-                          clock=Clock(clock_type=ClockType.STEADY_TIME))
-        meta = self.bundle.metadata
-        methods = '+'.join(str(meta.get(role, {}).get('method', '?'))
-                           for role in ('classifier', 'regressor'))
-        self.model_summary = f'{methods}, {cfg.describe()}'
-        self.get_logger().info(
-            f'model {self.model_path} ({self.model_summary}); gaze QoS '
-            f'{"reliable" if self.reliable else "best effort"}, depth {self.qos_depth}')
-
-    def _declare_parameters(self) -> None:
-        self._declare_model()
-        self._declare_operating()
+    def _declare_settings(self) -> None:
+        """Declare the parameters that need no bundle; register the set callbacks."""
+        self.bundle = self.online = None
+        self._declare_model_choice()
         self.eval_rate_hz = self._declare(
             'eval_rate_hz', 0.0, 'evaluations per second of gaze-message time; 0 = every '
             'sample, else at least 0.001', False, 0.0, 10000.0)
@@ -138,87 +104,190 @@ class GazeObjectDetector(Node):
             'resets the window; 0 = the window length, else at least 5 sample periods '
             '(5 / expected_rate_hz)', False, 0.0, 3600.0)
         self.expected_rate_hz = self._declare(
-            'expected_rate_hz', DEFAULT_RATE_HZ, "the tracker's gaze rate: diagnostics "
-            'compare the input rate and the gaps between stamps with it', False, MIN_RATE_HZ,
+            'expected_rate_hz', DEFAULT_RATE_HZ, "the tracker's nominal gaze rate: "
+            'diagnostics compare the input rate and the stamps with it (mean timing, so a '
+            "tracker's uneven spacing is not missing samples)", False, MIN_RATE_HZ,
             MAX_RATE_HZ)
+        self.threshold = self._declare('threshold', -1.0, 'detected = score > threshold (in '
+                                       "[0, 1]); -1 or NaN = the bundle's stored threshold")
         self.reliable = self._declare(
-            'reliable', False, 'reliable QoS on gaze (default: best effort, sensor data)',
-            read_only=True)
+            'reliable', False, 'deprecated: reliable QoS on gaze; use '
+            'qos_overrides./<ns>/gaze.subscription.reliability:=reliable', read_only=True)
         self.qos_depth = self._declare(
-            'qos_depth', 10, 'history depth of the gaze subscription and the publishers', True,
-            1, 100000)
+            'qos_depth', 10, 'deprecated for gaze (use qos_overrides./<ns>/gaze.subscription.'
+            'depth): history depth of the gaze subscription and the publishers', True, 1,
+            100000)
         self.publish_legacy = self._declare(
-            'publish_legacy', True, 'also publish object_detected, object_score, object_bbox '
-            'and object_bbox_stamped (simple consumers)', read_only=True)
+            'publish_legacy', not conversions.VISION_MSGS, 'also publish object_detected, '
+            'object_score, object_bbox and object_bbox_stamped (default: false when '
+            'vision_msgs is installed, else true)', read_only=True)
         self.publish_heatmap = self._declare(
-            'publish_heatmap', False, 'publish the window as a mono8 image on gaze_heatmap')
+            'publish_heatmap', False, 'publish the window as a mono8 image on gaze_heatmap '
+            '(the topic exists only while this is true)')
         self.enabled = self._declare(
             'enabled', True, 'evaluate and publish (the window keeps filling when off)')
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
 
-    def _declare_model(self) -> None:
-        """Declare the model and camera parameters; load the bundle (chosen by camera)."""
-        path = self._declare('model_path', '', "bundle (.npz); '' = the shipped bundle of the "
-                             'camera (image_width x image_height, model_dims)', True)
-        dims = self._declare('model_dims', 3, "with model_path '': 3 (gaze with depth) or 2",
-                             True, 2, 3)
-        models_dir = self._declare('models_dir', '', "with model_path '': folder of the "
-                                   "camera bundles ('' = shipped)", True)
-        allow = self._declare('allow_resolution_mismatch', False, 'accept a bundle of another '
-                              'resolution (gaze binned relative to the image; warns)', True)
-        self.bundle = load_bundle(path) if path else None
-        size = DEFAULT_RESOLUTION if self.bundle is None else (self.bundle.config.width,
-                                                               self.bundle.config.height)
+    def _declare_model_choice(self) -> None:
+        self._path = self._declare('model_path', '', "bundle (.npz); '' = the shipped bundle "
+                                   'of the camera (image_width x image_height, model_dims)',
+                                   True)
+        self._dims = self._declare('model_dims', 3, "with model_path '': 3 (gaze with depth) "
+                                   'or 2', True, 2, 3)
+        self._models_dir = self._declare('models_dir', '', "with model_path '': folder of "
+                                         "the camera bundles ('' = shipped)", True)
+        self._allow = self._declare('allow_resolution_mismatch', False, 'accept a bundle of '
+                                    'another resolution (gaze binned relative to the image; '
+                                    'warns)', True)
+
+    def _load(self) -> None:
+        """Load and check the bundle, declare its parameters, make the online detector.
+
+        Raises:
+            GazeDetectorError: A bad schedule, or a missing, corrupt or incompatible bundle
+                (BundleError); nothing is kept.
+        """
+        problem = schedule_problem(self.eval_rate_hz, self.min_fill, self.reset_gap_s,
+                                   self.expected_rate_hz)
+        if problem is not None:
+            raise GazeDetectorError(f'parameter {problem}')
+        bundle = load_bundle(self._path) if self._path else None
+        size = DEFAULT_RESOLUTION if bundle is None else (bundle.config.width,
+                                                          bundle.config.height)
         self.width = self._declare(
             'image_width', size[0], "scene image width in pixels (default: the bundle's; with "
             "model_path '' 1088); gaze is binned, boxes scaled relative to it", True, 1, 65535)
         self.height = self._declare('image_height', size[1], 'scene image height (default: '
                                     "the bundle's; with model_path '' 1080)", True, 1, 65535)
-        self.model_path = path or str(bundle_for(self.width, self.height, dims,
-                                                 models_dir or None))
-        self.bundle = self.bundle or load_bundle(self.model_path)
-        self._mismatch = check_resolution(self.bundle.config, self.width, self.height, allow,
-                                          self.model_path)
-
-    def _declare_operating(self) -> None:
-        """Declare the operating point: threshold and flag filter (defaults: the bundle's)."""
-        flt = self.bundle.flag_filter
-        self.threshold = self._declare('threshold', -1.0, 'detected = score > threshold (in '
-                                       "[0, 1]); -1 or NaN = the bundle's stored threshold")
+        self.model_path = self._path or str(bundle_for(self.width, self.height, self._dims,
+                                                       self._models_dir or None))
+        bundle = bundle or load_bundle(self.model_path)
+        mismatch = check_resolution(bundle.config, self.width, self.height, self._allow,
+                                    self.model_path)
+        flt = bundle.flag_filter
         self.min_on_s = self._declare('min_on_s', flt['min_on_s'], 'flag filter: s the raw '
                                       'flag must hold True to turn the flag on', False, 0, 3600)
         self.min_off_s = self._declare('min_off_s', flt['min_off_s'], 'flag filter: s the raw '
                                        'flag must hold False to turn it off', False, 0, 3600)
+        online = OnlineDetector(
+            bundle, width=self.width, height=self.height, eval_rate_hz=self.eval_rate_hz,
+            min_fill=self.min_fill, reset_gap_s=self.reset_gap_s,
+            dense_max_cells=DENSE_MAX_CELLS, expected_rate_hz=self.expected_rate_hz)
+        online.set_operating(self.threshold, self.min_on_s, self.min_off_s)
+        online.enabled = self.enabled
+        if mismatch:
+            self.get_logger().warning(mismatch)
+        self.bundle, self.online = bundle, online
+        self.config, self.heatmap = online.config, online.heatmap
+        meta = bundle.metadata
+        methods = '+'.join(str(meta.get(role, {}).get('method', '?'))
+                           for role in ('classifier', 'regressor'))
+        self.model_summary = f'{methods}, {bundle.config.describe()}'
 
-    def _create_interfaces(self) -> None:
+    def _unload(self) -> None:
+        """Free the bundle and the online detector (the parameters stay declared)."""
+        self.bundle = self.online = None
+        self.heatmap = None
+
+    # ------------------------------------------------------------------ interfaces
+
+    def _publisher(self, kind: Any, topic: str, depth: int) -> Any:
+        """Create one output publisher (the managed node makes lifecycle publishers)."""
+        return self.create_publisher(kind, topic, depth)
+
+    def _destroy_publisher(self, publisher: Any) -> None:
+        self.destroy_publisher(publisher)
+
+    def _create_outputs(self) -> None:
+        """Create the publishers, the ``~/enable`` service and the diagnostics timer."""
         depth = self.qos_depth
-        reliability = ReliabilityPolicy.RELIABLE if self.reliable else \
-            ReliabilityPolicy.BEST_EFFORT
-        gaze_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
-                              reliability=reliability)
+        log = self.get_logger()
+        self.stats = NodeStats()
+        self._timeline = Timeline(self.expected_rate_hz)
+        self._frame_id = ''
+        self._legacy = LegacyMessages(self.config.grid)
         self._pub_detections: Any = None
+        self._pubs: list[Any] = []
         if conversions.VISION_MSGS:
-            self._detection_cdr = conversions.DetectionCdr()
-            self._pub_detections = self.create_publisher(
-                conversions.Detection2DArray, 'detections', depth)
+            self._detection_out = conversions.DetectionOutput()
+            self._pub_detections = self._publisher(conversions.Detection2DArray,
+                                                   'detections', depth)
+            self._pubs.append(self._pub_detections)
         else:
-            self.get_logger().info('vision_msgs is not installed: detections '
-                                   '(vision_msgs/Detection2DArray) is not published; '
-                                   'install ros-jazzy-vision-msgs for it')
+            log.info('vision_msgs is not installed: detections (vision_msgs/Detection2DArray) '
+                     'is not published; install ros-jazzy-vision-msgs for it')
         if self.publish_legacy:
-            self._pub_detected = self.create_publisher(Bool, 'object_detected', depth)
-            self._pub_score = self.create_publisher(Float32, 'object_score', depth)
-            self._pub_roi = self.create_publisher(RegionOfInterest, 'object_bbox', depth)
-            self._pub_polygon = self.create_publisher(PolygonStamped, 'object_bbox_stamped',
-                                                      depth)
-        self._pub_image = self.create_publisher(Image, 'gaze_heatmap', depth)
-        self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+            self._pub_detected = self._publisher(Bool, 'object_detected', depth)
+            self._pub_score = self._publisher(Float32, 'object_score', depth)
+            self._pub_roi = self._publisher(RegionOfInterest, 'object_bbox', depth)
+            self._pub_polygon = self._publisher(PolygonStamped, 'object_bbox_stamped', depth)
+            self._pubs += [self._pub_detected, self._pub_score, self._pub_roi,
+                           self._pub_polygon]
+        self._pub_image: Any = None
+        self._heatmap_publisher(self.publish_heatmap)
+        self._pub_diag = self._publisher(conversions.DiagnosticArray, '/diagnostics', 10)
+        self._pubs.append(self._pub_diag)
+        self._enable_srv = self.create_service(SetBool, '~/enable', self._on_enable)
+        self._diagnostics = DetectorDiagnostics(
+            f'{self.get_fully_qualified_name()}: gaze object detector',
+            self.stats, self.online.counters())
+        self._last_input_wall: float | None = None
+        self._diag_timer = self.create_timer(
+            1.0, self._publish_diagnostics, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def _heatmap_publisher(self, on: bool) -> None:
+        """Create ``gaze_heatmap`` when turned on, destroy it when turned off."""
+        if on and self._pub_image is None:
+            self._pub_image = self._publisher(Image, 'gaze_heatmap', self.qos_depth)
+        elif not on and self._pub_image is not None:
+            self._destroy_publisher(self._pub_image)
+            self._pub_image = None
+
+    def _destroy_outputs(self) -> None:
+        """Destroy what :meth:`_create_outputs` made."""
+        self._heatmap_publisher(False)
+        for pub in self._pubs:
+            self._destroy_publisher(pub)
+        self._pubs = []
+        self._pub_detections = None
+        self.destroy_service(self._enable_srv)
+        self.destroy_timer(self._diag_timer)
+
+    def _gaze_qos(self) -> QoSProfile:
+        """The gaze subscription's default QoS (rclpy's qos_overrides apply on top)."""
+        log = self.get_logger()
+        for name, default, standard in _QOS_ALIASES:
+            if getattr(self, name) != default:
+                log.warning(f'parameter {name} is deprecated: use -p qos_overrides.'
+                            f'{self._gaze_topic()}.subscription.{standard} (the standard '
+                            'rclpy QoS override)')
+        return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=self.qos_depth,
+                          reliability=ReliabilityPolicy.RELIABLE if self.reliable else
+                          ReliabilityPolicy.BEST_EFFORT)
+
+    def _gaze_topic(self) -> str:
+        return self.resolve_topic_name('gaze')
+
+    def _subscribe(self) -> None:
+        """Subscribe ``gaze`` (QoS from the overrides, the deprecated aliases, best effort)."""
         events = SubscriptionEventCallbacks(message_lost=self._on_lost)
-        self._gaze_sub = self.create_subscription(PointStamped, 'gaze', self._on_gaze_queue,
-                                                  gaze_qos, event_callbacks=events)
+        self._gaze_sub = self.create_subscription(
+            PointStamped, 'gaze', self._on_gaze_queue, self._gaze_qos(),
+            event_callbacks=events,
+            qos_overriding_options=QoSOverridingOptions.with_default_policies())
         lost_event = QoSSubscriptionEventType.RCL_SUBSCRIPTION_MESSAGE_LOST
         self.lost_event_registered = any(
             handler.event_type == lost_event for handler in self._gaze_sub.event_handlers)
-        self.create_service(SetBool, 'enable', self._on_enable)
+        self._drain = 'drain' in os.environ.get(FAST_PATHS_ENV, '')
+        qos = self._gaze_sub.qos_profile
+        self.get_logger().info(
+            f'model {self.model_path} ({self.model_summary}); gaze QoS '
+            f'{qos.reliability.name.lower()}, depth {qos.depth}')
+
+    def _unsubscribe(self) -> None:
+        self.destroy_subscription(self._gaze_sub)
+        self._gaze_sub = None
 
     # ------------------------------------------------------------------ parameters
 
@@ -244,9 +313,14 @@ class GazeObjectDetector(Node):
         for param in params:
             if param.name in _RUNTIME + OPERATING:
                 setattr(self, param.name, param.value)
-        self.online.configure(**{name: getattr(self, name) for name in _SCHEDULE})
-        self.online.enabled = self.enabled
-        self.online.set_operating(self.threshold, self.min_on_s, self.min_off_s)
+        online = self.online
+        if online is None:   # managed node, not configured: taken at configure
+            return
+        online.configure(**{name: getattr(self, name) for name in _SCHEDULE})
+        online.enabled = self.enabled
+        online.set_operating(self.threshold, self.min_on_s, self.min_off_s)
+        self._heatmap_publisher(self.publish_heatmap)
+        self._timeline.rate_hz = self.expected_rate_hz
 
     def _on_enable(self, request: SetBool.Request, response: SetBool.Response
                    ) -> SetBool.Response:
@@ -259,8 +333,10 @@ class GazeObjectDetector(Node):
     # ------------------------------------------------------------------ input
 
     def _on_gaze_queue(self, msg: PointStamped) -> None:
-        """Handle ``msg`` and the gaze messages queued behind it (at most DRAIN_MAX)."""
+        """Handle ``msg`` (and, with the 'drain' fast path, the messages queued behind it)."""
         self._on_gaze(msg)
+        if not self._drain:
+            return
         handle = self._gaze_sub.handle
         for _ in range(DRAIN_MAX):
             with handle:
@@ -271,14 +347,18 @@ class GazeObjectDetector(Node):
 
     def _on_gaze(self, msg: PointStamped) -> None:
         start = time.perf_counter()
-        self.stats.received += 1
+        stats = self.stats
+        stats.received += 1
         self._last_input_wall = time.monotonic()
+        online = self.online
+        if online is None:
+            return
         try:
             header = msg.header
             stamp = header.stamp
             t = stamp_ns(stamp)
             if t is None:
-                self.stats.malformed += 1
+                stats.malformed += 1
                 self.get_logger().warning(
                     f'gaze stamp with nanosec={stamp.nanosec} (must be < 1e9) dropped',
                     throttle_duration_sec=5.0)
@@ -286,9 +366,9 @@ class GazeObjectDetector(Node):
             if t == 0:
                 self._count_unstamped()
             point = msg.point
-            online = self.online
             resets, no_depth = online.resets, online.no_depth
             detection = online.push(t, point.x, point.y, point.z)
+            self._timeline.add(t, online.gap_ns)
             if online.resets != resets:
                 self._log_reset()
             if detection is None:
@@ -300,15 +380,15 @@ class GazeObjectDetector(Node):
                 return
             self._frame_id = header.frame_id
             self._publish(detection, stamp, header.frame_id)
-            stats = self.stats
             elapsed = time.perf_counter() - start
             stats.latency_sum_s += elapsed
             if elapsed > stats.latency_max_s:
                 stats.latency_max_s = elapsed
         except Exception as err:  # noqa: B902 - a bad message must never stop spinning
-            self.stats.malformed += 1
-            self.get_logger().error(f'gaze sample not processed: {type(err).__name__}: {err}',
-                                    throttle_duration_sec=5.0)
+            stats.malformed += 1
+            self.get_logger().error(
+                f'gaze sample not processed: {type(err).__name__}: {err}',
+                throttle_duration_sec=5.0)
 
     def _count_unstamped(self) -> None:
         self.stats.unstamped += 1
@@ -319,6 +399,7 @@ class GazeObjectDetector(Node):
 
     def _log_reset(self) -> None:
         online = self.online
+        assert online is not None
         jump = online.last_jump_ns
         what = 'went backwards' if jump < 0 else 'jumped forward'
         self.get_logger().warning(
@@ -328,19 +409,20 @@ class GazeObjectDetector(Node):
 
     def _on_lost(self, status: object) -> None:
         self.stats.lost += int(getattr(status, 'total_count_change', 0))
-        self.get_logger().warning(f'gaze messages lost in transport ({self.stats.lost} so '
-                                  'far)', throttle_duration_sec=10.0)
+        self.get_logger().warning(
+            f'gaze messages lost in transport ({self.stats.lost} so far)',
+            throttle_duration_sec=10.0)
 
     # ------------------------------------------------------------------ output
 
-    def _publish(self, detection: Any, stamp: Any, frame_id: str) -> None:
+    def _publish(self, detection: Detection, stamp: Any, frame_id: str) -> None:
         """Publish one evaluation: ``detections`` and, if enabled, the legacy topics."""
         if self._pub_detections is not None:
-            self._pub_detections.publish(self._detection_cdr.encode(
-                detection, stamp.sec, stamp.nanosec, frame_id))
+            self._pub_detections.publish(self._detection_out.message(detection, stamp,
+                                                                     frame_id))
         if detection.detected and detection.box is None:
-            self.get_logger().warning('model returned a non-finite box; not published',
-                                      throttle_duration_sec=5.0)
+            self.get_logger().warning(
+                'model returned a non-finite box; not published', throttle_duration_sec=5.0)
         if self.publish_legacy:
             legacy = self._legacy
             legacy.detected.data = detection.detected
@@ -353,27 +435,51 @@ class GazeObjectDetector(Node):
                 roi, polygon = legacy.fill_box(detection.box, stamp, frame_id)
                 self._pub_roi.publish(roi)
                 self._pub_polygon.publish(polygon)
-        if self.publish_heatmap:
-            self._pub_image.publish(self._legacy.fill_image(
-                self.heatmap.image().tobytes(), stamp, frame_id))
-
-    # ------------------------------------------------------------------ diagnostics
+        image = self._pub_image
+        if image is not None:
+            image.publish(self._legacy.fill_image(self.heatmap.image().tobytes(), stamp,
+                                                  frame_id))
 
     def _publish_diagnostics(self) -> None:
         """Publish rates, drops, latency and the model on /diagnostics (steady timer)."""
-        c = self.online.counters()
+        online = self.online
+        if online is None:
+            return
         info = {'window fill': f'{self.heatmap.fill:.3f}', 'model': self.model_path,
                 'model features': self.model_summary, 'enabled': self.enabled,
                 'detections topic': 'on' if self._pub_detections is not None else
                                     'off (vision_msgs not installed)',
-                **self.online.operating_values()}
+                **online.operating_values()}
         status = self._diagnostics.status(
-            time.monotonic(), self.stats, c, info, enabled=self.enabled,
+            time.monotonic(), self.stats, online.counters(), info, enabled=self.enabled,
             expected_rate_hz=self.expected_rate_hz, lost_reported=self.lost_event_registered,
-            last_input=self._last_input_wall, hardware_id=self._frame_id)
-        array = DiagnosticArray(status=[status])
-        array.header.stamp = self.get_clock().now().to_msg()
-        self._pub_diag.publish(array)
+            last_input=self._last_input_wall, hardware_id=self._frame_id,
+            missing=self._timeline.missing)
+        self._pub_diag.publish(self._diagnostics.array(status, self.get_clock().now().to_msg()))
+
+
+class GazeObjectDetector(DetectorLogic, Node):
+    """ROS 2 node that detects looked-at objects and their boxes from gaze alone."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        """Declare parameters, load the model bundle, create the ROS interfaces.
+
+        Keyword arguments go to :class:`rclpy.node.Node` (``context``, ``namespace``,
+        ``parameter_overrides``, ...).
+
+        Raises:
+            BundleError: The model bundle is missing, corrupt or incompatible (the node is
+                destroyed before the error propagates).
+        """
+        Node.__init__(self, NODE_NAME, **kwargs)
+        try:
+            self._declare_settings()
+            self._load()
+        except GazeDetectorError:
+            self.destroy_node()
+            raise
+        self._create_outputs()
+        self._subscribe()
 
 
 def main(args: list[str] | None = None) -> int:

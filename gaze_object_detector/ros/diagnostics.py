@@ -11,7 +11,7 @@ import dataclasses
 import time
 from typing import Any
 
-from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
 
 @dataclasses.dataclass
@@ -26,6 +26,41 @@ class NodeStats:
     latency_max_s: float = 0.0
 
 
+class Timeline:
+    """Samples missing from the gaze timeline, judged against the tracker's nominal rate.
+
+    A tracker's samples need not be evenly spaced: Pupil Invisible's 200 Hz gaze comes 4, 4,
+    4 and 8 ms apart. So a step is not a gap by itself: the time the steps run ahead of the
+    nominal period is accumulated (and what they run behind is credited, up to two periods),
+    and every whole period of lead is a missing sample. Steps backwards or beyond the reset
+    gap start over (the window resets there).
+    """
+
+    def __init__(self, rate_hz: float) -> None:
+        """Start empty at the tracker's nominal ``rate_hz``."""
+        self.rate_hz = rate_hz
+        self.missing = 0
+        self._last: int | None = None
+        self._lead = 0.0
+
+    def add(self, t_ns: int, gap_ns: int) -> None:
+        """Take one sample stamp (ns); ``gap_ns`` is the window's reset gap."""
+        last, self._last = self._last, t_ns
+        if last is None:
+            return
+        step = t_ns - last
+        if step <= 0 or step > gap_ns:
+            self._lead = 0.0
+            return
+        period = 1e9 / self.rate_hz
+        lead = max(self._lead + step - period, -2.0 * period)
+        if lead >= 0.5 * period:
+            whole = int(lead / period + 0.5)
+            self.missing += whole
+            lead -= whole * period
+        self._lead = lead
+
+
 class DetectorDiagnostics:
     """One :class:`DiagnosticStatus` per period from the counters' change since the last."""
 
@@ -37,7 +72,7 @@ class DetectorDiagnostics:
 
     def status(self, now: float, s: NodeStats, c: dict[str, int], info: dict[str, Any], *,
                enabled: bool, expected_rate_hz: float, lost_reported: bool,
-               last_input: float | None, hardware_id: str) -> DiagnosticStatus:
+               last_input: float | None, hardware_id: str, missing: int) -> DiagnosticStatus:
         """Return the status of the period ending ``now``; resets the period's maximum."""
         then, before, counts_before = self._last
         span = max(now - then, 1e-9)
@@ -68,7 +103,7 @@ class DetectorDiagnostics:
             'out-of-order samples dropped': c['out_of_order'],
             'malformed messages dropped': s.malformed,
             'expected input rate (Hz)': f'{expected_rate_hz:g}',
-            'samples missing (gaps in stamps)': c['missed'],
+            'samples missing (gaps in stamps)': missing,
             'messages lost (transport event)': (s.lost if lost_reported
                                                 else 'not reported by this RMW'),
             'unstamped samples (stamp 0)': s.unstamped,
@@ -87,3 +122,10 @@ class DetectorDiagnostics:
         s.latency_max_s = 0.0
         self._last = (now, dataclasses.replace(s), dict(c))
         return status
+
+    @staticmethod
+    def array(status: DiagnosticStatus, stamp: Any) -> DiagnosticArray:
+        """Wrap ``status`` in a DiagnosticArray stamped ``stamp``."""
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = stamp
+        return array

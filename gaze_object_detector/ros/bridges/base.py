@@ -35,6 +35,25 @@ class BridgeError(GazeDetectorError):
     """A bridge's configuration is invalid (bad parameter, missing client library)."""
 
 
+def pip_hint(requirement: str, requirements_file: str) -> str:
+    """The pip command that installs ``requirement`` at the version pinned in the package.
+
+    The pin is read from ``requirements_file`` (installed into share/ with the package), so
+    the hint names a command that works on an installed robot, not a source-tree script.
+    """
+    from gaze_object_detector.resources import share_path
+
+    path = share_path(requirements_file)
+    try:
+        pins = [line.strip() for line in path.read_text().splitlines()
+                if line.strip().startswith(f'{requirement}==')]
+    except OSError:
+        pins = []
+    pinned = pins[0] if pins else requirement
+    return (f"python3 -m pip install '{pinned}' (the version pinned in {path}; on Ubuntu "
+            '24.04 add --user --break-system-packages, or use a venv: docs/robot.md)')
+
+
 class TrackerUnavailable(Exception):
     """The tracker did not answer (raised inside the reader; leads to a reconnect)."""
 
@@ -146,10 +165,29 @@ class BridgeNode(Node):
         """Connect and stream until the tracker goes away or :attr:`stopping` (override)."""
         raise NotImplementedError
 
+    def _wait_for_clock(self) -> None:
+        """With ``use_sim_time``, warn and wait until ``/clock`` has given a time.
+
+        Before the first ``/clock`` message the ROS clock reads 0: gaze would be stamped
+        near 0 s, far from the recording it is meant to join.
+        """
+        if not self.get_parameter('use_sim_time').value:
+            return
+        while not self._stop.is_set() and self.ros_now_ns() == 0:
+            self.state = 'waiting for /clock'
+            self.get_logger().warning(
+                'use_sim_time is true but no /clock has arrived: waiting before connecting '
+                '(gaze would be stamped near 0 s); play a bag with --clock or set '
+                'use_sim_time:=false', throttle_duration_sec=5.0)
+            self._stop.wait(0.1)
+        if self.state == 'waiting for /clock':
+            self.state = 'connecting'
+
     def _reader_loop(self) -> None:
         delay = 0.1
         while not self._stop.is_set():
             try:
+                self._wait_for_clock()
                 self.run_reader()
                 reason = 'the stream ended'
             except TrackerUnavailable as err:

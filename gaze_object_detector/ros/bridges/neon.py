@@ -20,7 +20,8 @@ import math
 import sys
 from typing import Any, AsyncIterator
 
-from gaze_object_detector.ros.bridges.base import (BridgeError, BridgeNode, TrackerUnavailable)
+from gaze_object_detector.ros.bridges.base import (BridgeError, BridgeNode, pip_hint,
+                                                   TrackerUnavailable)
 from gaze_object_detector.ros.bridges.clock import (best_round_trip, ClockEstimate,
                                                     ClockOffsetEstimator)
 from gaze_object_detector.ros.harness import run_node
@@ -38,8 +39,9 @@ def _library() -> Any:
         from pupil_labs import realtime_api
         from pupil_labs.realtime_api import streaming, time_echo  # noqa: F401
     except ImportError as err:
-        raise BridgeError(f'the Neon bridge needs pupil-labs-realtime-api ({err}): pip install '
-                          '-r requirements-neon.txt (or bash scripts/setup.sh --neon)') from None
+        hint = pip_hint('pupil-labs-realtime-api', 'requirements-neon.txt')
+        raise BridgeError(f'the Neon bridge needs pupil-labs-realtime-api ({err}): '
+                          f'{hint}') from None
     return realtime_api
 
 

@@ -1,0 +1,21 @@
+"""Shared fixtures: ``harness`` makes detector node harnesses (test/node_harness.py)."""
+
+from __future__ import annotations
+
+import pytest
+
+
+@pytest.fixture
+def harness():
+    """Make harnesses (``harness(**params)``: detector parameters); all closed after."""
+    from node_harness import Harness
+
+    made: list[Harness] = []
+
+    def make(**params: object) -> Harness:
+        made.append(Harness(**params))
+        return made[-1]
+
+    yield make
+    for h in made:
+        h.close()
