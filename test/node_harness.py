@@ -43,24 +43,25 @@ _counter = itertools.count()
 def gaze_qos_overrides(namespace: str, **policies: object) -> dict[str, object]:
     """The rclpy QoS override parameters of the node's gaze subscription."""
     return {f'qos_overrides.{namespace}/gaze.subscription.{policy}': value
-            for policy, value in {**GAZE_QOS, **policies}.items()}
+            for policy, value in policies.items()}
 
 
 class Harness:
     """A private context, the detector, and a test node that publishes and collects.
 
     ``params`` are the detector's parameter overrides; the harness adds reliable, deep gaze
-    QoS and, unless given, ``publish_legacy`` on (the tests read the legacy topics).
+    QoS (``gaze_qos``: policies for rclpy's QoS overrides; None: none) and, unless given,
+    ``qos_depth`` 5000 for the publishers and ``publish_legacy`` on (the tests read them).
     """
 
     def __init__(self, factory: Callable[..., object] = GazeObjectDetector,
-                 **params: object) -> None:
+                 gaze_qos: dict[str, object] | None = GAZE_QOS, **params: object) -> None:
         k = next(_counter)
         self.namespace = f'/test_node_{os.getpid()}_{k}'
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=(os.getpid() * 7 + k) % 90 + 1)
-        overrides = {**gaze_qos_overrides(self.namespace), 'qos_depth': DEPTH,
-                     'publish_legacy': True, **params}
+        qos = {} if gaze_qos is None else gaze_qos_overrides(self.namespace, **gaze_qos)
+        overrides = {**qos, 'qos_depth': DEPTH, 'publish_legacy': True, **params}
         self.legacy = bool(overrides['publish_legacy'])
         try:
             self.detector = factory(

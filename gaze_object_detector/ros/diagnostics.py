@@ -31,9 +31,9 @@ class Timeline:
 
     A tracker's samples need not be evenly spaced: Pupil Invisible's 200 Hz gaze comes 4, 4,
     4 and 8 ms apart. So a step is not a gap by itself: the time the steps run ahead of the
-    nominal period is accumulated (and what they run behind is credited, up to two periods),
-    and every whole period of lead is a missing sample. Steps backwards or beyond the reset
-    gap start over (the window resets there).
+    nominal period is accumulated (and what they run behind is credited, up to two periods);
+    a lead of 3/4 period or more is missing samples (rounded, from 3/4 up). Steps backwards
+    or beyond the reset gap start over (the window resets there).
     """
 
     def __init__(self, rate_hz: float) -> None:
@@ -54,8 +54,8 @@ class Timeline:
             return
         period = 1e9 / self.rate_hz
         lead = max(self._lead + step - period, -2.0 * period)
-        if lead >= 0.5 * period:
-            whole = int(lead / period + 0.5)
+        if lead >= 0.75 * period:
+            whole = int(lead / period + 0.25)
             self.missing += whole
             lead -= whole * period
         self._lead = lead
