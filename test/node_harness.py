@@ -41,7 +41,7 @@ _counter = itertools.count()
 
 
 def gaze_qos_overrides(namespace: str, **policies: object) -> dict[str, object]:
-    """The rclpy QoS override parameters of the node's gaze subscription."""
+    """Return the rclpy QoS override parameters of the node's gaze subscription."""
     return {f'qos_overrides.{namespace}/gaze.subscription.{policy}': value
             for policy, value in policies.items()}
 
@@ -52,6 +52,7 @@ class Harness:
     ``params`` are the detector's parameter overrides; the harness adds reliable, deep gaze
     QoS (``gaze_qos``: policies for rclpy's QoS overrides; None: none) and, unless given,
     ``qos_depth`` 5000 for the publishers and ``publish_legacy`` on (the tests read them).
+    A parameter given as None is left at the node's default.
     """
 
     def __init__(self, factory: Callable[..., object] = GazeObjectDetector,
@@ -62,14 +63,15 @@ class Harness:
         rclpy.init(context=self.context, domain_id=(os.getpid() * 7 + k) % 90 + 1)
         qos = {} if gaze_qos is None else gaze_qos_overrides(self.namespace, **gaze_qos)
         overrides = {**qos, 'qos_depth': DEPTH, 'publish_legacy': True, **params}
-        self.legacy = bool(overrides['publish_legacy'])
         try:
             self.detector = factory(
                 context=self.context, namespace=self.namespace,
-                parameter_overrides=[Parameter(n, value=v) for n, v in overrides.items()])
+                parameter_overrides=[Parameter(n, value=v) for n, v in overrides.items()
+                                     if v is not None])
         except BaseException:
             rclpy.try_shutdown(context=self.context)
             raise
+        self.legacy = self.detector.get_parameter('publish_legacy').value
         self.io = rclpy.create_node('tester', namespace=self.namespace, context=self.context)
         self.pub = self.io.create_publisher(PointStamped, 'gaze', QOS)
         self.sent = 0

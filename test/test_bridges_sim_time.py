@@ -11,8 +11,7 @@ import pytest
 
 pytest.importorskip('zmq')
 pytest.importorskip('msgpack')
-
-from rosgraph_msgs.msg import Clock  # noqa: E402, I100
+from rosgraph_msgs.msg import Clock  # noqa: E402, I100, I202
 from test_bridges import FakePupil, gaze_datum, Harness, wait_until, warm_up  # noqa: E402
 
 NS = 1_000_000_000

@@ -20,10 +20,10 @@ import xml.etree.ElementTree as ET
 
 from gaze_object_detector.bags.format import read_bag_recording
 from gaze_object_detector.resources import default_bundle_path, default_sample_bags
+from gaze_object_detector.ros import conversions
 from gaze_object_detector.ros.detector_node import GazeObjectDetector
 from gaze_object_detector.ros.diagnostics import Timeline
 import numpy as np
-import pytest
 from rcl_interfaces.msg import Log
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
@@ -50,6 +50,20 @@ def test_enable_service_is_private_so_two_detectors_share_a_namespace(harness) -
         other.destroy_node()
 
 
+def test_detections_is_the_primary_output(harness) -> None:
+    """With default parameters and vision_msgs only ``detections``; without, the legacy."""
+    h = harness(model_path=str(default_bundle_path()), publish_legacy=None)
+    assert h.detector.publish_legacy is (not conversions.VISION_MSGS)
+    legacy = ('object_detected', 'object_score', 'object_bbox', 'object_bbox_stamped')
+    h.spin_until(lambda: h.io.count_publishers('/diagnostics') >= 1)
+    counts = {topic: h.io.count_publishers(f'{h.namespace}/{topic}')
+              for topic in ('detections', *legacy)}
+    if conversions.VISION_MSGS:
+        assert counts == {'detections': 1, **{topic: 0 for topic in legacy}}
+    else:
+        assert counts == {'detections': 0, **{topic: 1 for topic in legacy}}
+
+
 def test_gaze_heatmap_exists_only_while_enabled(harness) -> None:
     h = harness(model_path=str(default_bundle_path()))
     topic = f'{h.namespace}/gaze_heatmap'
@@ -69,7 +83,7 @@ def _rosout(h) -> list[Log]:
 
 
 def test_gaze_qos_follows_the_standard_overrides_and_the_deprecated_aliases(harness) -> None:
-    """rclpy's ``qos_overrides.<topic>.subscription.*``; ``reliable`` / ``qos_depth`` warn."""
+    """The gaze QoS: rclpy's ``qos_overrides``; ``reliable`` / ``qos_depth`` warn."""
     bundle = str(default_bundle_path())
 
     def gaze_qos(h) -> tuple:
@@ -138,7 +152,7 @@ def is_ros_package(name: str) -> bool:
 
 
 def test_every_imported_ros_package_is_declared_in_package_xml() -> None:
-    """rosdep installs what the package.xml names: every ROS import must be there."""
+    """Every ROS import is in package.xml (rosdep installs what it names)."""
     sources = sorted(PKG.rglob('*.py')) + sorted((ROOT / 'launch').glob('*.py'))
     imported = {name: path for name, path in imported_top_level(sources).items()
                 if is_ros_package(name)}
@@ -181,7 +195,7 @@ def test_neon_hint_names_an_installed_command(tmp_path: Path) -> None:
 
 
 def robot_commands() -> list[str]:
-    """The shell lines of docs/robot.md's install block (the first ```bash block)."""
+    """Return the shell lines of docs/robot.md's install block (its first bash block)."""
     text = (ROOT / 'docs' / 'robot.md').read_text()
     block = re.search(r'```bash\n(.*?)```', text, re.S)
     assert block, 'docs/robot.md has no bash block'

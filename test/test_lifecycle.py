@@ -31,7 +31,7 @@ NODE = 'gaze_object_detector'
 
 @pytest.fixture(scope='module')
 def bundle_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A tiny 2D bundle trained on simulated recordings."""
+    """Train a tiny 2D bundle on simulated recordings."""
     recordings = simulate_recordings(n=2, minutes=0.5, subjects=1, seed=5)
     return save_bundle(fit_bundle(recordings, CONFIG),
                        tmp_path_factory.mktemp('bundle') / 'lifecycle.npz')
@@ -61,7 +61,7 @@ class Managed:
         return self.call(self.change, request).success
 
     def topics(self) -> dict[str, int]:
-        """Publisher counts of the detector's outputs, subscriber count of gaze."""
+        """Return the publisher counts of two outputs and the subscriber count of gaze."""
         ns, io = self.h.namespace, self.h.io
         return {'detections': io.count_publishers(f'{ns}/detections'),
                 'object_detected': io.count_publishers(f'{ns}/object_detected'),
@@ -77,7 +77,7 @@ def _gaze(n: int, t0_s: float = 10.0) -> tuple[np.ndarray, np.ndarray]:
 
 
 def test_every_transition(harness, bundle_path: Path) -> None:
-    """unconfigured -> inactive -> active -> inactive -> unconfigured -> finalized."""
+    """Walk unconfigured, inactive, active, inactive, active, unconfigured, finalized."""
     h = harness(factory=LifecycleGazeObjectDetector, model_path=str(bundle_path),
                 min_fill=0.0)
     m = Managed(h)

@@ -20,7 +20,7 @@ def main(argv: list[str]) -> int:
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
     from gaze_object_detector.core.detector import Detection
-    from gaze_object_detector.ros.conversions import DetectionCdr
+    from gaze_object_detector.ros.conversions import DetectionMessages
 
     own = argv[:argv.index('--ros-args')] if '--ros-args' in argv else argv
     depth = int(own[own.index('--depth') + 1]) if '--depth' in own else 10
@@ -30,13 +30,12 @@ def main(argv: list[str]) -> int:
     node = rclpy.create_node('bench_echo')
     answer, topic, stamped = answer_kind()
     pub = node.create_publisher(answer, topic, qos)
-    if stamped:   # the same pre-serialized answer the detector sends, stamp patched in
-        cdr = DetectionCdr()
+    if stamped:   # a one-detection array, the input's header copied in
+        messages = DetectionMessages()
         found = Detection(0, 0, True, 0.9, (10.0, 20.0, 30.0, 40.0), 1)
 
         def on_gaze(msg: PointStamped) -> None:
-            stamp = msg.header.stamp
-            pub.publish(cdr.encode(found, stamp.sec, stamp.nanosec, msg.header.frame_id))
+            pub.publish(messages.fill(found, msg.header.stamp, msg.header.frame_id))
     else:
         out = PolygonStamped()
         out.polygon.points = [Point32() for _ in range(4)]

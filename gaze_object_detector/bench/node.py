@@ -8,17 +8,19 @@ driver:
 * the floor: a bare rclpy echo node that copies each PointStamped's header into the
   answer message (a prefilled one-detection Detection2DArray on ``detections``) and
   publishes it (what any Python ROS 2 node costs here);
-* the detector node (``python -m gaze_object_detector.ros.detector_node``) with only the
-  stamped message (``publish_legacy:=false``), evaluating at every sample (``eval_rate_hz``
-  0): one ``detections`` per sample;
+* the detector node (``python -m gaze_object_detector.ros.detector_node``) with its default
+  parameters (with vision_msgs: ``detections`` only), evaluating at every sample
+  (``eval_rate_hz`` 0): one ``detections`` per sample;
+* with ``fast_paths``, the same node once per fast path (``GAZE_OBJECT_DETECTOR_FAST_PATHS``:
+  ``cdr``, pre-serialized detections; ``drain``, queued gaze taken past the executor), to
+  show what each buys over the plain rclpy calls in the same run;
 * the detector evaluating at 30 Hz of message time (once per scene frame), which shows the
   input rate the node takes when the model is not run for every sample.
 
 Without ``vision_msgs`` in this process (it is not a wheel; the test suite builds a
-stand-in, scripts/build_test_interfaces.sh) there is no stamped-only configuration: the
-bench says so and measures the legacy topics (``publish_legacy:=true``, four messages per
-evaluation) with ``object_bbox_stamped`` as the answer, which only detected windows get,
-and an echo that answers with a PolygonStamped.
+stand-in, scripts/build_test_interfaces.sh) the node's defaults publish the legacy topics
+(four messages per evaluation): the bench says so and times ``object_bbox_stamped``, which
+only detected windows get, against an echo that answers with a PolygonStamped.
 
 Latency is end to end: from just before the driver publishes a gaze sample to the receipt
 of the answer that carries that sample's stamp. The gaze stream is a looped fixation the
@@ -44,6 +46,7 @@ from typing import Any
 
 from gaze_object_detector.bags.format import header_stamp_ns
 from gaze_object_detector.core.errors import GazeDetectorError
+from gaze_object_detector.ros.detector_node import FAST_PATHS_ENV
 from gaze_object_detector.ros.harness import BackgroundNode, localhost_by_default
 import numpy as np
 
@@ -235,18 +238,25 @@ class _Driver(BackgroundNode):
 
 
 def _start_child(eval_rate: float | None, model_path: str, reliable: bool, depth: int,
-                 namespace: str, domain_id: int, log: Path) -> subprocess.Popen:
+                 namespace: str, domain_id: int, log: Path, fast: str = ''
+                 ) -> subprocess.Popen:
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), PYTHONUNBUFFERED='1')
+    env.pop(FAST_PATHS_ENV, None)
+    if fast:
+        env[FAST_PATHS_ENV] = fast
     ros = ['--ros-args', '-r', f'__ns:={namespace}', '--log-level', 'warn']
-    stamped = answer_kind()[2]
     if eval_rate is None:
         cmd = [sys.executable, '-m', 'gaze_object_detector.bench.echo',
                '--depth', str(depth)] + (['--reliable'] if reliable else []) + ros
     else:
+        qos = f'qos_overrides.{namespace}/gaze.subscription'
         cmd = [sys.executable, '-m', 'gaze_object_detector.ros.detector_node', *ros,
-               '-p', f'model_path:={model_path}', '-p', f'reliable:={str(reliable).lower()}',
-               '-p', f'qos_depth:={depth}', '-p', f'eval_rate_hz:={float(eval_rate)!r}',
-               '-p', 'min_fill:=1.0', '-p', f'publish_legacy:={str(not stamped).lower()}']
+               '-p', f'model_path:={model_path}', '-p', f'eval_rate_hz:={float(eval_rate)!r}',
+               '-p', 'min_fill:=1.0']
+        if reliable:
+            cmd += ['-p', f'{qos}.reliability:=reliable']
+        if depth != 10:
+            cmd += ['-p', f'{qos}.depth:={depth}', '-p', f'qos_depth:={depth}']
     with open(log, 'ab') as out:
         return subprocess.Popen(cmd, env=env, stdout=out, stderr=subprocess.STDOUT)
 
@@ -309,7 +319,8 @@ def _rates(driver: _Driver, child: subprocess.Popen, target: str, eval_rate: flo
 def run_node_bench(model_path: str | os.PathLike | None = None,
                    rates: Sequence[float] | None = None, seconds: float = 3.0,
                    reliable: bool = False, domain_id: int | None = None,
-                   depth: int = 10, eval_rate_hz: float = 30.0) -> str:
+                   depth: int = 10, eval_rate_hz: float = 30.0,
+                   fast_paths: Sequence[str] = ()) -> str:
     """Measure the detector node against the echo floor; return the report as text.
 
     Args:
@@ -321,6 +332,8 @@ def run_node_bench(model_path: str | os.PathLike | None = None,
         depth: QoS history depth on both sides.
         eval_rate_hz: Also measure the detector evaluating at this rate of message time
             (30: once per scene frame); 0 to skip.
+        fast_paths: Also measure the detector with each of these fast paths (``cdr``,
+            ``drain``; see the module docstring).
     """
     from gaze_object_detector.core.bundle import load_bundle
     from gaze_object_detector.resources import default_bundle_path
@@ -335,9 +348,10 @@ def run_node_bench(model_path: str | os.PathLike | None = None,
     rates = sorted(float(r) for r in (rates or DEFAULT_RATES))
     if 200.0 not in rates:
         rates.insert(0, 200.0)
-    targets: list[tuple[str, float | None]] = [('echo', None), ('detector', 0.0)]
+    targets: list[tuple[str, float | None, str]] = [('echo', None, ''), ('detector', 0.0, '')]
+    targets += [(f'detector+{fast}', 0.0, fast) for fast in fast_paths]
     if eval_rate_hz > 0:
-        targets.append((f'detector@{eval_rate_hz:g}Hz', float(eval_rate_hz)))
+        targets.append((f'detector@{eval_rate_hz:g}Hz', float(eval_rate_hz), ''))
     domain = domain_id if domain_id is not None else 120 + os.getpid() % 100
     namespace = f'/bench_node_{os.getpid()}'
     warmup = 2.0
@@ -348,8 +362,9 @@ def run_node_bench(model_path: str | os.PathLike | None = None,
     results: list[RateResult] = []
     log = Path(tempfile.mkstemp(prefix='bench_node_', suffix='.log')[1])
     try:
-        for target, eval_rate in targets:
-            child = _start_child(eval_rate, path, reliable, depth, namespace, domain, log)
+        for target, eval_rate, fast in targets:
+            child = _start_child(eval_rate, path, reliable, depth, namespace, domain, log,
+                                 fast)
             try:
                 driver.wait_matched(child)
                 driver.publish(xyz, 200.0, warmup)   # fills the window, warms caches
@@ -373,11 +388,12 @@ def _report(results: list[RateResult], bundle: Any, path: str,
             seconds: float, domain: int) -> str:
     _, topic, stamped = answer_kind()
     lines = ['bench node: the detector node vs a bare rclpy echo node (the floor)',
-             ('  detector with only the stamped message (publish_legacy:=false): answers = '
-              'detections (vision_msgs/Detection2DArray), one per evaluation') if stamped else
-             ('  vision_msgs is not importable here: no stamped-only configuration; measuring '
-              'the legacy topics (publish_legacy:=true, 4 messages per evaluation), answers '
-              '= object_bbox_stamped of detected windows'),
+             ('  detector with its default parameters (vision_msgs installed: detections '
+              'only); answers = detections (vision_msgs/Detection2DArray), one per '
+              'evaluation') if stamped else
+             ('  vision_msgs is not importable here: the defaults publish the legacy topics '
+              '(4 messages per evaluation); answers = object_bbox_stamped of detected '
+              'windows'),
              f'  model {path}:']
     lines += [f'    {line}' for line in bundle.describe().splitlines()[1:]]
     lines += [
@@ -404,10 +420,24 @@ def _report(results: list[RateResult], bundle: Any, path: str,
                       f'= echo floor {echo.p50_ms:.3f} ms {det.p50_ms - echo.p50_ms:+.3f} ms '
                       f'(goal <= +0.5), p99 {det.p99_ms:.3f} ms (goal < 5); CPU '
                       f'{100 * det.cpu_share:.1f}% vs {100 * echo.cpu_share:.1f}% of one core']
+
+    def best(target: str) -> RateResult | None:
+        ok = [r for r in results if r.target == target and r.sustained]
+        return ok[-1] if ok else None
+
+    plain = best('detector')
+    for name in dict.fromkeys(r.target for r in results if '+' in r.target):
+        fast, fast_top = at(name, 200.0), best(name)
+        if det and fast:
+            rates = (f'{fast_top.rate / plain.rate - 1:+.0%} ({fast_top.rate:.0f} vs '
+                     f'{plain.rate:.0f} Hz)') if fast_top and plain else 'n/a'
+            gain = fast.p50_ms - det.p50_ms
+            lines.append(f'  fast path {name[len("detector+"):]}: p50 {gain:+.3f} ms at 200 '
+                         f'Hz, sustained rate {rates} vs plain rclpy (worth '
+                         'keeping at <= -0.2 ms or >= +20%)')
     for name in dict.fromkeys(r.target for r in results):
         tried = [r for r in results if r.target == name]
-        ok = [r for r in tried if r.sustained]
-        top = ok[-1] if ok else None
+        top = best(name)
         lines.append(f'  sustained {name}: ' + (
             'none' if top is None else
             f'{top.rate:.0f} Hz ({100 * top.input_share:.1f}% taken, p99 {top.p99_ms:.2f} ms, '

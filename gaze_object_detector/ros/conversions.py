@@ -17,8 +17,8 @@ import math
 import struct
 from typing import Any
 
-from gaze_object_detector.core.detector import Detection
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: F401 - the node's publisher type
+from gaze_object_detector.core.detector import Detection
 from geometry_msgs.msg import Point32, PolygonStamped
 from sensor_msgs.msg import Image, RegionOfInterest
 from std_msgs.msg import Bool, Float32

@@ -67,8 +67,9 @@ _QOS_ALIASES = (('reliable', False, 'reliability:=reliable'), ('qos_depth', 10, 
 
 
 class DetectorLogic:
-    """The detector's parameters, interfaces and callbacks, shared by the plain and the
-    managed node (mixed into a :class:`rclpy.node.Node` or ``LifecycleNode``).
+    """The detector's parameters, interfaces and callbacks, for a plain or a managed node.
+
+    Mixed into a :class:`rclpy.node.Node` or an ``rclpy.lifecycle.LifecycleNode``.
 
     The steps, in order: :meth:`_declare_settings` (parameters that need no bundle),
     :meth:`_load` (the bundle, its parameters, the online detector), :meth:`_create_outputs`
@@ -255,7 +256,7 @@ class DetectorLogic:
         self.destroy_timer(self._diag_timer)
 
     def _gaze_qos(self) -> QoSProfile:
-        """The gaze subscription's default QoS (rclpy's qos_overrides apply on top)."""
+        """Return the gaze subscription's default QoS (rclpy's qos_overrides apply on top)."""
         log = self.get_logger()
         for name, default, standard in _QOS_ALIASES:
             if getattr(self, name) != default:

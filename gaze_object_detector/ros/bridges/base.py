@@ -36,7 +36,7 @@ class BridgeError(GazeDetectorError):
 
 
 def pip_hint(requirement: str, requirements_file: str) -> str:
-    """The pip command that installs ``requirement`` at the version pinned in the package.
+    """Return the pip command that installs ``requirement`` at the package's pinned version.
 
     The pin is read from ``requirements_file`` (installed into share/ with the package), so
     the hint names a command that works on an installed robot, not a source-tree script.
