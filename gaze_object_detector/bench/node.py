@@ -1,9 +1,8 @@
 """``gaze-object-detector bench node``: the detector node against a bare rclpy echo node.
 
 The driver (this process) publishes gaze at a fixed rate and receives the answers; the node
-under test runs in a child process, so its CPU share can be read from ``/proc/<pid>/stat``.
-The nodes are measured in the same run, one after the other, with the same topics, QoS and
-driver:
+under test runs in a child process (its CPU share from ``/proc/<pid>/stat``). The nodes are
+measured in the same run, one after the other, with the same topics, QoS and driver:
 
 * the floor: a bare rclpy echo node that copies each PointStamped's header into the
   answer message (a prefilled one-detection Detection2DArray on ``detections``) and
@@ -25,10 +24,10 @@ only detected windows get, against an echo that answers with a PolygonStamped.
 Latency is end to end: from just before the driver publishes a gaze sample to the receipt
 of the answer that carries that sample's stamp. The gaze stream is a looped fixation the
 bundle detects offline; the stamps advance 5 ms per sample (200 Hz of message time)
-whatever the real rate. The
-input the detector took is its own ``samples received`` counter from ``/diagnostics``. A
-rate is sustained if at least 99% of the samples are taken and answered and p99 stays
-under 20 ms.
+whatever the real rate. The input the detector took is its own ``samples received`` from
+``/diagnostics``. A rate is sustained if at least 99% of the samples are taken and
+answered and p99 stays under 20 ms. With ``rounds`` the targets are measured in turn that
+many times (a change of load hits all alike); the summary takes medians.
 """
 
 from __future__ import annotations
@@ -45,6 +44,7 @@ import time
 from typing import Any
 
 from gaze_object_detector.bags.format import header_stamp_ns
+from gaze_object_detector.bench.node_summary import summary
 from gaze_object_detector.core.errors import GazeDetectorError
 from gaze_object_detector.ros.detector_node import FAST_PATHS_ENV
 from gaze_object_detector.ros.harness import BackgroundNode, localhost_by_default
@@ -71,6 +71,7 @@ class RateResult:
     p50_ms: float
     p99_ms: float
     cpu_share: float
+    pass_: int = 0
 
     @property
     def share(self) -> float:
@@ -320,7 +321,7 @@ def run_node_bench(model_path: str | os.PathLike | None = None,
                    rates: Sequence[float] | None = None, seconds: float = 3.0,
                    reliable: bool = False, domain_id: int | None = None,
                    depth: int = 10, eval_rate_hz: float = 30.0,
-                   fast_paths: Sequence[str] = ()) -> str:
+                   fast_paths: Sequence[str] = (), rounds: int = 1) -> str:
     """Measure the detector node against the echo floor; return the report as text.
 
     Args:
@@ -334,6 +335,8 @@ def run_node_bench(model_path: str | os.PathLike | None = None,
             (30: once per scene frame); 0 to skip.
         fast_paths: Also measure the detector with each of these fast paths (``cdr``,
             ``drain``; see the module docstring).
+        rounds: Measure every target this many times, interleaved; the summary takes the
+            median over the rounds.
     """
     from gaze_object_detector.core.bundle import load_bundle
     from gaze_object_detector.resources import default_bundle_path
@@ -355,24 +358,28 @@ def run_node_bench(model_path: str | os.PathLike | None = None,
     domain = domain_id if domain_id is not None else 120 + os.getpid() % 100
     namespace = f'/bench_node_{os.getpid()}'
     warmup = 2.0
-    capacity = int(len(targets) * (sum(r * seconds for r in rates) + 200 * warmup)) + 16
+    capacity = int(rounds * len(targets) * (sum(r * seconds for r in rates) + 200 * warmup)
+                   ) + 16
     switch = sys.getswitchinterval()
     sys.setswitchinterval(1e-4)   # the answer thread must not wait 5 ms for the GIL
     driver = _Driver(domain, namespace, reliable, depth, capacity)
     results: list[RateResult] = []
     log = Path(tempfile.mkstemp(prefix='bench_node_', suffix='.log')[1])
     try:
-        for target, eval_rate, fast in targets:
-            child = _start_child(eval_rate, path, reliable, depth, namespace, domain, log,
-                                 fast)
-            try:
-                driver.wait_matched(child)
-                driver.publish(xyz, 200.0, warmup)   # fills the window, warms caches
-                time.sleep(0.3)
-                results += _rates(driver, child, target, eval_rate, xyz, detects, rates,
-                                  seconds)
-            finally:
-                _stop(child)
+        for k in range(rounds):   # interleaved: a change of load hits every target alike
+            for target, eval_rate, fast in targets:
+                child = _start_child(eval_rate, path, reliable, depth, namespace, domain,
+                                     log, fast)
+                try:
+                    driver.wait_matched(child)
+                    driver.publish(xyz, 200.0, warmup)   # fills the window, warms caches
+                    time.sleep(0.3)
+                    for result in _rates(driver, child, target, eval_rate, xyz, detects,
+                                         rates, seconds):
+                        result.pass_ = k
+                        results.append(result)
+                finally:
+                    _stop(child)
     except GazeDetectorError as err:
         raise GazeDetectorError(f'{err}; its log: {log.read_text()[-2000:]}') from None
     finally:
@@ -410,38 +417,4 @@ def _report(results: list[RateResult], bundle: Any, path: str,
         lines.append(f'  {r.target:<16}{r.rate:>8.0f}{r.sent:>8}{taken:>8}'
                      f'{100 * r.share:>9.1f}%{r.p50_ms:>9.3f}{r.p99_ms:>9.3f}'
                      f'{100 * r.cpu_share:>7.1f}  {"yes" if r.sustained else "no"}')
-
-    def at(target: str, rate: float) -> RateResult | None:
-        return next((r for r in results if r.target == target and r.rate == rate), None)
-
-    echo, det = at('echo', 200.0), at('detector', 200.0)
-    if echo and det:
-        lines += ['', f'  at 200 Hz, evaluating every sample: detector p50 {det.p50_ms:.3f} ms '
-                      f'= echo floor {echo.p50_ms:.3f} ms {det.p50_ms - echo.p50_ms:+.3f} ms '
-                      f'(goal <= +0.5), p99 {det.p99_ms:.3f} ms (goal < 5); CPU '
-                      f'{100 * det.cpu_share:.1f}% vs {100 * echo.cpu_share:.1f}% of one core']
-
-    def best(target: str) -> RateResult | None:
-        ok = [r for r in results if r.target == target and r.sustained]
-        return ok[-1] if ok else None
-
-    plain = best('detector')
-    for name in dict.fromkeys(r.target for r in results if '+' in r.target):
-        fast, fast_top = at(name, 200.0), best(name)
-        if det and fast:
-            rates = (f'{fast_top.rate / plain.rate - 1:+.0%} ({fast_top.rate:.0f} vs '
-                     f'{plain.rate:.0f} Hz)') if fast_top and plain else 'n/a'
-            gain = fast.p50_ms - det.p50_ms
-            lines.append(f'  fast path {name[len("detector+"):]}: p50 {gain:+.3f} ms at 200 '
-                         f'Hz, sustained rate {rates} vs plain rclpy (worth '
-                         'keeping at <= -0.2 ms or >= +20%)')
-    for name in dict.fromkeys(r.target for r in results):
-        tried = [r for r in results if r.target == name]
-        top = best(name)
-        lines.append(f'  sustained {name}: ' + (
-            'none' if top is None else
-            f'{top.rate:.0f} Hz ({100 * top.input_share:.1f}% taken, p99 {top.p99_ms:.2f} ms, '
-            f'CPU {100 * top.cpu_share:.0f}%)' + (
-                ' - the highest rate tried' if top is tried[-1] else
-                f'; not {tried[-1].rate:.0f} Hz')))
-    return '\n'.join(lines)
+    return '\n'.join(lines + summary(results))

@@ -13,6 +13,7 @@ need it.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 import math
 import struct
 from typing import Any
@@ -147,6 +148,31 @@ class LegacyMessages:
         image.header.frame_id = frame_id
         image.data = data
         return image
+
+
+class LegacyOutputs:
+    """The simple topics' publishers (``publish_legacy``), filled from :class:`LegacyMessages`."""
+
+    def __init__(self, messages: LegacyMessages, publisher: Callable[[Any, str], Any]) -> None:
+        """Create the publishers with ``publisher(message type, topic)``."""
+        self._messages = messages
+        self.publishers = [publisher(kind, topic) for kind, topic in (
+            (Bool, 'object_detected'), (Float32, 'object_score'),
+            (RegionOfInterest, 'object_bbox'), (PolygonStamped, 'object_bbox_stamped'))]
+
+    def publish(self, detection: Detection, stamp: Any, frame_id: str) -> None:
+        """Publish the flag, the score (if finite) and, when there is one, the box."""
+        detected, score, roi, polygon = self.publishers
+        messages = self._messages
+        messages.detected.data = detection.detected
+        detected.publish(messages.detected)
+        if math.isfinite(detection.score):
+            messages.score.data = detection.score
+            score.publish(messages.score)
+        if detection.box is not None:
+            roi_msg, polygon_msg = messages.fill_box(detection.box, stamp, frame_id)
+            roi.publish(roi_msg)
+            polygon.publish(polygon_msg)
 
 
 def _align(buf: bytearray, n: int) -> None:

@@ -1,21 +1,15 @@
 """The detector node: a live gaze stream in, "looking at an object, here is its box" out.
 
-``GazeObjectDetector`` subscribes ``gaze`` (geometry_msgs/PointStamped: scene pixels x, y and
-depth z in metres or NaN) and feeds every sample to an
-:class:`~gaze_object_detector.core.detector.OnlineDetector` (window, time checks, schedule in
-message time, model, box clamp). Per evaluation it publishes ``detections``
-(vision_msgs/Detection2DArray stamped with the newest gaze sample and the input frame_id:
-empty, or one detection with the box in pixels and the score) when ``vision_msgs`` imports.
-With ``publish_legacy`` (default: off when vision_msgs imports, else on) also
-``object_detected`` (Bool), ``object_score`` (Float32, when the model gives a score) and,
-when an object is detected, ``object_bbox`` (RegionOfInterest) and ``object_bbox_stamped``
-(PolygonStamped, the box's corners, stamped); ``gaze_heatmap`` (mono8 Image) only with
-``publish_heatmap``, and ``/diagnostics`` from a 1 Hz steady-clock (wall) timer.
-
-:class:`DetectorLogic` is all of that; :class:`GazeObjectDetector` runs it as a plain node
-(everything at construction) and
-:class:`~gaze_object_detector.ros.lifecycle_detector.LifecycleGazeObjectDetector` as a
-managed node (the same steps, one per transition).
+It subscribes ``gaze`` (geometry_msgs/PointStamped: scene pixels x, y, depth z in metres or
+NaN) and feeds every sample to an :class:`~gaze_object_detector.core.detector.OnlineDetector`
+(window, time checks, schedule in message time, model, box clamp). Per evaluation it
+publishes ``detections`` (vision_msgs/Detection2DArray stamped with the newest gaze sample
+and the input frame_id: empty, or one detection with the box in pixels and the score) when
+``vision_msgs`` imports; with ``publish_legacy`` (default: on only without vision_msgs) the
+simple topics (:class:`~gaze_object_detector.ros.conversions.LegacyOutputs`);
+``gaze_heatmap`` (mono8) only while ``publish_heatmap``; ``/diagnostics`` from a 1 Hz
+steady-clock timer. :class:`DetectorLogic` is all of that; :class:`GazeObjectDetector`
+runs it as a plain node, ``lifecycle_detector`` as a managed node (one step a transition).
 
 Time is the messages' stamps: bag replay at any rate and ``use_sim_time`` give the same
 detections. The node respects the user's ROS environment (``ROS_DOMAIN_ID``, ...).
@@ -23,25 +17,24 @@ detections. The node respects the user's ROS environment (``ROS_DOMAIN_ID``, ...
 
 from __future__ import annotations
 
-import math
 import os
 import sys
 import time
 from typing import Any
 
 from gaze_object_detector.core.bundle import Bundle, load_bundle
-from gaze_object_detector.core.detector import (check_operating, check_resolution,
-                                                DEFAULT_RATE_HZ, DENSE_MAX_CELLS, Detection,
-                                                MAX_RATE_HZ, MIN_RATE_HZ, OnlineDetector,
-                                                OPERATING, schedule_problem)
+from gaze_object_detector.core.detector import (check_resolution, DEFAULT_RATE_HZ,
+                                                DENSE_MAX_CELLS, Detection, MAX_RATE_HZ,
+                                                MIN_RATE_HZ, OnlineDetector, OPERATING,
+                                                schedule_problem)
 from gaze_object_detector.core.errors import GazeDetectorError
 from gaze_object_detector.resources import bundle_for, DEFAULT_RESOLUTION
 from gaze_object_detector.ros import conversions
 from gaze_object_detector.ros.conversions import LegacyMessages, stamp_ns
 from gaze_object_detector.ros.diagnostics import DetectorDiagnostics, NodeStats, Timeline
 from gaze_object_detector.ros.harness import run_node
-from gaze_object_detector.ros.parameters import declare_parameter
-from geometry_msgs.msg import PointStamped, PolygonStamped
+from gaze_object_detector.ros.parameters import declare_parameter, validate_changes
+from geometry_msgs.msg import PointStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import QoSSubscriptionEventType, SubscriptionEventCallbacks
@@ -49,8 +42,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.qos_overriding_options import QoSOverridingOptions
-from sensor_msgs.msg import Image, RegionOfInterest
-from std_msgs.msg import Bool, Float32
+from sensor_msgs.msg import Image
 from std_srvs.srv import SetBool
 
 NODE_NAME = 'gaze_object_detector'
@@ -67,9 +59,7 @@ _QOS_ALIASES = (('reliable', False, 'reliability:=reliable'), ('qos_depth', 10, 
 
 
 class DetectorLogic:
-    """The detector's parameters, interfaces and callbacks, for a plain or a managed node.
-
-    Mixed into a :class:`rclpy.node.Node` or an ``rclpy.lifecycle.LifecycleNode``.
+    """The parameters, interfaces and callbacks of the detector (mixed into a Node).
 
     The steps, in order: :meth:`_declare_settings` (parameters that need no bundle),
     :meth:`_load` (the bundle, its parameters, the online detector), :meth:`_create_outputs`
@@ -218,13 +208,11 @@ class DetectorLogic:
         else:
             log.info('vision_msgs is not installed: detections (vision_msgs/Detection2DArray) '
                      'is not published; install ros-jazzy-vision-msgs for it')
-        if self.publish_legacy:
-            self._pub_detected = self._publisher(Bool, 'object_detected', depth)
-            self._pub_score = self._publisher(Float32, 'object_score', depth)
-            self._pub_roi = self._publisher(RegionOfInterest, 'object_bbox', depth)
-            self._pub_polygon = self._publisher(PolygonStamped, 'object_bbox_stamped', depth)
-            self._pubs += [self._pub_detected, self._pub_score, self._pub_roi,
-                           self._pub_polygon]
+        self._legacy_out = conversions.LegacyOutputs(
+            self._legacy, lambda kind, topic: self._publisher(kind, topic, depth)) \
+            if self.publish_legacy else None
+        if self._legacy_out is not None:
+            self._pubs += self._legacy_out.publishers
         self._pub_image: Any = None
         self._heatmap_publisher(self.publish_heatmap)
         self._pub_diag = self._publisher(conversions.DiagnosticArray, '/diagnostics', 10)
@@ -261,14 +249,11 @@ class DetectorLogic:
         for name, default, standard in _QOS_ALIASES:
             if getattr(self, name) != default:
                 log.warning(f'parameter {name} is deprecated: use -p qos_overrides.'
-                            f'{self._gaze_topic()}.subscription.{standard} (the standard '
-                            'rclpy QoS override)')
+                            f"{self.resolve_topic_name('gaze')}.subscription.{standard} (the "
+                            'standard rclpy QoS override)')
         return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=self.qos_depth,
                           reliability=ReliabilityPolicy.RELIABLE if self.reliable else
                           ReliabilityPolicy.BEST_EFFORT)
-
-    def _gaze_topic(self) -> str:
-        return self.resolve_topic_name('gaze')
 
     def _subscribe(self) -> None:
         """Subscribe ``gaze`` (QoS from the overrides, the deprecated aliases, best effort)."""
@@ -293,22 +278,7 @@ class DetectorLogic:
     # ------------------------------------------------------------------ parameters
 
     def _validate_parameters(self, params: list[Parameter]) -> SetParametersResult:
-        schedule = {name: getattr(self, name) for name in _SCHEDULE}
-        for param in params:
-            value = param.value
-            if param.name in _SCHEDULE:
-                schedule[param.name] = value
-            if param.name in ('publish_heatmap', 'enabled') and not isinstance(value, bool):
-                return SetParametersResult(
-                    successful=False, reason=f'{param.name}={value!r}: use true or false')
-            try:
-                check_operating(param.name, value)
-            except GazeDetectorError as err:
-                return SetParametersResult(successful=False, reason=str(err))
-        problem = schedule_problem(**schedule)
-        if problem is not None:
-            return SetParametersResult(successful=False, reason=problem)
-        return SetParametersResult(successful=True)
+        return validate_changes({name: getattr(self, name) for name in _SCHEDULE}, params)
 
     def _apply_parameters(self, params: list[Parameter]) -> None:
         for param in params:
@@ -424,18 +394,8 @@ class DetectorLogic:
         if detection.detected and detection.box is None:
             self.get_logger().warning(
                 'model returned a non-finite box; not published', throttle_duration_sec=5.0)
-        if self.publish_legacy:
-            legacy = self._legacy
-            legacy.detected.data = detection.detected
-            self._pub_detected.publish(legacy.detected)
-            score = detection.score
-            if math.isfinite(score):
-                legacy.score.data = score
-                self._pub_score.publish(legacy.score)
-            if detection.box is not None:
-                roi, polygon = legacy.fill_box(detection.box, stamp, frame_id)
-                self._pub_roi.publish(roi)
-                self._pub_polygon.publish(polygon)
+        if self._legacy_out is not None:
+            self._legacy_out.publish(detection, stamp, frame_id)
         image = self._pub_image
         if image is not None:
             image.publish(self._legacy.fill_image(self.heatmap.image().tobytes(), stamp,

@@ -4,10 +4,13 @@ from __future__ import annotations
 
 from typing import Any
 
+from gaze_object_detector.core.detector import check_operating, schedule_problem
 from gaze_object_detector.core.errors import GazeDetectorError
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                SetParametersResult)
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 
 
 def declare_parameter(node: Node, name: str, default: Any, description: str,
@@ -37,3 +40,27 @@ def declare_parameter(node: Node, name: str, default: Any, description: str,
         allowed = f' in [{low:g}, {high:g}]' if low is not None and high is not None else ''
         raise error(f'parameter {name}: {err} (expected {article} {kind}{allowed}, e.g. '
                     f'-p {name}:={default!r})') from None
+
+
+def validate_changes(schedule: dict[str, Any], params: list[Parameter]) -> SetParametersResult:
+    """Check a run-time change of the detector's parameters (the set-parameters callback).
+
+    ``schedule`` holds the current schedule values (``schedule_problem``'s arguments); the
+    result names the first problem, with what to use instead.
+    """
+    schedule = dict(schedule)
+    for param in params:
+        value = param.value
+        if param.name in schedule:
+            schedule[param.name] = value
+        if param.name in ('publish_heatmap', 'enabled') and not isinstance(value, bool):
+            return SetParametersResult(
+                successful=False, reason=f'{param.name}={value!r}: use true or false')
+        try:
+            check_operating(param.name, value)
+        except GazeDetectorError as err:
+            return SetParametersResult(successful=False, reason=str(err))
+    problem = schedule_problem(**schedule)
+    if problem is not None:
+        return SetParametersResult(successful=False, reason=problem)
+    return SetParametersResult(successful=True)

@@ -1,0 +1,67 @@
+"""The summary lines of ``gaze-object-detector bench node`` (see :mod:`..bench.node`)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+import math
+from typing import Any
+
+import numpy as np
+
+
+def _median(values: list[float]) -> float:
+    return float(np.median(values)) if values else math.nan
+
+
+def summary(results: Sequence[Any]) -> list[str]:
+    """Compare the targets of ``bench node`` (a list of ``RateResult``).
+
+    The detector with the echo floor, and each fast path with plain rclpy (medians over the
+    rounds of the p50 at 200 Hz and of the highest sustained rate); then the highest
+    sustained rate of every target.
+    """
+    def at(target: str, rate: float) -> Any:
+        rows = sorted((r for r in results if r.target == target and r.rate == rate),
+                      key=lambda r: r.p50_ms)
+        return rows[(len(rows) - 1) // 2] if rows else None
+
+    def best(target: str) -> Any:
+        tops = []
+        for k in sorted({r.pass_ for r in results}):
+            ok = [r for r in results if r.target == target and r.pass_ == k and r.sustained]
+            if ok:
+                tops.append(ok[-1])
+        tops.sort(key=lambda r: r.rate)
+        return tops[(len(tops) - 1) // 2] if tops else None
+
+    lines: list[str] = []
+    echo, det = at('echo', 200.0), at('detector', 200.0)
+    if echo and det:
+        lines += ['', f'  at 200 Hz, evaluating every sample: detector p50 {det.p50_ms:.3f} ms '
+                      f'= echo floor {echo.p50_ms:.3f} ms {det.p50_ms - echo.p50_ms:+.3f} ms '
+                      f'(goal <= +0.5), p99 {det.p99_ms:.3f} ms (goal < 5); CPU '
+                      f'{100 * det.cpu_share:.1f}% vs {100 * echo.cpu_share:.1f}% of one core']
+    plain = best('detector')
+    for name in dict.fromkeys(r.target for r in results if '+' in r.target):
+        fast, fast_top = at(name, 200.0), best(name)
+        if det and fast:
+            rates = (f'{fast_top.rate / plain.rate - 1:+.0%} ({fast_top.rate:.0f} vs '
+                     f'{plain.rate:.0f} Hz)') if fast_top and plain else 'n/a'
+            cpu = [_median([1e6 * r.cpu_share / r.rate for r in results if r.target == t and
+                            r.rate >= 1000 and r.input_share >= 0.99])
+                   for t in (name, 'detector')]
+            lines.append(f'  fast path {name.split("+", 1)[1]}: p50 '
+                         f'{fast.p50_ms - det.p50_ms:+.3f} ms at 200 Hz, sustained rate '
+                         f'{rates}, CPU per sample {cpu[0]:.0f} vs {cpu[1]:.0f} us (when all '
+                         'taken at >= 1000 Hz) vs plain rclpy (worth keeping at <= -0.2 ms or '
+                         '>= +20%)')
+    for name in dict.fromkeys(r.target for r in results):
+        last = [r for r in results if r.target == name][-1]
+        top = best(name)
+        lines.append(f'  sustained {name}: ' + (
+            'none' if top is None else
+            f'{top.rate:.0f} Hz ({100 * top.input_share:.1f}% taken, p99 {top.p99_ms:.2f} ms, '
+            f'CPU {100 * top.cpu_share:.0f}%)' + (
+                ' - the highest rate tried' if top.rate == last.rate else
+                f'; not {last.rate:.0f} Hz')))
+    return lines
