@@ -15,7 +15,7 @@ cd "$WS"
 PATH="$REPO/.venv/bin:$PATH" "$REPO/.venv/bin/colcon" build --packages-select gaze_object_detector \
   --event-handlers console_direct- > "$WS/colcon.log" 2>&1 || { cat "$WS/colcon.log"; exit 1; }
 fail=0
-for exe in detector replay gaze-object-detector pupil_core_bridge neon_bridge; do
+for exe in detector lifecycle_detector replay gaze-object-detector pupil_core_bridge neon_bridge; do
   if [[ -x "install/gaze_object_detector/lib/gaze_object_detector/$exe" ]]; then
     echo "colcon: lib/gaze_object_detector/$exe ok"
   else
@@ -24,6 +24,7 @@ for exe in detector replay gaze-object-detector pupil_core_bridge neon_bridge; d
 done
 for f in share/ament_index/resource_index/packages/gaze_object_detector \
          share/gaze_object_detector/package.xml \
+         share/gaze_object_detector/requirements-neon.txt \
          share/gaze_object_detector/config/detector.yaml \
          share/gaze_object_detector/launch/detector.launch.py \
          share/gaze_object_detector/models/gaze_3d.npz \
