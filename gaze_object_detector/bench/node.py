@@ -10,9 +10,9 @@ measured in the same run, one after the other, with the same topics, QoS and dri
 * the detector node (``python -m gaze_object_detector.ros.detector_node``) with its default
   parameters (with vision_msgs: ``detections`` only), evaluating at every sample
   (``eval_rate_hz`` 0): one ``detections`` per sample;
-* with ``fast_paths``, the same node once per fast path (``GAZE_OBJECT_DETECTOR_FAST_PATHS``:
-  ``cdr``, pre-serialized detections; ``drain``, queued gaze taken past the executor), to
-  show what each buys over the plain rclpy calls in the same run;
+* with ``plain_rclpy``, the same node without its fast path (``ros/drain.py``: queued gaze
+  taken past the executor; ``GAZE_OBJECT_DETECTOR_FAST_PATHS=``), to show what it buys over
+  the plain rclpy path in the same run;
 * the detector evaluating at 30 Hz of message time (once per scene frame), which shows the
   input rate the node takes when the model is not run for every sample.
 
@@ -44,9 +44,9 @@ import time
 from typing import Any
 
 from gaze_object_detector.bags.format import header_stamp_ns
-from gaze_object_detector.bench.node_summary import summary
+from gaze_object_detector.bench.node_summary import PLAIN, summary
 from gaze_object_detector.core.errors import GazeDetectorError
-from gaze_object_detector.ros.detector_node import FAST_PATHS_ENV
+from gaze_object_detector.ros.drain import FAST_PATHS_ENV
 from gaze_object_detector.ros.harness import BackgroundNode, localhost_by_default
 import numpy as np
 
@@ -239,12 +239,12 @@ class _Driver(BackgroundNode):
 
 
 def _start_child(eval_rate: float | None, model_path: str, reliable: bool, depth: int,
-                 namespace: str, domain_id: int, log: Path, fast: str = ''
+                 namespace: str, domain_id: int, log: Path, plain: bool = False
                  ) -> subprocess.Popen:
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), PYTHONUNBUFFERED='1')
     env.pop(FAST_PATHS_ENV, None)
-    if fast:
-        env[FAST_PATHS_ENV] = fast
+    if plain:
+        env[FAST_PATHS_ENV] = ''   # no fast path: plain rclpy
     ros = ['--ros-args', '-r', f'__ns:={namespace}', '--log-level', 'warn']
     if eval_rate is None:
         cmd = [sys.executable, '-m', 'gaze_object_detector.bench.echo',
@@ -321,7 +321,7 @@ def run_node_bench(model_path: str | os.PathLike | None = None,
                    rates: Sequence[float] | None = None, seconds: float = 3.0,
                    reliable: bool = False, domain_id: int | None = None,
                    depth: int = 10, eval_rate_hz: float = 30.0,
-                   fast_paths: Sequence[str] = (), rounds: int = 1) -> str:
+                   plain_rclpy: bool = False, rounds: int = 1) -> str:
     """Measure the detector node against the echo floor; return the report as text.
 
     Args:
@@ -333,8 +333,7 @@ def run_node_bench(model_path: str | os.PathLike | None = None,
         depth: QoS history depth on both sides.
         eval_rate_hz: Also measure the detector evaluating at this rate of message time
             (30: once per scene frame); 0 to skip.
-        fast_paths: Also measure the detector with each of these fast paths (``cdr``,
-            ``drain``; see the module docstring).
+        plain_rclpy: Also measure the detector without its fast path (see the module).
         rounds: Measure every target this many times, interleaved; the summary takes the
             median over the rounds.
     """
@@ -351,10 +350,12 @@ def run_node_bench(model_path: str | os.PathLike | None = None,
     rates = sorted(float(r) for r in (rates or DEFAULT_RATES))
     if 200.0 not in rates:
         rates.insert(0, 200.0)
-    targets: list[tuple[str, float | None, str]] = [('echo', None, ''), ('detector', 0.0, '')]
-    targets += [(f'detector+{fast}', 0.0, fast) for fast in fast_paths]
+    targets: list[tuple[str, float | None, bool]] = [('echo', None, False),
+                                                     ('detector', 0.0, False)]
+    if plain_rclpy:
+        targets.append((PLAIN, 0.0, True))
     if eval_rate_hz > 0:
-        targets.append((f'detector@{eval_rate_hz:g}Hz', float(eval_rate_hz), ''))
+        targets.append((f'detector@{eval_rate_hz:g}Hz', float(eval_rate_hz), False))
     domain = domain_id if domain_id is not None else 120 + os.getpid() % 100
     namespace = f'/bench_node_{os.getpid()}'
     warmup = 2.0
@@ -367,9 +368,9 @@ def run_node_bench(model_path: str | os.PathLike | None = None,
     log = Path(tempfile.mkstemp(prefix='bench_node_', suffix='.log')[1])
     try:
         for k in range(rounds):   # interleaved: a change of load hits every target alike
-            for target, eval_rate, fast in targets:
+            for target, eval_rate, plain in targets:
                 child = _start_child(eval_rate, path, reliable, depth, namespace, domain,
-                                     log, fast)
+                                     log, plain)
                 try:
                     driver.wait_matched(child)
                     driver.publish(xyz, 200.0, warmup)   # fills the window, warms caches

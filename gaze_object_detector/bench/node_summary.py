@@ -8,6 +8,9 @@ from typing import Any
 
 import numpy as np
 
+#: The detector without its fast path, in the tables.
+PLAIN = 'detector(plain)'
+
 
 def _median(values: list[float]) -> float:
     return float(np.median(values)) if values else math.nan
@@ -16,8 +19,8 @@ def _median(values: list[float]) -> float:
 def summary(results: Sequence[Any]) -> list[str]:
     """Compare the targets of ``bench node`` (a list of ``RateResult``).
 
-    The detector with the echo floor, and each fast path with plain rclpy (medians over the
-    rounds of the p50 at 200 Hz and of the highest sustained rate); then the highest
+    The detector with the echo floor, and with itself without its fast path (medians over
+    the rounds of the p50 at 200 Hz and of the highest sustained rate); then the highest
     sustained rate of every target.
     """
     def at(target: str, rate: float) -> Any:
@@ -41,20 +44,16 @@ def summary(results: Sequence[Any]) -> list[str]:
                       f'= echo floor {echo.p50_ms:.3f} ms {det.p50_ms - echo.p50_ms:+.3f} ms '
                       f'(goal <= +0.5), p99 {det.p99_ms:.3f} ms (goal < 5); CPU '
                       f'{100 * det.cpu_share:.1f}% vs {100 * echo.cpu_share:.1f}% of one core']
-    plain = best('detector')
-    for name in dict.fromkeys(r.target for r in results if '+' in r.target):
-        fast, fast_top = at(name, 200.0), best(name)
-        if det and fast:
-            rates = (f'{fast_top.rate / plain.rate - 1:+.0%} ({fast_top.rate:.0f} vs '
-                     f'{plain.rate:.0f} Hz)') if fast_top and plain else 'n/a'
-            cpu = [_median([1e6 * r.cpu_share / r.rate for r in results if r.target == t and
-                            r.rate >= 1000 and r.input_share >= 0.99])
-                   for t in (name, 'detector')]
-            lines.append(f'  fast path {name.split("+", 1)[1]}: p50 '
-                         f'{fast.p50_ms - det.p50_ms:+.3f} ms at 200 Hz, sustained rate '
-                         f'{rates}, CPU per sample {cpu[0]:.0f} vs {cpu[1]:.0f} us (when all '
-                         'taken at >= 1000 Hz) vs plain rclpy (worth keeping at <= -0.2 ms or '
-                         '>= +20%)')
+    plain, fast_top, fast = best(PLAIN), best('detector'), at(PLAIN, 200.0)
+    if det and fast:
+        rates = (f'{fast_top.rate / plain.rate - 1:+.0%} ({fast_top.rate:.0f} vs '
+                 f'{plain.rate:.0f} Hz)') if fast_top and plain else 'n/a'
+        share = [_median([r.input_share for r in results if r.target == t and
+                          r.rate == 1000.0]) for t in ('detector', PLAIN)]
+        lines.append(f'  fast path (ros/drain.py): p50 {det.p50_ms - fast.p50_ms:+.3f} ms at '
+                     f'200 Hz, sustained rate {rates}, input taken at 1000 Hz '
+                     f'{100 * share[0]:.1f}% vs {100 * share[1]:.1f}%, vs {PLAIN} (worth '
+                     'keeping at <= -0.2 ms or >= +20%)')
     for name in dict.fromkeys(r.target for r in results):
         last = [r for r in results if r.target == name][-1]
         top = best(name)

@@ -1,11 +1,9 @@
 """Conversions between core types (:class:`~..core.detector.Detection`) and ROS messages.
 
 The output messages are made once and refilled per evaluation (:class:`DetectionMessages`,
-:class:`LegacyMessages`): building rclpy messages field by field is the expensive part of a
-publish. ``detections`` goes out pre-serialized (:class:`DetectionCdr`): converting a
-``Detection2DArray`` to CDR in rclpy costs about 35 us per message, patching a template
-about 2 us; ``test/test_node.py`` checks that the bytes decode to the message
-:class:`DetectionMessages` fills.
+:class:`LegacyMessages`); rclpy serializes them at publish (a hand-written CDR encoder saved
+about 24 us of CPU per message and was removed: ``bench node`` showed no gain worth its
+byte offsets).
 ``vision_msgs`` is optional (an apt package on robots, not a wheel): :data:`VISION_MSGS` is
 False when it does not import; :class:`DetectionMessages` and the ``detections`` publisher
 need it.
@@ -15,7 +13,6 @@ from __future__ import annotations
 
 from collections.abc import Callable
 import math
-import struct
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: F401 - the node's publisher type
@@ -173,96 +170,3 @@ class LegacyOutputs:
             roi_msg, polygon_msg = messages.fill_box(detection.box, stamp, frame_id)
             roi.publish(roi_msg)
             polygon.publish(polygon_msg)
-
-
-def _align(buf: bytearray, n: int) -> None:
-    buf.extend(bytes(-(len(buf) - 4) % n))   # CDR aligns relative to the payload start
-
-
-def _string(buf: bytearray, text: bytes) -> None:
-    _align(buf, 4)
-    buf.extend(struct.pack('<I', len(text) + 1) + text + b'\0')
-
-
-class DetectionCdr:
-    """``vision_msgs/Detection2DArray`` as serialized CDR (little endian), from templates.
-
-    The layout follows the vision_msgs 4.x definitions: header, then ``detections`` (0 or 1
-    ``Detection2D``: header, ``results`` = one ``ObjectHypothesisWithPose`` (class_id,
-    score, an identity ``PoseWithCovariance``), ``bbox`` (centre x, y, theta 0, size x, y),
-    ``id`` ''). Templates are built once per frame_id; :meth:`encode` patches the stamp,
-    score and box into a copy.
-    """
-
-    def __init__(self) -> None:
-        """Start without templates (built on first use of a frame_id)."""
-        self._frame: bytes | None = None
-        self._empty = self._one = bytearray()
-        self._at: dict[str, int] = {}
-
-    def _build(self, frame_id: bytes) -> None:
-        at: dict[str, int] = {}
-        head = bytearray(b'\x00\x01\x00\x00')        # encapsulation: CDR little endian
-        head.extend(bytes(8))                         # stamp sec, nanosec at 4, 8
-        _string(head, frame_id)
-        empty = head + bytearray()
-        _align(empty, 4)
-        empty.extend(struct.pack('<I', 0))
-        one = head + bytearray()
-        _align(one, 4)
-        one.extend(struct.pack('<I', 1))
-        at['det_stamp'] = len(one)
-        one.extend(bytes(8))
-        _string(one, frame_id)
-        _align(one, 4)
-        one.extend(struct.pack('<I', 1))              # results: one hypothesis
-        _string(one, CLASS_ID.encode())
-        _align(one, 8)
-        at['score'] = len(one)
-        one.extend(bytes(8))
-        one.extend(struct.pack('<7d', 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0))  # pose: identity
-        one.extend(bytes(36 * 8))                     # covariance
-        at['bbox'] = len(one)                         # centre x, y, theta, size x, size y
-        one.extend(bytes(5 * 8))
-        _string(one, b'')                             # id
-        self._frame, self._empty, self._one, self._at = frame_id, empty, one, at
-
-    def encode(self, detection: Detection, sec: int, nanosec: int, frame_id: str) -> bytes:
-        """Serialize the array for ``detection`` with the input's stamp and frame_id."""
-        frame = frame_id.encode()
-        if frame != self._frame:
-            self._build(frame)
-        box = detection.box
-        buf = bytearray(self._empty if box is None else self._one)
-        struct.pack_into('<iI', buf, 4, sec, nanosec)
-        if box is not None:
-            at = self._at
-            struct.pack_into('<iI', buf, at['det_stamp'], sec, nanosec)
-            struct.pack_into('<d', buf, at['score'], detection.score)
-            x1, y1, x2, y2 = box
-            struct.pack_into('<5d', buf, at['bbox'], (x1 + x2) / 2.0, (y1 + y2) / 2.0, 0.0,
-                             x2 - x1, y2 - y1)
-        return bytes(buf)
-
-
-class DetectionOutput:
-    """The ``detections`` message of one evaluation: the one adapter for its fast path.
-
-    Plain rclpy (the default): :class:`DetectionMessages` refilled in place, serialized by
-    rclpy at publish. With ``cdr`` in ``GAZE_OBJECT_DETECTOR_FAST_PATHS`` (measured by
-    ``bench node``): :class:`DetectionCdr`'s pre-serialized bytes.
-    """
-
-    def __init__(self) -> None:
-        """Choose the path (requires :data:`VISION_MSGS`)."""
-        import os
-
-        fast = 'cdr' in os.environ.get('GAZE_OBJECT_DETECTOR_FAST_PATHS', '')
-        self._cdr = DetectionCdr() if fast else None
-        self._messages = DetectionMessages()
-
-    def message(self, detection: Detection, stamp: Any, frame_id: str) -> Any:
-        """Return what to publish for ``detection`` (a message, or CDR bytes)."""
-        if self._cdr is not None:
-            return self._cdr.encode(detection, stamp.sec, stamp.nanosec, frame_id)
-        return self._messages.fill(detection, stamp, frame_id)

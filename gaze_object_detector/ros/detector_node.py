@@ -17,7 +17,6 @@ detections. The node respects the user's ROS environment (``ROS_DOMAIN_ID``, ...
 
 from __future__ import annotations
 
-import os
 import sys
 import time
 from typing import Any
@@ -32,6 +31,7 @@ from gaze_object_detector.resources import bundle_for, DEFAULT_RESOLUTION
 from gaze_object_detector.ros import conversions
 from gaze_object_detector.ros.conversions import LegacyMessages, stamp_ns
 from gaze_object_detector.ros.diagnostics import DetectorDiagnostics, NodeStats, Timeline
+from gaze_object_detector.ros.drain import DRAIN_MAX, QueuedMessages
 from gaze_object_detector.ros.harness import run_node
 from gaze_object_detector.ros.parameters import declare_parameter, validate_changes
 from geometry_msgs.msg import PointStamped
@@ -50,10 +50,6 @@ __all__ = ['DENSE_MAX_CELLS', 'DetectorLogic', 'GazeObjectDetector', 'main', 'NO
 _NS = 1_000_000_000
 _SCHEDULE = ('eval_rate_hz', 'min_fill', 'reset_gap_s', 'expected_rate_hz')
 _RUNTIME = (*_SCHEDULE, 'publish_heatmap', 'enabled')
-#: Fast paths to measure (bench node): comma-separated 'drain', 'cdr'; unset = plain rclpy.
-FAST_PATHS_ENV = 'GAZE_OBJECT_DETECTOR_FAST_PATHS'
-#: Gaze messages taken per executor wake-up with the 'drain' fast path.
-DRAIN_MAX = 64
 #: The deprecated QoS parameters: (name, default, the standard override that replaces it).
 _QOS_ALIASES = (('reliable', False, 'reliability:=reliable'), ('qos_depth', 10, 'depth:=N'))
 
@@ -201,7 +197,7 @@ class DetectorLogic:
         self._pub_detections: Any = None
         self._pubs: list[Any] = []
         if conversions.VISION_MSGS:
-            self._detection_out = conversions.DetectionOutput()
+            self._detection_msgs = conversions.DetectionMessages()
             self._pub_detections = self._publisher(conversions.Detection2DArray,
                                                    'detections', depth)
             self._pubs.append(self._pub_detections)
@@ -265,7 +261,8 @@ class DetectorLogic:
         lost_event = QoSSubscriptionEventType.RCL_SUBSCRIPTION_MESSAGE_LOST
         self.lost_event_registered = any(
             handler.event_type == lost_event for handler in self._gaze_sub.event_handlers)
-        self._drain = 'drain' in os.environ.get(FAST_PATHS_ENV, '')
+        self._queued = QueuedMessages(self._gaze_sub, PointStamped, lambda why: self.get_logger(
+            ).warning(f'gaze fast path off, plain rclpy from now on ({why})'))
         qos = self._gaze_sub.qos_profile
         self.get_logger().info(
             f'model {self.model_path} ({self.model_summary}); gaze QoS '
@@ -304,17 +301,13 @@ class DetectorLogic:
     # ------------------------------------------------------------------ input
 
     def _on_gaze_queue(self, msg: PointStamped) -> None:
-        """Handle ``msg`` (and, with the 'drain' fast path, the messages queued behind it)."""
+        """Handle ``msg`` and the gaze messages queued behind it (ros/drain.py)."""
         self._on_gaze(msg)
-        if not self._drain:
-            return
-        handle = self._gaze_sub.handle
         for _ in range(DRAIN_MAX):
-            with handle:
-                taken = handle.take_message(PointStamped, False)
-            if taken is None:
+            queued = self._queued.take()
+            if queued is None:
                 return
-            self._on_gaze(taken[0])
+            self._on_gaze(queued)
 
     def _on_gaze(self, msg: PointStamped) -> None:
         start = time.perf_counter()
@@ -389,8 +382,7 @@ class DetectorLogic:
     def _publish(self, detection: Detection, stamp: Any, frame_id: str) -> None:
         """Publish one evaluation: ``detections`` and, if enabled, the legacy topics."""
         if self._pub_detections is not None:
-            self._pub_detections.publish(self._detection_out.message(detection, stamp,
-                                                                     frame_id))
+            self._pub_detections.publish(self._detection_msgs.fill(detection, stamp, frame_id))
         if detection.detected and detection.box is None:
             self.get_logger().warning(
                 'model returned a non-finite box; not published', throttle_duration_sec=5.0)
