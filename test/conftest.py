@@ -7,7 +7,7 @@ import pytest
 
 @pytest.fixture
 def harness():
-    """Make harnesses (``harness(**params)``: detector parameters); all closed after."""
+    """Make detector node harnesses from detector parameters; all are closed after."""
     from node_harness import Harness
 
     made: list[Harness] = []

@@ -59,9 +59,9 @@ def test_detections_is_the_primary_output(harness) -> None:
     counts = {topic: h.io.count_publishers(f'{h.namespace}/{topic}')
               for topic in ('detections', *legacy)}
     if conversions.VISION_MSGS:
-        assert counts == {'detections': 1, **{topic: 0 for topic in legacy}}
+        assert counts == {'detections': 1, **dict.fromkeys(legacy, 0)}
     else:
-        assert counts == {'detections': 0, **{topic: 1 for topic in legacy}}
+        assert counts == {'detections': 0, **dict.fromkeys(legacy, 1)}
 
 
 def test_gaze_heatmap_exists_only_while_enabled(harness) -> None:

@@ -95,7 +95,7 @@ def _iou(a: np.ndarray, b: np.ndarray) -> float:
 
 @pytest.fixture
 def harness_factory(harness):
-    """Make harnesses with the given bundle (``harness_factory(bundle_path, **params)``)."""
+    """Make harnesses from a bundle path and detector parameters."""
     def make(bundle_path: Path | str, **params: object) -> Harness:
         return harness(model_path=str(bundle_path), **params)
 

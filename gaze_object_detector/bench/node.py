@@ -364,23 +364,10 @@ def run_node_bench(model_path: str | os.PathLike | None = None,
     switch = sys.getswitchinterval()
     sys.setswitchinterval(1e-4)   # the answer thread must not wait 5 ms for the GIL
     driver = _Driver(domain, namespace, reliable, depth, capacity)
-    results: list[RateResult] = []
     log = Path(tempfile.mkstemp(prefix='bench_node_', suffix='.log')[1])
     try:
-        for k in range(rounds):   # interleaved: a change of load hits every target alike
-            for target, eval_rate, plain in targets:
-                child = _start_child(eval_rate, path, reliable, depth, namespace, domain,
-                                     log, plain)
-                try:
-                    driver.wait_matched(child)
-                    driver.publish(xyz, 200.0, warmup)   # fills the window, warms caches
-                    time.sleep(0.3)
-                    for result in _rates(driver, child, target, eval_rate, xyz, detects,
-                                         rates, seconds):
-                        result.pass_ = k
-                        results.append(result)
-                finally:
-                    _stop(child)
+        results = _run_targets(driver, targets, rounds, path, reliable, depth, namespace,
+                               domain, log, xyz, detects, rates, seconds, warmup)
     except GazeDetectorError as err:
         raise GazeDetectorError(f'{err}; its log: {log.read_text()[-2000:]}') from None
     finally:
@@ -389,6 +376,29 @@ def run_node_bench(model_path: str | os.PathLike | None = None,
     log.unlink(missing_ok=True)
     return _report(results, bundle, path, centre, float(detects.mean()), reliable, depth,
                    seconds, domain)
+
+
+def _run_targets(driver: _Driver, targets: list[tuple[str, float | None, bool]], rounds: int,
+                 path: str, reliable: bool, depth: int, namespace: str, domain: int,
+                 log: Path, xyz: np.ndarray, detects: np.ndarray, rates: Sequence[float],
+                 seconds: float, warmup: float) -> list[RateResult]:
+    """Measure every target in turn, ``rounds`` times (a change of load hits all alike)."""
+    results: list[RateResult] = []
+    for k in range(rounds):
+        for target, eval_rate, plain in targets:
+            child = _start_child(eval_rate, path, reliable, depth, namespace, domain, log,
+                                 plain)
+            try:
+                driver.wait_matched(child)
+                driver.publish(xyz, 200.0, warmup)   # fills the window, warms caches
+                time.sleep(0.3)
+                for result in _rates(driver, child, target, eval_rate, xyz, detects, rates,
+                                     seconds):
+                    result.pass_ = k
+                    results.append(result)
+            finally:
+                _stop(child)
+    return results
 
 
 def _report(results: list[RateResult], bundle: Any, path: str,
