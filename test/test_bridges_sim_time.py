@@ -11,7 +11,9 @@ import pytest
 
 pytest.importorskip('zmq')
 pytest.importorskip('msgpack')
-from rosgraph_msgs.msg import Clock  # noqa: E402, I100, I202
+from rcl_interfaces.msg import Log  # noqa: E402, I100, I202
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
+from rosgraph_msgs.msg import Clock  # noqa: E402
 from test_bridges import FakePupil, gaze_datum, Harness, wait_until, warm_up  # noqa: E402
 
 NS = 1_000_000_000
@@ -24,6 +26,13 @@ def test_use_sim_time_without_clock_warns_and_waits() -> None:
         wait_until(lambda: any(d['connection'] == 'waiting for /clock'
                                for d in h.diagnostics), what='the waiting state')
         assert 'SUB_PORT' not in fake.requests   # it has not connected to the tracker
+        logs: list[Log] = []
+        h.io.create_subscription(Log, '/rosout', logs.append, QoSProfile(
+            depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        wait_until(lambda: any('no /clock' in log.msg for log in logs), what='the warning')
+        warning = next(log for log in logs if 'no /clock' in log.msg)
+        assert warning.level == Log.WARN and 'use_sim_time' in warning.msg
         for seq in range(20):   # the tracker streams; nothing may be stamped near 0 s
             fake.send('gaze.3d.01.', gaze_datum(seq, fake.pupil_time(), 'gaze.3d.01.',
                                                 1.0, 900))
