@@ -55,7 +55,8 @@ def test_detections_is_the_primary_output(harness) -> None:
     h = harness(model_path=str(default_bundle_path()), publish_legacy=None)
     assert h.detector.publish_legacy is (not conversions.VISION_MSGS)
     legacy = ('object_detected', 'object_score', 'object_bbox', 'object_bbox_stamped')
-    h.spin_until(lambda: h.io.count_publishers('/diagnostics') >= 1)
+    present = 'detections' if conversions.VISION_MSGS else legacy[-1]
+    h.spin_until(lambda: h.io.count_publishers(f'{h.namespace}/{present}') == 1)
     counts = {topic: h.io.count_publishers(f'{h.namespace}/{topic}')
               for topic in ('detections', *legacy)}
     if conversions.VISION_MSGS:

@@ -108,10 +108,9 @@ def test_every_transition(harness, bundle_path: Path) -> None:
 
     assert m.transition(Transition.TRANSITION_DEACTIVATE)
     assert m.state() == 'inactive'
-    h.spin_until(lambda: m.topics()['gaze'] == 0)
-    evaluations = node.online.evaluations
     # Inactive: no gaze subscription (nothing can be taken), the publishers are off.
-    assert h.pub.get_subscription_count() == 0
+    h.spin_until(lambda: m.topics()['gaze'] == 0 and h.pub.get_subscription_count() == 0)
+    evaluations = node.online.evaluations
     assert not any(pub.is_activated for pub in node._pubs)
     # Reactivated: the same window goes on.
     assert m.transition(Transition.TRANSITION_ACTIVATE)
