@@ -41,16 +41,16 @@
     # The tracker's gaze rate (1.0 .. 100000.0 Hz): /diagnostics compares the input rate and
     # the gaps between stamps with it; it also sets the shortest reset_gap_s.
     expected_rate_hz: 200.0
-    # QoS of the gaze subscription: false = best effort (sensor data), true = reliable.
-    # Read-only.
-    reliable: false
-    # History depth of the gaze subscription and the publishers. Read-only.
-    qos_depth: 10
+    # The gaze subscription's QoS: rclpy's standard overrides, e.g.
+    # qos_overrides./gaze.subscription.reliability: reliable (and .depth, .history).
+    # Deprecated aliases of them (a warning when set):
+    # reliable: false
+    # qos_depth: 10
     # Also publish object_detected (Bool), object_score (Float32), object_bbox
     # (RegionOfInterest) and object_bbox_stamped (PolygonStamped) beside the stamped
-    # detections (vision_msgs/Detection2DArray, published whenever vision_msgs is
-    # installed). false = detections only (the fastest). Read-only.
-    publish_legacy: true
+    # detections (vision_msgs/Detection2DArray). Default: false when vision_msgs is
+    # installed (detections is the primary output), true without it. Read-only.
+    # publish_legacy: false
     # Publish the window as a mono8 image on gaze_heatmap (for rqt_image_view).
     publish_heatmap: false
     # Evaluate and publish; also switchable with the enable service (std_srvs/SetBool).

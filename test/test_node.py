@@ -11,7 +11,6 @@ offline" over DDS).
 from __future__ import annotations
 
 import hashlib
-import itertools
 import math
 import os
 from pathlib import Path
@@ -33,24 +32,17 @@ from gaze_object_detector.resources import default_bundle_path
 from gaze_object_detector.ros import conversions
 from gaze_object_detector.ros import detector_node as node_module
 from gaze_object_detector.ros.detector_node import GazeObjectDetector
-from geometry_msgs.msg import PointStamped, PolygonStamped
+from geometry_msgs.msg import PointStamped
+from node_harness import FRAME, Harness
 import numpy as np
 import pytest
 import rclpy
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
-from rclpy.qos import QoSProfile, ReliabilityPolicy
-from sensor_msgs.msg import Image, RegionOfInterest
-from std_msgs.msg import Bool, Float32
 from std_srvs.srv import SetBool
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = FeatureConfig(dims=3, grid=6, window=100)   # 0.5 s windows, 216 cells: fast
-FRAME = 'scene_camera_test'
-DEPTH = 5000
-QOS = QoSProfile(depth=DEPTH, reliability=ReliabilityPolicy.RELIABLE)
-_counter = itertools.count()
 
 
 # ---------------------------------------------------------------- fixtures: model and data
@@ -101,85 +93,13 @@ def _iou(a: np.ndarray, b: np.ndarray) -> float:
 # ---------------------------------------------------------------- harness
 
 
-class Harness:
-    """A private context, the detector, and a test node that publishes and collects."""
-
-    def __init__(self, bundle_path: Path | str, **params: object) -> None:
-        k = next(_counter)
-        self.namespace = f'/test_node_{os.getpid()}_{k}'
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=(os.getpid() * 7 + k) % 90 + 1)
-        overrides = {'model_path': str(bundle_path), 'reliable': True, 'qos_depth': DEPTH,
-                     **params}
-        self.detector = GazeObjectDetector(
-            context=self.context, namespace=self.namespace,
-            parameter_overrides=[Parameter(n, value=v) for n, v in overrides.items()])
-        self.io = rclpy.create_node('tester', namespace=self.namespace, context=self.context)
-        self.pub = self.io.create_publisher(PointStamped, 'gaze', QOS)
-        self.sent = 0
-        self.got: dict[str, list] = {k: [] for k in ('detected', 'score', 'roi', 'polygon',
-                                                     'image', 'diagnostics', 'detections')}
-        if conversions.VISION_MSGS:
-            self.io.create_subscription(conversions.Detection2DArray, 'detections',
-                                        self.got['detections'].append, QOS)
-        for topic, kind, key in (('object_detected', Bool, 'detected'),
-                                 ('object_score', Float32, 'score'),
-                                 ('object_bbox', RegionOfInterest, 'roi'),
-                                 ('object_bbox_stamped', PolygonStamped, 'polygon'),
-                                 ('gaze_heatmap', Image, 'image'),
-                                 ('/diagnostics', DiagnosticArray, 'diagnostics')):
-            self.io.create_subscription(kind, topic, self.got[key].append, QOS)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.detector)
-        self.executor.add_node(self.io)
-        self.spin_until(lambda: self.pub.get_subscription_count() > 0
-                        and self.io.count_publishers(f'{self.namespace}/gaze_heatmap'))
-
-    def spin_until(self, condition, timeout: float = 20.0) -> None:
-        end = time.monotonic() + timeout
-        while not condition():
-            assert time.monotonic() < end, 'timed out waiting for the node'
-            self.executor.spin_once(timeout_sec=0.05)
-
-    def publish(self, t_ns: np.ndarray, xyz: np.ndarray) -> None:
-        msg = PointStamped()
-        msg.header.frame_id = FRAME
-        for t, (x, y, z) in zip(t_ns.tolist(), xyz.tolist()):
-            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(t), 1_000_000_000)
-            msg.point.x, msg.point.y, msg.point.z = x, y, z
-            self.pub.publish(msg)
-            self.sent += 1
-
-    def feed(self, t_ns: np.ndarray, xyz: np.ndarray) -> None:
-        """Publish and spin until the detector has taken every message published so far."""
-        self.publish(t_ns, xyz)
-        self.spin_until(lambda: self.detector.stats.received >= self.sent)
-
-    def wait_outputs(self, n: int) -> None:
-        self.spin_until(lambda: len(self.got['detected']) >= n)
-        # Boxes are published right after their Bool: let them (and scores) arrive too.
-        want = sum(m.data for m in self.got['detected'])
-        self.spin_until(lambda: len(self.got['polygon']) >= want
-                        and len(self.got['roi']) >= want)
-
-    def close(self) -> None:
-        self.executor.shutdown(timeout_sec=1.0)
-        self.detector.destroy_node()
-        self.io.destroy_node()
-        rclpy.try_shutdown(context=self.context)
-
-
 @pytest.fixture
-def harness_factory():
-    made: list[Harness] = []
-
+def harness_factory(harness):
+    """Make harnesses from a bundle path and detector parameters."""
     def make(bundle_path: Path | str, **params: object) -> Harness:
-        made.append(Harness(bundle_path, **params))
-        return made[-1]
+        return harness(model_path=str(bundle_path), **params)
 
-    yield make
-    for h in made:
-        h.close()
+    return make
 
 
 def _assert_online_equals_offline(h: Harness, rec: object, lo: int, hi: int, bundle: object,
@@ -333,7 +253,7 @@ def test_parameters_are_validated_and_enable_service(harness_factory, bundle_pat
     assert set_one('publish_heatmap', True).successful
 
     # Disabled through the service: the window fills but nothing is evaluated.
-    srv = h.io.create_client(SetBool, f'{h.namespace}/enable')
+    srv = h.io.create_client(SetBool, f'{h.namespace}/gaze_object_detector/enable')
     assert srv.wait_for_service(timeout_sec=10.0)
     future = srv.call_async(SetBool.Request(data=False))
     h.spin_until(future.done)
@@ -632,43 +552,25 @@ def test_detections_are_stamped_one_per_evaluation(harness_factory, bundle_path,
         assert h.got['detected'] == [] and h.got['polygon'] == []
 
 
-def test_detection_cdr_decodes_to_the_message():
+def test_detection_message_reads_back_through_cdr():
+    """A filled Detection2DArray, serialized by rclpy, reads back as the Detection."""
     _need_vision_msgs()
     from builtin_interfaces.msg import Time
-    from rclpy.serialization import deserialize_message
+    from rclpy.serialization import deserialize_message, serialize_message
 
-    from vision_msgs.msg import Detection2D, ObjectHypothesisWithPose
-
-    def message(det, stamp, frame):   # the Detection2DArray the node's docs describe
-        array = conversions.Detection2DArray()
-        array.header.stamp, array.header.frame_id = stamp, frame
-        if det.box is not None:
-            x1, y1, x2, y2 = det.box
-            one = Detection2D()
-            one.header = array.header
-            one.bbox.center.position.x, one.bbox.center.position.y = (x1 + x2) / 2, (y1 + y2) / 2
-            one.bbox.size_x, one.bbox.size_y = x2 - x1, y2 - y1
-            hyp = ObjectHypothesisWithPose()
-            hyp.hypothesis.class_id, hyp.hypothesis.score = 'object', det.score
-            one.results = [hyp]
-            array.detections = [one]
-        return array
-
-    cdr = conversions.DetectionCdr()
+    messages = conversions.DetectionMessages()
     for det in (Detection(1, 0, True, 0.25, (1.5, 2.0, 30.0, 41.0), 100),
                 Detection(1, 0, False, 0.1, None, 100),
                 Detection(1, 0, True, math.nan, (0.0, 0.0, 1088.0, 1080.0), 3)):
-        for frame in ('scene_camera', '', 'abc', 'a_frame_of_17_chr'):
-            raw = cdr.encode(det, 12345, 678, frame)
+        for frame in ('scene_camera', '', 'a_frame_of_17_chr'):
+            raw = serialize_message(messages.fill(det, Time(sec=12345, nanosec=678), frame))
             msg = deserialize_message(raw, conversions.Detection2DArray)
-            want = message(det, Time(sec=12345, nanosec=678), frame)
-            if math.isnan(det.score):   # NaN != NaN: compare the rest
-                assert math.isnan(msg.detections[0].results[0].hypothesis.score)
-                msg.detections[0].results[0].hypothesis.score = 0.0
-                want.detections[0].results[0].hypothesis.score = 0.0
-            assert msg == want, (det, frame)
-            assert conversions.detection_from_array(msg)[:3] == (
-                12345 * 1_000_000_000 + 678, frame, det.box is not None)
+            t, frame_id, found, score, box = conversions.detection_from_array(msg)
+            assert (t, frame_id, found) == (12345 * 1_000_000_000 + 678, frame,
+                                            det.box is not None)
+            if det.box is not None:
+                np.testing.assert_allclose(box, det.box, atol=1e-9)
+                assert score == pytest.approx(det.score, nan_ok=True)
 
 
 # ---------------------------------------------------------------- robot entry points

@@ -1,50 +1,52 @@
 """``gaze-object-detector bench node``: the detector node against a bare rclpy echo node.
 
 The driver (this process) publishes gaze at a fixed rate and receives the answers; the node
-under test runs in a child process, so its CPU share can be read from ``/proc/<pid>/stat``.
-The nodes are measured in the same run, one after the other, with the same topics, QoS and
-driver:
+under test runs in a child process (its CPU share from ``/proc/<pid>/stat``). The nodes are
+measured in the same run, one after the other, with the same topics, QoS and driver:
 
 * the floor: a bare rclpy echo node that copies each PointStamped's header into the
   answer message (a prefilled one-detection Detection2DArray on ``detections``) and
   publishes it (what any Python ROS 2 node costs here);
-* the detector node (``python -m gaze_object_detector.ros.detector_node``) with only the
-  stamped message (``publish_legacy:=false``), evaluating at every sample (``eval_rate_hz``
-  0): one ``detections`` per sample;
+* the detector node (``python -m gaze_object_detector.ros.detector_node``) with its default
+  parameters (with vision_msgs: ``detections`` only), evaluating at every sample
+  (``eval_rate_hz`` 0): one ``detections`` per sample;
+* with ``plain_rclpy``, the same node without its fast path (``ros/drain.py``: queued gaze
+  taken past the executor; ``GAZE_OBJECT_DETECTOR_FAST_PATHS=``), to show what it buys over
+  the plain rclpy path in the same run;
 * the detector evaluating at 30 Hz of message time (once per scene frame), which shows the
   input rate the node takes when the model is not run for every sample.
 
 Without ``vision_msgs`` in this process (it is not a wheel; the test suite builds a
-stand-in, scripts/build_test_interfaces.sh) there is no stamped-only configuration: the
-bench says so and measures the legacy topics (``publish_legacy:=true``, four messages per
-evaluation) with ``object_bbox_stamped`` as the answer, which only detected windows get,
-and an echo that answers with a PolygonStamped.
+stand-in, scripts/build_test_interfaces.sh) the node's defaults publish the legacy topics
+(four messages per evaluation): the bench says so and times ``object_bbox_stamped``, which
+only detected windows get, against an echo that answers with a PolygonStamped.
 
 Latency is end to end: from just before the driver publishes a gaze sample to the receipt
 of the answer that carries that sample's stamp. The gaze stream is a looped fixation the
 bundle detects offline; the stamps advance 5 ms per sample (200 Hz of message time)
-whatever the real rate. The
-input the detector took is its own ``samples received`` counter from ``/diagnostics``. A
-rate is sustained if at least 99% of the samples are taken and answered and p99 stays
-under 20 ms.
+whatever the real rate. The input the detector took is its own ``samples received`` from
+``/diagnostics``. A rate is sustained if at least 99% of the samples are taken and
+answered and p99 stays under 20 ms. With ``rounds`` the targets are measured in turn that
+many times (a change of load hits all alike); the summary takes medians.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from contextlib import closing
+import dataclasses
 import math
 import os
 from pathlib import Path
 import subprocess
 import sys
+import tempfile
 import time
 from typing import Any
 
 from gaze_object_detector.bags.format import header_stamp_ns
-from gaze_object_detector.bench.rates import (at, child_log, percentiles_ms, RateResult, stop,
-                                              sustained_lines, until_not_sustained)
+from gaze_object_detector.bench.node_summary import PLAIN, summary
 from gaze_object_detector.core.errors import GazeDetectorError
+from gaze_object_detector.ros.drain import FAST_PATHS_ENV
 from gaze_object_detector.ros.harness import BackgroundNode, localhost_by_default
 import numpy as np
 
@@ -54,6 +56,40 @@ SUSTAINED_SHARE = 0.99
 SUSTAINED_P99_S = 0.020
 _T0_NS = 1000 * 1_000_000_000
 _STEP_NS = 5_000_000
+
+
+@dataclasses.dataclass
+class RateResult:
+    """One node under test at one gaze rate."""
+
+    target: str
+    rate: float
+    sent: int
+    expected: float
+    answered: int
+    received: int | None
+    p50_ms: float
+    p99_ms: float
+    cpu_share: float
+    pass_: int = 0
+
+    @property
+    def share(self) -> float:
+        """Answered share of the expected answers (one per sample, or per evaluation)."""
+        return min(self.answered / self.expected, 1.0) if self.expected else 0.0
+
+    @property
+    def input_share(self) -> float:
+        """Share of the sent samples the node counted (its diagnostics); echo: answered."""
+        if self.received is None:
+            return self.share
+        return self.received / self.sent if self.sent else 0.0
+
+    @property
+    def sustained(self) -> bool:
+        """At least 99% of the input taken and answered, and p99 under 20 ms."""
+        return (self.input_share >= SUSTAINED_SHARE and self.share >= SUSTAINED_SHARE - 0.02
+                and self.p99_ms < 1e3 * SUSTAINED_P99_S)
 
 
 def _cpu_seconds(pid: int) -> float:
@@ -203,18 +239,25 @@ class _Driver(BackgroundNode):
 
 
 def _start_child(eval_rate: float | None, model_path: str, reliable: bool, depth: int,
-                 namespace: str, domain_id: int, log: Path) -> subprocess.Popen:
+                 namespace: str, domain_id: int, log: Path, plain: bool = False
+                 ) -> subprocess.Popen:
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), PYTHONUNBUFFERED='1')
+    env.pop(FAST_PATHS_ENV, None)
+    if plain:
+        env[FAST_PATHS_ENV] = ''   # no fast path: plain rclpy
     ros = ['--ros-args', '-r', f'__ns:={namespace}', '--log-level', 'warn']
-    stamped = answer_kind()[2]
     if eval_rate is None:
         cmd = [sys.executable, '-m', 'gaze_object_detector.bench.echo',
                '--depth', str(depth)] + (['--reliable'] if reliable else []) + ros
     else:
+        qos = f'qos_overrides.{namespace}/gaze.subscription'
         cmd = [sys.executable, '-m', 'gaze_object_detector.ros.detector_node', *ros,
-               '-p', f'model_path:={model_path}', '-p', f'reliable:={str(reliable).lower()}',
-               '-p', f'qos_depth:={depth}', '-p', f'eval_rate_hz:={float(eval_rate)!r}',
-               '-p', 'min_fill:=1.0', '-p', f'publish_legacy:={str(not stamped).lower()}']
+               '-p', f'model_path:={model_path}', '-p', f'eval_rate_hz:={float(eval_rate)!r}',
+               '-p', 'min_fill:=1.0']
+        if reliable:
+            cmd += ['-p', f'{qos}.reliability:=reliable']
+        if depth != 10:
+            cmd += ['-p', f'{qos}.depth:={depth}', '-p', f'qos_depth:={depth}']
     with open(log, 'ab') as out:
         return subprocess.Popen(cmd, env=env, stdout=out, stderr=subprocess.STDOUT)
 
@@ -233,7 +276,10 @@ def _measure(driver: _Driver, child: subprocess.Popen, target: str,
     first, last = driver.publish(xyz, rate, seconds)
     cpu1, wall1 = _cpu_seconds(child.pid), time.perf_counter()
     time.sleep(0.3)   # late answers
-    lat = driver.received[first:last] - driver.sent[first:last]
+    sent = driver.sent[first:last]
+    lat = driver.received[first:last] - sent
+    lat = lat[np.isfinite(lat)]
+    p50, p99 = (np.percentile(lat, [50, 99]) * 1e3) if len(lat) else (math.nan, math.nan)
     n = last - first
     if answer_kind()[2]:   # one stamped answer per evaluation, detected or not
         expected = float(n) if eval_rate is None else n / _samples_per_answer(eval_rate)
@@ -241,32 +287,41 @@ def _measure(driver: _Driver, child: subprocess.Popen, target: str,
         expected = n * float(detects.mean()) / _samples_per_answer(eval_rate)
     else:   # exactly the windows of this phase that the bundle detects offline
         expected = float(detects[np.arange(first, last) % len(detects)].sum())
-    return RateResult(target, rate, n, int(np.isfinite(lat).sum()), *percentiles_ms(lat),
-                      expected=expected, cpu_share=(cpu1 - cpu0) / max(wall1 - wall0, 1e-9),
-                      min_share=SUSTAINED_SHARE, max_p99_ms=1e3 * SUSTAINED_P99_S)
+    return RateResult(target, rate, n, expected, len(lat), None, float(p50), float(p99),
+                      (cpu1 - cpu0) / max(wall1 - wall0, 1e-9))
+
+
+def _stop(child: subprocess.Popen) -> None:
+    child.terminate()
+    try:
+        child.wait(timeout=10)
+    except subprocess.TimeoutExpired:
+        child.kill()
+        child.wait()
 
 
 def _rates(driver: _Driver, child: subprocess.Popen, target: str, eval_rate: float | None,
            xyz: np.ndarray, detects: np.ndarray, rates: Sequence[float],
            seconds: float) -> list[RateResult]:
     """Measure one node under test at each rate until one is not sustained (after 200)."""
+    results = []
     before = driver.node_received() if eval_rate is not None else 0
-
-    def measure(rate: float) -> RateResult:
-        nonlocal before
+    for rate in rates:
         result = _measure(driver, child, target, eval_rate, xyz, detects, rate, seconds)
         if eval_rate is not None:
             after = driver.node_received()
             result.received, before = after - before, after
-        return result
-
-    return until_not_sustained(rates, measure)
+        results.append(result)
+        if rate > 200.0 and not result.sustained:
+            break
+    return results
 
 
 def run_node_bench(model_path: str | os.PathLike | None = None,
                    rates: Sequence[float] | None = None, seconds: float = 3.0,
                    reliable: bool = False, domain_id: int | None = None,
-                   depth: int = 10, eval_rate_hz: float = 30.0) -> str:
+                   depth: int = 10, eval_rate_hz: float = 30.0,
+                   plain_rclpy: bool = False, rounds: int = 1) -> str:
     """Measure the detector node against the echo floor; return the report as text.
 
     Args:
@@ -278,6 +333,9 @@ def run_node_bench(model_path: str | os.PathLike | None = None,
         depth: QoS history depth on both sides.
         eval_rate_hz: Also measure the detector evaluating at this rate of message time
             (30: once per scene frame); 0 to skip.
+        plain_rclpy: Also measure the detector without its fast path (see the module).
+        rounds: Measure every target this many times, interleaved; the summary takes the
+            median over the rounds.
     """
     from gaze_object_detector.core.bundle import load_bundle
     from gaze_object_detector.resources import default_bundle_path
@@ -292,28 +350,55 @@ def run_node_bench(model_path: str | os.PathLike | None = None,
     rates = sorted(float(r) for r in (rates or DEFAULT_RATES))
     if 200.0 not in rates:
         rates.insert(0, 200.0)
-    targets: list[tuple[str, float | None]] = [('echo', None), ('detector', 0.0)]
+    targets: list[tuple[str, float | None, bool]] = [('echo', None, False),
+                                                     ('detector', 0.0, False)]
+    if plain_rclpy:
+        targets.append((PLAIN, 0.0, True))
     if eval_rate_hz > 0:
-        targets.append((f'detector@{eval_rate_hz:g}Hz', float(eval_rate_hz)))
+        targets.append((f'detector@{eval_rate_hz:g}Hz', float(eval_rate_hz), False))
     domain = domain_id if domain_id is not None else 120 + os.getpid() % 100
     namespace = f'/bench_node_{os.getpid()}'
     warmup = 2.0
-    capacity = int(len(targets) * (sum(r * seconds for r in rates) + 200 * warmup)) + 16
+    capacity = int(rounds * len(targets) * (sum(r * seconds for r in rates) + 200 * warmup)
+                   ) + 16
+    switch = sys.getswitchinterval()
+    sys.setswitchinterval(1e-4)   # the answer thread must not wait 5 ms for the GIL
+    driver = _Driver(domain, namespace, reliable, depth, capacity)
+    log = Path(tempfile.mkstemp(prefix='bench_node_', suffix='.log')[1])
+    try:
+        results = _run_targets(driver, targets, rounds, path, reliable, depth, namespace,
+                               domain, log, xyz, detects, rates, seconds, warmup)
+    except GazeDetectorError as err:
+        raise GazeDetectorError(f'{err}; its log: {log.read_text()[-2000:]}') from None
+    finally:
+        driver.close()
+        sys.setswitchinterval(switch)
+    log.unlink(missing_ok=True)
+    return _report(results, bundle, path, centre, float(detects.mean()), reliable, depth,
+                   seconds, domain)
+
+
+def _run_targets(driver: _Driver, targets: list[tuple[str, float | None, bool]], rounds: int,
+                 path: str, reliable: bool, depth: int, namespace: str, domain: int,
+                 log: Path, xyz: np.ndarray, detects: np.ndarray, rates: Sequence[float],
+                 seconds: float, warmup: float) -> list[RateResult]:
+    """Measure every target in turn, ``rounds`` times (a change of load hits all alike)."""
     results: list[RateResult] = []
-    with child_log('bench_node_') as log, \
-            closing(_Driver(domain, namespace, reliable, depth, capacity)) as driver:
-        for target, eval_rate in targets:
-            child = _start_child(eval_rate, path, reliable, depth, namespace, domain, log)
+    for k in range(rounds):
+        for target, eval_rate, plain in targets:
+            child = _start_child(eval_rate, path, reliable, depth, namespace, domain, log,
+                                 plain)
             try:
                 driver.wait_matched(child)
                 driver.publish(xyz, 200.0, warmup)   # fills the window, warms caches
                 time.sleep(0.3)
-                results += _rates(driver, child, target, eval_rate, xyz, detects, rates,
-                                  seconds)
+                for result in _rates(driver, child, target, eval_rate, xyz, detects, rates,
+                                     seconds):
+                    result.pass_ = k
+                    results.append(result)
             finally:
-                stop(child)
-    return _report(results, bundle, path, centre, float(detects.mean()), reliable, depth,
-                   seconds, domain)
+                _stop(child)
+    return results
 
 
 def _report(results: list[RateResult], bundle: Any, path: str,
@@ -321,11 +406,12 @@ def _report(results: list[RateResult], bundle: Any, path: str,
             seconds: float, domain: int) -> str:
     _, topic, stamped = answer_kind()
     lines = ['bench node: the detector node vs a bare rclpy echo node (the floor)',
-             ('  detector with only the stamped message (publish_legacy:=false): answers = '
-              'detections (vision_msgs/Detection2DArray), one per evaluation') if stamped else
-             ('  vision_msgs is not importable here: no stamped-only configuration; measuring '
-              'the legacy topics (publish_legacy:=true, 4 messages per evaluation), answers '
-              '= object_bbox_stamped of detected windows'),
+             ('  detector with its default parameters (vision_msgs installed: detections '
+              'only); answers = detections (vision_msgs/Detection2DArray), one per '
+              'evaluation') if stamped else
+             ('  vision_msgs is not importable here: the defaults publish the legacy topics '
+              '(4 messages per evaluation); answers = object_bbox_stamped of detected '
+              'windows'),
              f'  model {path}:']
     lines += [f'    {line}' for line in bundle.describe().splitlines()[1:]]
     lines += [
@@ -342,13 +428,4 @@ def _report(results: list[RateResult], bundle: Any, path: str,
         lines.append(f'  {r.target:<16}{r.rate:>8.0f}{r.sent:>8}{taken:>8}'
                      f'{100 * r.share:>9.1f}%{r.p50_ms:>9.3f}{r.p99_ms:>9.3f}'
                      f'{100 * r.cpu_share:>7.1f}  {"yes" if r.sustained else "no"}')
-
-    echo, det = at(results, 'echo', 200.0), at(results, 'detector', 200.0)
-    if echo and det:
-        lines += ['', f'  at 200 Hz, evaluating every sample: detector p50 {det.p50_ms:.3f} ms '
-                      f'= echo floor {echo.p50_ms:.3f} ms {det.p50_ms - echo.p50_ms:+.3f} ms '
-                      f'(goal <= +0.5), p99 {det.p99_ms:.3f} ms (goal < 5); CPU '
-                      f'{100 * det.cpu_share:.1f}% vs {100 * echo.cpu_share:.1f}% of one core']
-    return '\n'.join(lines + sustained_lines(results, lambda top: (
-        f'{100 * top.input_share:.1f}% taken, p99 {top.p99_ms:.2f} ms, '
-        f'CPU {100 * top.cpu_share:.0f}%')))
+    return '\n'.join(lines + summary(results))

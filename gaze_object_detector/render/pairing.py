@@ -16,10 +16,10 @@ import bisect
 import math
 from typing import Any
 
+from gaze_object_detector.core.detector import NS_PER_S
 from gaze_object_detector.render.overlay import Box, OverlayContent
 import numpy as np
 
-_NS = 1_000_000_000
 
 
 class _Series:
@@ -68,9 +68,9 @@ class OverlayPairing:
                  detection_max_age_s: float = 0.5, wait_for_detections: bool = True,
                  max_frames: int = 30) -> None:
         """Store the settings; nothing received yet."""
-        self.trail_ns = int(trail_s * _NS)
+        self.trail_ns = int(trail_s * NS_PER_S)
         self.max_wait_s = float(max_wait_s)
-        self.max_age_ns = int(detection_max_age_s * _NS)
+        self.max_age_ns = int(detection_max_age_s * NS_PER_S)
         self.wait_for_detections = wait_for_detections
         self.max_frames = int(max_frames)
         self.gaze = _Series()
@@ -121,7 +121,7 @@ class OverlayPairing:
             self._frames.pop(0)
             out.append((t_ns, frame, self.content_at(t_ns)))
         if out:
-            oldest = out[-1][0] - max(self.trail_ns, self.max_age_ns) - _NS
+            oldest = out[-1][0] - max(self.trail_ns, self.max_age_ns) - NS_PER_S
             self.gaze.forget_before(oldest)
             self.detections.forget_before(oldest)
         return out

@@ -1,29 +1,28 @@
 """Conversions between core types (:class:`~..core.detector.Detection`) and ROS messages.
 
-The legacy output messages are made once and refilled per evaluation
-(:class:`LegacyMessages`): building rclpy messages field by field is the expensive part of a
-publish. ``detections`` goes out pre-serialized (:class:`DetectionCdr`): converting a
-``Detection2DArray`` to CDR in rclpy costs about 35 us per message, patching a template
-about 2 us; ``test/test_node.py`` checks that the bytes decode to the message the node's
-docs describe.
+The output messages are made once and refilled per evaluation (:class:`DetectionMessages`,
+:class:`LegacyMessages`); rclpy serializes them at publish (a hand-written CDR encoder saved
+about 24 us of CPU per message and was removed: ``bench node`` showed no gain worth its
+byte offsets).
 ``vision_msgs`` is optional (an apt package on robots, not a wheel): :data:`VISION_MSGS` is
-False when it does not import; :class:`DetectionCdr` and the ``detections`` publisher
+False when it does not import; :class:`DetectionMessages` and the ``detections`` publisher
 need it.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 import math
-import struct
 from typing import Any
 
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: F401 - the node's publisher type
 from gaze_object_detector.core.detector import Detection, NS_PER_S
 from geometry_msgs.msg import Point32, PolygonStamped
 from sensor_msgs.msg import Image, RegionOfInterest
 from std_msgs.msg import Bool, Float32
 
 try:
-    from vision_msgs.msg import Detection2DArray  # noqa: F401 - the node, demo and bench use it
+    from vision_msgs.msg import Detection2D, Detection2DArray, ObjectHypothesisWithPose
     VISION_MSGS = True
 except ImportError:  # not installed: the node publishes the legacy topics only
     VISION_MSGS = False
@@ -40,6 +39,12 @@ def stamp_ns(stamp: Any) -> int | None:
     return stamp.sec * NS_PER_S + nanosec
 
 
+def ns_to_stamp(t_ns: int, stamp: Any) -> Any:
+    """Write ``t_ns`` into a ``builtin_interfaces/Time`` (in place); return it."""
+    stamp.sec, stamp.nanosec = divmod(int(t_ns), NS_PER_S)
+    return stamp
+
+
 def detection_from_array(msg: Any) -> tuple[int, str, bool, float,
                                             tuple[float, float, float, float] | None]:
     """Read a ``Detection2DArray``: ``(stamp ns, frame_id, detected, score, x1 y1 x2 y2)``."""
@@ -53,6 +58,51 @@ def detection_from_array(msg: Any) -> tuple[int, str, bool, float,
     score = det.results[0].hypothesis.score if det.results else math.nan
     return (t, msg.header.frame_id, True, float(score),
             (cx - half_w, cy - half_h, cx + half_w, cy + half_h))
+
+
+class DetectionMessages:
+    """One ``vision_msgs/Detection2DArray`` per evaluation, refilled in place.
+
+    The array is empty when no object is detected (or the box was not finite); otherwise
+    it holds one ``Detection2D``: bbox centre and size in pixels (theta 0) and
+    ``results[0].hypothesis`` = (``'object'``, score; NaN for a model without a score).
+    """
+
+    def __init__(self) -> None:
+        """Make the messages (requires :data:`VISION_MSGS`)."""
+        self.array = Detection2DArray()
+        det = Detection2D()
+        hyp = ObjectHypothesisWithPose()
+        hyp.hypothesis.class_id = CLASS_ID
+        det.results = [hyp]
+        self._det, self._hyp = det, hyp.hypothesis
+        self._bbox = det.bbox
+        self._one = [det]
+        self._none: list[Any] = []
+
+    def fill(self, detection: Detection, stamp: Any, frame_id: str) -> Any:
+        """Fill the array for ``detection`` with the input's stamp and frame; return it."""
+        array = self.array
+        header = array.header
+        header.stamp = stamp
+        header.frame_id = frame_id
+        box = detection.box
+        if box is None:
+            array.detections = self._none
+            return array
+        det = self._det
+        det.header.stamp = stamp
+        det.header.frame_id = frame_id
+        x1, y1, x2, y2 = box
+        bbox = self._bbox
+        position = bbox.center.position
+        position.x = (x1 + x2) / 2.0
+        position.y = (y1 + y2) / 2.0
+        bbox.size_x = x2 - x1
+        bbox.size_y = y2 - y1
+        self._hyp.score = detection.score
+        array.detections = self._one
+        return array
 
 
 class LegacyMessages:
@@ -96,71 +146,26 @@ class LegacyMessages:
         return image
 
 
-def _align(buf: bytearray, n: int) -> None:
-    buf.extend(bytes(-(len(buf) - 4) % n))   # CDR aligns relative to the payload start
+class LegacyOutputs:
+    """The simple topics' publishers (``publish_legacy``), filled from :class:`LegacyMessages`."""
 
+    def __init__(self, messages: LegacyMessages, publisher: Callable[[Any, str], Any]) -> None:
+        """Create the publishers with ``publisher(message type, topic)``."""
+        self._messages = messages
+        self.publishers = [publisher(kind, topic) for kind, topic in (
+            (Bool, 'object_detected'), (Float32, 'object_score'),
+            (RegionOfInterest, 'object_bbox'), (PolygonStamped, 'object_bbox_stamped'))]
 
-def _string(buf: bytearray, text: bytes) -> None:
-    _align(buf, 4)
-    buf.extend(struct.pack('<I', len(text) + 1) + text + b'\0')
-
-
-class DetectionCdr:
-    """``vision_msgs/Detection2DArray`` as serialized CDR (little endian), from templates.
-
-    The layout follows the vision_msgs 4.x definitions: header, then ``detections`` (0 or 1
-    ``Detection2D``: header, ``results`` = one ``ObjectHypothesisWithPose`` (class_id,
-    score, an identity ``PoseWithCovariance``), ``bbox`` (centre x, y, theta 0, size x, y),
-    ``id`` ''). Templates are built once per frame_id; :meth:`encode` patches the stamp,
-    score and box into a copy.
-    """
-
-    def __init__(self) -> None:
-        """Start without templates (built on first use of a frame_id)."""
-        self._frame: bytes | None = None
-        self._empty = self._one = bytearray()
-        self._at: dict[str, int] = {}
-
-    def _build(self, frame_id: bytes) -> None:
-        at: dict[str, int] = {}
-        head = bytearray(b'\x00\x01\x00\x00')        # encapsulation: CDR little endian
-        head.extend(bytes(8))                         # stamp sec, nanosec at 4, 8
-        _string(head, frame_id)
-        empty = head + bytearray()
-        _align(empty, 4)
-        empty.extend(struct.pack('<I', 0))
-        one = head + bytearray()
-        _align(one, 4)
-        one.extend(struct.pack('<I', 1))
-        at['det_stamp'] = len(one)
-        one.extend(bytes(8))
-        _string(one, frame_id)
-        _align(one, 4)
-        one.extend(struct.pack('<I', 1))              # results: one hypothesis
-        _string(one, CLASS_ID.encode())
-        _align(one, 8)
-        at['score'] = len(one)
-        one.extend(bytes(8))
-        one.extend(struct.pack('<7d', 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0))  # pose: identity
-        one.extend(bytes(36 * 8))                     # covariance
-        at['bbox'] = len(one)                         # centre x, y, theta, size x, size y
-        one.extend(bytes(5 * 8))
-        _string(one, b'')                             # id
-        self._frame, self._empty, self._one, self._at = frame_id, empty, one, at
-
-    def encode(self, detection: Detection, sec: int, nanosec: int, frame_id: str) -> bytes:
-        """Serialize the array for ``detection`` with the input's stamp and frame_id."""
-        frame = frame_id.encode()
-        if frame != self._frame:
-            self._build(frame)
-        box = detection.box
-        buf = bytearray(self._empty if box is None else self._one)
-        struct.pack_into('<iI', buf, 4, sec, nanosec)
-        if box is not None:
-            at = self._at
-            struct.pack_into('<iI', buf, at['det_stamp'], sec, nanosec)
-            struct.pack_into('<d', buf, at['score'], detection.score)
-            x1, y1, x2, y2 = box
-            struct.pack_into('<5d', buf, at['bbox'], (x1 + x2) / 2.0, (y1 + y2) / 2.0, 0.0,
-                             x2 - x1, y2 - y1)
-        return bytes(buf)
+    def publish(self, detection: Detection, stamp: Any, frame_id: str) -> None:
+        """Publish the flag, the score (if finite) and, when there is one, the box."""
+        detected, score, roi, polygon = self.publishers
+        messages = self._messages
+        messages.detected.data = detection.detected
+        detected.publish(messages.detected)
+        if math.isfinite(detection.score):
+            messages.score.data = detection.score
+            score.publish(messages.score)
+        if detection.box is not None:
+            roi_msg, polygon_msg = messages.fill_box(detection.box, stamp, frame_id)
+            roi.publish(roi_msg)
+            polygon.publish(polygon_msg)

@@ -62,6 +62,14 @@ def _range(d: ParameterDescriptor) -> str:
     return ''
 
 
+#: rclpy's standard QoS override parameters (``qos_overrides./gaze.subscription.*``): rclpy
+#: declares and documents them; docs/node.md says how to set them.
+QOS_OVERRIDES = 'qos_overrides.'
+#: Parameters whose default depends on the machine (``publish_legacy``: on only without
+#: vision_msgs): config/detector.yaml lists them commented out, and their value is not checked.
+MACHINE_DEFAULTS = frozenset({'publish_legacy'})
+
+
 def describe(factory: Callable[[rclpy.Context], Node]) -> list[Param]:
     """Start the node ``factory(context)`` in a private context; return its parameters."""
     localhost_by_default()
@@ -71,7 +79,8 @@ def describe(factory: Callable[[rclpy.Context], Node]) -> list[Param]:
     try:
         node = factory(context)
         try:
-            names = [n for n in node.list_parameters([], 0).names if n not in BUILTIN]
+            names = [n for n in node.list_parameters([], 0).names
+                     if n not in BUILTIN and not n.startswith(QOS_OVERRIDES)]
             return [Param(n, _TYPES[d.type], node.get_parameter(n).value, _range(d),
                           d.read_only, d.description)
                     for n, d in zip(names, node.describe_parameters(names))]
@@ -168,6 +177,10 @@ def yaml_problems(path: Path, params: list[Param], node: str) -> list[str]:
             problems.append(f'{path.name}: declared parameter {name} is missing')
             continue
         value = keys[name] if name in keys else commented[name]
+        if name in MACHINE_DEFAULTS:
+            if name in keys:
+                problems.append(f'{path.name}: {name} depends on the machine; comment it out')
+            continue
         if type(value) is not type(default) or value != default:
             problems.append(f'{path.name}: {name}: {value!r} but the default is {default!r}')
     return problems

@@ -14,13 +14,13 @@ from __future__ import annotations
 from typing import Any
 
 from gaze_object_detector.render import codec
+from gaze_object_detector.ros.conversions import ns_to_stamp
 import numpy as np
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import CompressedImage, Image
 
 RAW_TOPIC = 'scene_image'
 COMPRESSED_TOPIC = 'scene_image/compressed'
-_NS = 1_000_000_000
 
 
 def image_message(pixels: np.ndarray, encoding: str, t_ns: int, frame_id: str) -> Image:
@@ -29,7 +29,7 @@ def image_message(pixels: np.ndarray, encoding: str, t_ns: int, frame_id: str) -
     channels = 1 if pixels.ndim == 2 else pixels.shape[2]
     msg = Image(height=height, width=width, encoding=encoding, step=width * channels,
                 data=np.ascontiguousarray(pixels).tobytes())
-    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(t_ns), _NS)
+    ns_to_stamp(t_ns, msg.header.stamp)
     msg.header.frame_id = frame_id
     return msg
 
@@ -37,7 +37,7 @@ def image_message(pixels: np.ndarray, encoding: str, t_ns: int, frame_id: str) -
 def compressed_message(jpeg: bytes, t_ns: int, frame_id: str) -> CompressedImage:
     """Make a ``sensor_msgs/CompressedImage`` (format ``'jpeg'``)."""
     msg = CompressedImage(format='jpeg', data=jpeg)
-    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(t_ns), _NS)
+    ns_to_stamp(t_ns, msg.header.stamp)
     msg.header.frame_id = frame_id
     return msg
 

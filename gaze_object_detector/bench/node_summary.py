@@ -1,0 +1,66 @@
+"""The summary lines of ``gaze-object-detector bench node`` (see :mod:`..bench.node`)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+import math
+from typing import Any
+
+import numpy as np
+
+#: The detector without its fast path, in the tables.
+PLAIN = 'detector(plain)'
+
+
+def _median(values: list[float]) -> float:
+    return float(np.median(values)) if values else math.nan
+
+
+def summary(results: Sequence[Any]) -> list[str]:
+    """Compare the targets of ``bench node`` (a list of ``RateResult``).
+
+    The detector with the echo floor, and with itself without its fast path (medians over
+    the rounds of the p50 at 200 Hz and of the highest sustained rate); then the highest
+    sustained rate of every target.
+    """
+    def at(target: str, rate: float) -> Any:
+        rows = sorted((r for r in results if r.target == target and r.rate == rate),
+                      key=lambda r: r.p50_ms)
+        return rows[(len(rows) - 1) // 2] if rows else None
+
+    def best(target: str) -> Any:
+        tops = []
+        for k in sorted({r.pass_ for r in results}):
+            ok = [r for r in results if r.target == target and r.pass_ == k and r.sustained]
+            if ok:
+                tops.append(ok[-1])
+        tops.sort(key=lambda r: r.rate)
+        return tops[(len(tops) - 1) // 2] if tops else None
+
+    lines: list[str] = []
+    echo, det = at('echo', 200.0), at('detector', 200.0)
+    if echo and det:
+        lines += ['', f'  at 200 Hz, evaluating every sample: detector p50 {det.p50_ms:.3f} ms '
+                      f'= echo floor {echo.p50_ms:.3f} ms {det.p50_ms - echo.p50_ms:+.3f} ms '
+                      f'(goal <= +0.5), p99 {det.p99_ms:.3f} ms (goal < 5); CPU '
+                      f'{100 * det.cpu_share:.1f}% vs {100 * echo.cpu_share:.1f}% of one core']
+    plain, fast_top, fast = best(PLAIN), best('detector'), at(PLAIN, 200.0)
+    if det and fast:
+        rates = (f'{fast_top.rate / plain.rate - 1:+.0%} ({fast_top.rate:.0f} vs '
+                 f'{plain.rate:.0f} Hz)') if fast_top and plain else 'n/a'
+        share = [_median([r.input_share for r in results if r.target == t and
+                          r.rate == 1000.0]) for t in ('detector', PLAIN)]
+        lines.append(f'  fast path (ros/drain.py): p50 {det.p50_ms - fast.p50_ms:+.3f} ms at '
+                     f'200 Hz, sustained rate {rates}, input taken at 1000 Hz '
+                     f'{100 * share[0]:.1f}% vs {100 * share[1]:.1f}%, vs {PLAIN} (worth '
+                     'keeping at <= -0.2 ms or >= +20%)')
+    for name in dict.fromkeys(r.target for r in results):
+        last = [r for r in results if r.target == name][-1]
+        top = best(name)
+        lines.append(f'  sustained {name}: ' + (
+            'none' if top is None else
+            f'{top.rate:.0f} Hz ({100 * top.input_share:.1f}% taken, p99 {top.p99_ms:.2f} ms, '
+            f'CPU {100 * top.cpu_share:.0f}%)' + (
+                ' - the highest rate tried' if top.rate == last.rate else
+                f'; not {last.rate:.0f} Hz')))
+    return lines
