@@ -21,7 +21,6 @@ from gaze_object_detector.render.overlay import Box, OverlayContent
 import numpy as np
 
 
-
 class _Series:
     """Time-sorted values; late arrivals are inserted in stamp order."""
 
