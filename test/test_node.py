@@ -366,13 +366,19 @@ def test_nan_bursts_time_jumps_and_bad_messages_are_survived(harness_factory, bu
     h.feed(burst_t, burst)
     h.publish(t, xyz)
     _assert_online_equals_offline(h, rec, lo, hi, bundle, first_output=n_out)
-    # A forward gap of 10 s, with a late (out-of-order) sample and a malformed stamp inside:
-    # both are dropped, so the answers still equal the offline ones.
+    # A forward gap of 10 s, with a late (out-of-order) sample, a malformed stamp and a
+    # 10,000-character frame_id inside: all are dropped, so the answers still equal the offline ones.
     shifted = t + 10_000_000_000
     h.publish(shifted[:50], xyz[:50])
     bad = PointStamped()
     bad.header.stamp.sec, bad.header.stamp.nanosec = 1, 2_000_000_000
     h.pub.publish(bad)
+    h.sent += 1
+    long_frame = PointStamped()   # a frame_id over core.strings' limit: dropped, counted
+    long_frame.header.stamp.sec, long_frame.header.stamp.nanosec = divmod(
+        int(shifted[49]) + 1_000_000, 1_000_000_000)
+    long_frame.header.frame_id = 'f' * 10_000
+    h.pub.publish(long_frame)
     h.sent += 1
     late = PointStamped()
     late.header.stamp.sec, late.header.stamp.nanosec = divmod(int(shifted[49]) - 1_000_000,
@@ -387,16 +393,16 @@ def test_nan_bursts_time_jumps_and_bad_messages_are_survived(harness_factory, bu
         [m.data for m in h.got['detected'][n_out:2 * n_out]]
     stats, online = h.detector.stats, h.detector.online
     n_bad = int((cell_indices(xyz, CONFIG) < 0).sum())
-    assert (online.resets, stats.malformed, online.out_of_order) == (2, 1, 1)
+    assert (online.resets, stats.malformed, online.out_of_order) == (2, 2, 1)
     assert online.invalid == 60 + 3 * n_bad
-    assert stats.received == 3 * len(t) + 60 + 2
+    assert stats.received == 3 * len(t) + 60 + 3
     # /diagnostics reports the same counters (1 Hz steady timer).
     h.spin_until(lambda: any(_diag(m, h.namespace).get('window resets') == '2'
                              for m in h.got['diagnostics']))
     values = [_diag(m, h.namespace) for m in h.got['diagnostics']
               if _diag(m, h.namespace).get('window resets') == '2']
     assert values[-1]['invalid samples dropped (NaN/inf)'] == str(online.invalid)
-    assert values[-1]['malformed messages dropped'] == '1'
+    assert values[-1]['malformed messages dropped'] == '2'
     assert values[-1]['model'] == str(bundle_path)
 
 

@@ -15,13 +15,21 @@ from gaze_object_detector.core.errors import GazeDetectorError
 MAX_FRAME_ID_CHARS = 256
 
 
+def frame_id_problem(frame_id: str) -> str | None:
+    """Return why ``frame_id`` is refused (None when it is accepted)."""
+    if len(frame_id) > MAX_FRAME_ID_CHARS:
+        return (f'frame_id of {len(frame_id)} characters; at most {MAX_FRAME_ID_CHARS} are '
+                'accepted')
+    return None
+
+
 def checked_frame_id(frame_id: str) -> str:
     """Return ``frame_id`` if it is at most :data:`MAX_FRAME_ID_CHARS` characters.
 
     Raises:
         GazeDetectorError: naming the length and the limit (not the text).
     """
-    if len(frame_id) > MAX_FRAME_ID_CHARS:
-        raise GazeDetectorError(f'frame_id of {len(frame_id)} characters; at most '
-                                f'{MAX_FRAME_ID_CHARS} are accepted')
+    problem = frame_id_problem(frame_id)
+    if problem:
+        raise GazeDetectorError(problem)
     return frame_id

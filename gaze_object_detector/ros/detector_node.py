@@ -22,6 +22,7 @@ import time
 from typing import Any
 
 from gaze_object_detector.core.bundle import Bundle, load_bundle
+from gaze_object_detector.core.strings import frame_id_problem, MAX_FRAME_ID_CHARS
 from gaze_object_detector.core.detector import (check_resolution, DEFAULT_RATE_HZ,
                                                 DENSE_MAX_CELLS, Detection, MAX_RATE_HZ,
                                                 MIN_RATE_HZ, NS_PER_S, OnlineDetector,
@@ -325,6 +326,11 @@ class DetectorLogic:
                 self.get_logger().warning(
                     f'gaze stamp with nanosec={stamp.nanosec} (must be < 1e9) dropped',
                     throttle_duration_sec=5.0)
+                return
+            if len(header.frame_id) > MAX_FRAME_ID_CHARS:   # core.strings' rule
+                stats.malformed += 1
+                self.get_logger().warning(f'gaze dropped: {frame_id_problem(header.frame_id)}',
+                                          throttle_duration_sec=5.0)
                 return
             if t == 0:
                 self._count_unstamped()
