@@ -1,4 +1,4 @@
-"""Verbs of the learning layer: ``evaluate``, ``train``, ``predict``, ``bundle``."""
+"""Verbs of the learning layer: ``evaluate``, ``train``, ``adapt``, ``predict``, ``bundle``."""
 
 from __future__ import annotations
 
@@ -87,6 +87,8 @@ def _add_train_predict_bundle(sub: argparse._SubParsersAction) -> None:
     _add_max_bundle_mb(p)
     p.set_defaults(func=_run_predict)
 
+    _add_adapt(sub)
+
     p = sub.add_parser('bundle', help='describe and verify a model bundle')
     p.add_argument('bundle', type=Path, nargs='?', default=None,
                    help='bundle file (default: the shipped 3D bundle)')
@@ -95,6 +97,34 @@ def _add_train_predict_bundle(sub: argparse._SubParsersAction) -> None:
                         'bundle you trust that came without one)')
     _add_max_bundle_mb(p)
     p.set_defaults(func=_run_bundle)
+
+
+def _add_adapt(sub: argparse._SubParsersAction) -> None:
+    from gaze_object_detector.learning.adapt import DEFAULT_FOLDS, DEFAULT_WEIGHT
+
+    p = sub.add_parser('adapt', help="retrain a bundle's recipe on its prior data plus your "
+                                     'labelled recordings; threshold and flag filter chosen '
+                                     'on yours')
+    p.add_argument('bundle', type=Path, help='the bundle to adapt (.npz)')
+    p.add_argument('dataset', type=Path, nargs='+',
+                   help='your labelled dataset folder(s) (native layout, e.g. from import)')
+    p.add_argument('--out', type=Path, required=True, help='the adapted bundle (.npz)')
+    p.add_argument('--weight', type=positive_int, default=DEFAULT_WEIGHT,
+                   help='each of your windows counts this many times a prior window '
+                        f'(default {DEFAULT_WEIGHT}, chosen by the sweep in '
+                        'docs/learning_curve.md)')
+    p.add_argument('--folds', type=positive_int, default=DEFAULT_FOLDS,
+                   help='folds on your data: by recording, or blocked in time with one '
+                        f'recording (default {DEFAULT_FOLDS})')
+    p.add_argument('--prior', type=Path, nargs='+', default=None, metavar='DATASET',
+                   help="the bundle's training datasets (default: re-simulated from what "
+                        'the bundle stores)')
+    p.add_argument('--prior-cache', type=Path, default=None, metavar='DIR',
+                   help="keep the prior's windows in DIR and reuse them next time")
+    p.add_argument('--force', action='store_true',
+                   help='replace an existing --out (and its .sha256)')
+    p.add_argument('--no-progress', action='store_true')
+    p.set_defaults(func=_run_adapt)
 
 
 def _add_protocol_phases(p: argparse.ArgumentParser) -> None:
@@ -181,6 +211,23 @@ def _train_command(args: argparse.Namespace) -> str:
     if args.grid_z:
         parts.insert(-1, f'--grid-z {args.grid_z}')
     return ' '.join(parts)
+
+
+def _run_adapt(args: argparse.Namespace) -> int:
+    from gaze_object_detector.learning.adapt import adapt_bundle, summary
+
+    command = ' '.join(['gaze-object-detector adapt', str(args.bundle),
+                        *(str(d) for d in args.dataset), f'--weight {args.weight}',
+                        f'--folds {args.folds}',
+                        *([f'--prior {" ".join(str(d) for d in args.prior)}']
+                          if args.prior else []), f'--out {args.out}'])
+    bundle, report = adapt_bundle(args.bundle, args.dataset, args.out, args.weight,
+                                  args.folds, args.prior, args.prior_cache, args.force,
+                                  not args.no_progress, command)
+    print(summary(report))
+    print(f'adapt: wrote {args.out}')
+    print(bundle.describe())
+    return 0
 
 
 def _run_predict(args: argparse.Namespace) -> int:

@@ -27,6 +27,7 @@ from gaze_object_detector.learning.methods import (check, describe_estimator, ex
                                                    regression_rows, TARGETS)
 from gaze_object_detector.learning.operating import (choose_operating, CLASSIFIER_METRICS,
                                                      classifier_scores, fold_metrics)
+from gaze_object_detector.learning.prior import prior_recipe
 from gaze_object_detector.learning.sparse import to_scipy
 import numpy as np
 
@@ -206,7 +207,8 @@ def train_bundle(dataset: Path | str | list[Path], make_config: Any, classifier:
     bundle also stores the cross-validated figures and the operating point (``threshold``,
     ``flag_filter``) chosen on the by-recording out-of-fold scores
     (:func:`~.operating.choose_operating`); without, no threshold is stored and the
-    classifier's own rule applies.
+    classifier's own rule applies. When every recording was simulated, the bundle also
+    stores what re-simulates them (``prior``, :func:`~.prior.prior_recipe`) for ``adapt``.
 
     Raises:
         OutputError: ``out`` exists (without ``force``) or equals/contains/lies inside the
@@ -226,6 +228,9 @@ def train_bundle(dataset: Path | str | list[Path], make_config: Any, classifier:
     meta: dict[str, Any] = {'command': command} if command else {}
     meta['training_stride'] = stride
     meta['protocol_phases'] = protocol_phases
+    prior = prior_recipe(recs)
+    if prior is not None:
+        meta['prior'] = prior  # what ``adapt`` re-simulates
     if cv:
         oof = np.full(len(win), np.nan)
         meta['cv'] = cv_summary(win, classifier, regressor, preset, cv, config, oof, label)

@@ -1,0 +1,86 @@
+"""A bundle's prior data: what ``train`` stores to re-simulate it, and its cached windows.
+
+``train`` stores, in the bundle's ``prior`` metadata, the simulation parameters of every
+training recording when all of them were simulated (``recording.json`` of a simulated
+recording holds its seed, population seed, minutes, object share, scenario and camera).
+:func:`simulate_prior` makes the same recordings again; :func:`prior_windows` cuts them
+(``learning.adapt`` cuts them into windows, optionally cached in a folder). No ROS.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from gaze_object_detector.core.errors import BundleError
+
+#: Version of the ``prior`` metadata layout.
+PRIOR_FORMAT = 1
+
+#: Per simulated recording: the ``recording.json`` keys that fix it (with its id, subject).
+_SIM_KEYS = ('seed', 'population_seed', 'minutes', 'object_share', 'scenario', 'camera')
+
+
+def prior_recipe(recordings: Sequence[Any]) -> dict[str, Any] | None:
+    """What re-simulates the recordings (``None`` unless every one was simulated)."""
+    entries = []
+    versions = set()
+    for rec in recordings:
+        meta = getattr(rec, 'meta', {}) or {}
+        if meta.get('source') != 'simulated' or any(k not in meta for k in _SIM_KEYS):
+            return None
+        versions.add(meta.get('simulator_version'))
+        entries.append({'id': rec.recording_id, 'subject': rec.subject,
+                        'protocol': bool(meta.get('protocol')),
+                        **{k: meta[k] for k in _SIM_KEYS}})
+    if not entries or len(versions) != 1:
+        return None
+    return {'format': PRIOR_FORMAT, 'kind': 'simulated',
+            'simulator_version': versions.pop(), 'recordings': entries}
+
+
+def check_prior(metadata: dict[str, Any], where: str) -> dict[str, Any]:
+    """Return the bundle's ``prior`` metadata, or raise one clear error why it cannot be used.
+
+    Raises:
+        BundleError: no prior stored (a bundle trained before ``adapt`` existed, or on
+            recordings that were not simulated), another simulator version, a bad entry.
+    """
+    from gaze_object_detector.data.simulate.simulation import SIMULATOR_VERSION
+
+    prior = metadata.get('prior')
+    if not isinstance(prior, dict) or prior.get('kind') != 'simulated':
+        raise BundleError(
+            f'{where}: the bundle stores no prior recipe (metadata "prior"): it was trained '
+            'before adapt existed, or on recordings that were not simulated; give its '
+            'training datasets with --prior DATASET [DATASET ...], or retrain it with '
+            "this version's train")
+    if prior.get('simulator_version') != SIMULATOR_VERSION:
+        raise BundleError(
+            f'{where}: the prior was simulated by simulator version '
+            f'{prior.get("simulator_version")!r}, this is {SIMULATOR_VERSION!r}: it would not '
+            'be the same data; give the training datasets with --prior DATASET')
+    recs = prior.get('recordings')
+    if not isinstance(recs, list) or not recs or not all(
+            isinstance(r, dict) and all(k in r for k in ('id', 'subject', *_SIM_KEYS))
+            for r in recs):
+        raise BundleError(f'{where}: the prior metadata is damaged (recordings: each needs '
+                          f'id, subject, {", ".join(_SIM_KEYS)})')
+    return prior
+
+
+def simulate_prior(prior: dict[str, Any],
+                   tick: Callable[[], None] | None = None) -> list[Any]:
+    """Simulate the prior's recordings again (``tick`` is called after each one)."""
+    from gaze_object_detector.data.simulate.simulation import simulate_recording
+
+    out = []
+    for r in prior['recordings']:
+        out.append(simulate_recording(
+            str(r['id']), str(r['subject']), int(r['seed']), minutes=float(r['minutes']),
+            object_share=float(r['object_share']), population_seed=int(r['population_seed']),
+            scenario=str(r['scenario']), camera=str(r['camera']),
+            protocol=bool(r.get('protocol', True))))
+        if tick:
+            tick()
+    return out
