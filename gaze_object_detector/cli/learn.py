@@ -88,6 +88,7 @@ def _add_train_predict_bundle(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_run_predict)
 
     _add_adapt(sub)
+    _add_learning_curve(sub)
 
     p = sub.add_parser('bundle', help='describe and verify a model bundle')
     p.add_argument('bundle', type=Path, nargs='?', default=None,
@@ -121,10 +122,42 @@ def _add_adapt(sub: argparse._SubParsersAction) -> None:
                         'the bundle stores)')
     p.add_argument('--prior-cache', type=Path, default=None, metavar='DIR',
                    help="keep the prior's windows in DIR and reuse them next time")
+    p.add_argument('--jobs', type=int, default=1,
+                   help='processes that re-simulate the prior (joblib; -1 = all; default 1)')
     p.add_argument('--force', action='store_true',
                    help='replace an existing --out (and its .sha256)')
     p.add_argument('--no-progress', action='store_true')
     p.set_defaults(func=_run_adapt)
+
+
+def _add_learning_curve(sub: argparse._SubParsersAction) -> None:
+    from gaze_object_detector.data.simulate.scenarios import SCENARIOS
+    from gaze_object_detector.learning.curve import CurveSizes
+
+    d = CurveSizes()
+    p = sub.add_parser('learning-curve',
+                       help="frame AUC on an unseen simulated scenario after adapt with 0, 1, "
+                            "2, 5 minutes of it, for a bundle's recipe (table and figure)")
+    p.add_argument('bundle', type=Path, help='the bundle whose recipe is measured')
+    p.add_argument('--source', choices=list(SCENARIOS), default='walk',
+                   help='the scenario the one-scenario bundle is trained on (walk)')
+    p.add_argument('--target', choices=list(SCENARIOS), default='tabletop',
+                   help='the unseen scenario adapted to and tested on (tabletop)')
+    p.add_argument('--minutes', type=float, nargs='+', default=[0, 1, 2, 5])
+    p.add_argument('--weights', type=positive_int, nargs='+', default=None,
+                   help='user weights to compare (default: adapt --weight default)')
+    p.add_argument('--repeats', type=positive_int, default=d.repeats,
+                   help=f'adaptation recordings per length (new subjects; {d.repeats})')
+    p.add_argument('--source-recordings', type=positive_int, default=d.source_recordings)
+    p.add_argument('--source-minutes', type=positive_float, default=d.source_minutes)
+    p.add_argument('--test-recordings', type=positive_int, default=d.test_recordings)
+    p.add_argument('--test-minutes', type=positive_float, default=d.test_minutes)
+    p.add_argument('--folds', type=positive_int, default=5, help='adapt --folds (5)')
+    p.add_argument('--jobs', type=int, default=1, help='simulation processes (joblib)')
+    p.add_argument('--out', type=Path, required=True, help='figure (.png)')
+    p.add_argument('--json', type=Path, default=None, help='also write every row as JSON')
+    p.add_argument('--no-progress', action='store_true')
+    p.set_defaults(func=_run_learning_curve)
 
 
 def _add_protocol_phases(p: argparse.ArgumentParser) -> None:
@@ -223,10 +256,38 @@ def _run_adapt(args: argparse.Namespace) -> int:
                           if args.prior else []), f'--out {args.out}'])
     bundle, report = adapt_bundle(args.bundle, args.dataset, args.out, args.weight,
                                   args.folds, args.prior, args.prior_cache, args.force,
-                                  not args.no_progress, command)
+                                  not args.no_progress, command, args.jobs)
     print(summary(report))
     print(f'adapt: wrote {args.out}')
     print(bundle.describe())
+    return 0
+
+
+def _run_learning_curve(args: argparse.Namespace) -> int:
+    import json
+
+    from gaze_object_detector._fs import atomic_write_bytes, check_output
+    from gaze_object_detector.learning.adapt import DEFAULT_WEIGHT
+    from gaze_object_detector.learning.curve import (curve_table, CurveSizes, learning_curve,
+                                                     plot_curve)
+
+    for path in (args.out, args.json):
+        if path is not None:
+            check_output(path, [args.bundle], force=True, what='output')
+    sizes = CurveSizes(args.source_recordings, args.source_minutes, CurveSizes().subjects,
+                       args.test_recordings, args.test_minutes, args.repeats)
+    rows = learning_curve(args.bundle, args.source, args.target, args.minutes,
+                          args.weights or [DEFAULT_WEIGHT], sizes, args.folds, args.jobs,
+                          not args.no_progress)
+    title = (f'{args.bundle.name} recipe trained on simulated {args.source} '
+             f'({sizes.source_recordings} x {sizes.source_minutes:g} min), adapted to and '
+             f'tested on {args.target}\n({sizes.test_recordings} held-out recordings x '
+             f'{sizes.test_minutes:g} min; {sizes.repeats} adaptation recordings per length)')
+    print(title.replace('\n', ' '))
+    print(curve_table(rows))
+    print(f'learning-curve: wrote {plot_curve(rows, args.out, title)}')
+    if args.json is not None:
+        atomic_write_bytes(args.json, json.dumps(rows, indent=1).encode())
     return 0
 
 

@@ -22,11 +22,11 @@ from typing import Any
 
 from gaze_object_detector.core.errors import BundleError, ModelError, RecordingError
 from gaze_object_detector.core.heatmap import FeatureConfig
-from gaze_object_detector.core.labels import labelled_windows, LabelledWindows
+from gaze_object_detector.core.labels import LabelledWindows
 from gaze_object_detector.core.metrics import binary_metrics
 from gaze_object_detector.learning.methods import check, make_classifier
 from gaze_object_detector.learning.operating import choose_operating, classifier_scores
-from gaze_object_detector.learning.prior import check_prior, simulate_prior
+from gaze_object_detector.learning.prior import check_prior, simulated_windows
 from gaze_object_detector.learning.sparse import to_scipy
 import numpy as np
 
@@ -37,8 +37,9 @@ DEFAULT_WEIGHT = 10
 #: Default number of folds on the user's data.
 DEFAULT_FOLDS = 5
 
-#: Fewest out-of-fold user windows of each frame class needed to choose a threshold.
-MIN_CLASS_WINDOWS = 30
+#: Fewest seconds of each frame class ("object", "no object") in the user's data needed to
+#: choose a threshold on it (a one-minute recording with a quarter of objects has about 15).
+MIN_CLASS_SECONDS = 10.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -78,9 +79,11 @@ class Recipe:
 
 def prior_windows(metadata: dict[str, Any], config: FeatureConfig, recipe: Recipe,
                   where: str, datasets: Sequence[Path] | None = None,
-                  cache: Path | None = None,
-                  tick: Callable[[], None] | None = None) -> LabelledWindows:
+                  cache: Path | None = None, tick: Callable[[], None] | None = None,
+                  jobs: int = 1) -> LabelledWindows:
     """Windows of the bundle's prior: re-simulated, read from ``datasets``, or cached.
+
+    Re-simulated in ``jobs`` processes (joblib; -1: every core).
 
     ``cache`` (a folder) keeps the windows of each (prior, feature config, stride,
     protocol phases) as ``.npz``; a damaged entry is recomputed.
@@ -104,7 +107,7 @@ def prior_windows(metadata: dict[str, Any], config: FeatureConfig, recipe: Recip
         except (OSError, ValueError, KeyError):
             pass  # a damaged cache entry is recomputed
     if prior is not None:
-        win = labelled_windows(simulate_prior(prior, tick), config, recipe.protocol_phases)
+        win = simulated_windows(prior['recordings'], config, recipe.protocol_phases, jobs, tick)
     else:
         win = dataset_windows(read_recordings(list(datasets or [])), config,
                               recipe.protocol_phases)
@@ -156,9 +159,14 @@ def fit_classifier(win: LabelledWindows, recipe: Recipe, config: FeatureConfig) 
     return clf
 
 
-def _class_counts(win: LabelledWindows) -> tuple[int, int]:
-    pos = int(win.frame_label.sum())
-    return pos, len(win) - pos
+def class_seconds(win: LabelledWindows) -> tuple[float, float]:
+    """Seconds of scene frames with and without an object (each window = its share)."""
+    span = sum(float(np.ptp(win.t_end[win.recording == r])) / 1e9
+               for r in np.unique(win.recording))
+    if not len(win):
+        return 0.0, 0.0
+    share = float(win.frame_label.mean())
+    return share * span, (1.0 - share) * span
 
 
 def figures(truth: np.ndarray, score: np.ndarray, detected: np.ndarray) -> dict[str, float]:
@@ -198,15 +206,16 @@ def summary(report: dict[str, Any]) -> str:
 def _operating(user: LabelledWindows, oof: np.ndarray, label: str,
                bundle: Any, n_folds: int) -> tuple[dict[str, Any], bool, str]:
     """The operating point from the user's out-of-fold scores, or the bundle's, and why."""
-    pos, neg = _class_counts(user)
-    if n_folds >= 2 and min(pos, neg) >= MIN_CLASS_WINDOWS and np.isfinite(oof).all():
+    pos, neg = class_seconds(user)
+    if n_folds >= 2 and min(pos, neg) >= MIN_CLASS_SECONDS and np.isfinite(oof).all():
         return choose_operating(user, oof, label), True, ''
     kept = {k: bundle.metadata[k] for k in ('threshold', 'flag_filter')
             if k in bundle.metadata}
-    note = (f'too little data to choose a threshold: {pos} user windows with an object and '
-            f'{neg} without over {n_folds} fold(s) (need {MIN_CLASS_WINDOWS} of each over 2 '
-            "or more folds); the adapted bundle keeps the bundle's operating point "
-            f'(threshold {kept.get("threshold", "none: score > 0.5")})')
+    note = (f'too little data to choose a threshold: {pos:.1f} s of your frames with an '
+            f'object and {neg:.1f} s without, over {n_folds} fold(s) (need '
+            f'{MIN_CLASS_SECONDS:g} s of each over 2 or more folds); the adapted bundle keeps '
+            "the bundle's operating point (threshold "
+            f'{kept.get("threshold", "none: score > 0.5")})')
     return kept, False, note
 
 
@@ -265,8 +274,8 @@ def adapt_windows(bundle: Any, prior: LabelledWindows, user: LabelledWindows,
 def adapt_bundle(bundle_path: Path | str, datasets: Sequence[Path | str], out: Path | str,
                  weight: int = DEFAULT_WEIGHT, k: int = DEFAULT_FOLDS,
                  prior_datasets: Sequence[Path] | None = None, prior_cache: Path | None = None,
-                 force: bool = False, progress: bool = True,
-                 command: str = '') -> tuple[Any, dict[str, Any]]:
+                 force: bool = False, progress: bool = True, command: str = '',
+                 jobs: int = 1) -> tuple[Any, dict[str, Any]]:
     """The ``adapt`` command: read, check, fit (:func:`adapt_windows`), save atomically.
 
     Every input is checked (bundle, user datasets and their resolution, the prior) before
@@ -311,7 +320,7 @@ def adapt_bundle(bundle_path: Path | str, datasets: Sequence[Path | str], out: P
     with tqdm(total=n_sim + k + 1, desc='adapt', unit='step',
               disable=None if progress else True) as bar:
         prior = prior_windows(bundle.metadata, bundle.config, recipe, where, prior_datasets,
-                              prior_cache, tick=lambda: bar.update())
+                              prior_cache, tick=lambda: bar.update(), jobs=jobs)
         bar.n = n_sim
         bar.refresh()
         new, report = adapt_windows(bundle, prior, user, weight, k, lambda: bar.update(),

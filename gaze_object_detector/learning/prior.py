@@ -3,8 +3,8 @@
 ``train`` stores, in the bundle's ``prior`` metadata, the simulation parameters of every
 training recording when all of them were simulated (``recording.json`` of a simulated
 recording holds its seed, population seed, minutes, object share, scenario and camera).
-:func:`simulate_prior` makes the same recordings again; :func:`prior_windows` cuts them
-(``learning.adapt`` cuts them into windows, optionally cached in a folder). No ROS.
+:func:`simulate_entry` makes the same recordings again; :func:`prior_windows` cuts them
+and cuts them into windows (:func:`simulated_windows`, in parallel processes). No ROS.
 """
 
 from __future__ import annotations
@@ -69,18 +69,37 @@ def check_prior(metadata: dict[str, Any], where: str) -> dict[str, Any]:
     return prior
 
 
-def simulate_prior(prior: dict[str, Any],
-                   tick: Callable[[], None] | None = None) -> list[Any]:
-    """Simulate the prior's recordings again (``tick`` is called after each one)."""
+def simulate_entry(entry: dict[str, Any]) -> Any:
+    """Simulate the recording of one ``prior`` entry (id, subject, seed, minutes, ...)."""
     from gaze_object_detector.data.simulate.simulation import simulate_recording
 
-    out = []
-    for r in prior['recordings']:
-        out.append(simulate_recording(
-            str(r['id']), str(r['subject']), int(r['seed']), minutes=float(r['minutes']),
-            object_share=float(r['object_share']), population_seed=int(r['population_seed']),
-            scenario=str(r['scenario']), camera=str(r['camera']),
-            protocol=bool(r.get('protocol', True))))
+    return simulate_recording(
+        str(entry['id']), str(entry['subject']), int(entry['seed']),
+        minutes=float(entry['minutes']), object_share=float(entry['object_share']),
+        population_seed=int(entry['population_seed']), scenario=str(entry['scenario']),
+        camera=str(entry['camera']), protocol=bool(entry.get('protocol', True)))
+
+
+def _entry_windows(entry: dict[str, Any], config: Any, protocol_phases: str) -> Any:
+    from gaze_object_detector.core.labels import labelled_windows
+
+    return labelled_windows([simulate_entry(entry)], config, protocol_phases)
+
+
+def simulated_windows(entries: Sequence[dict[str, Any]], config: Any, protocol_phases: str,
+                      jobs: int = 1, tick: Callable[[], None] | None = None) -> Any:
+    """Windows of the simulated recordings ``entries``, in order (``jobs`` processes).
+
+    ``tick`` is called as each recording is done.
+    """
+    from joblib import delayed, Parallel
+
+    from gaze_object_detector.core.labels import LabelledWindows
+
+    parts = []
+    run = Parallel(n_jobs=jobs, return_as='generator')
+    for part in run(delayed(_entry_windows)(e, config, protocol_phases) for e in entries):
+        parts.append(part)
         if tick:
             tick()
-    return out
+    return LabelledWindows.concat(parts, config.n_cells)

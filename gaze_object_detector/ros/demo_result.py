@@ -83,15 +83,37 @@ class DemoResult:
         out = score[idx]
         return out if np.isfinite(out).all() else None
 
-    def flips(self, idx: np.ndarray) -> tuple[float, float]:
-        """Flips per minute over the evaluated frames: published flag, ground truth."""
-        ok = idx >= 0
+    def flips(self, idx: np.ndarray, keep: np.ndarray | None = None) -> tuple[float, float]:
+        """Flips per minute over the evaluated frames: published flag, ground truth.
+
+        ``keep`` (per ground-truth frame) scores only those frames: each run of consecutive
+        kept frames is its own segment, so the time between runs counts neither flips nor
+        minutes.
+        """
+        ok = idx >= 0 if keep is None else (idx >= 0) & np.asarray(keep, bool)
         flag, truth = [], []
         for k in range(len(self.bags)):
             sel = np.flatnonzero(ok & (self.gt_recording == k))
-            flag.append((self.gt_t[sel], self.eval_detected[idx[sel]]))
-            truth.append((self.gt_t[sel], self.gt_detected[sel]))
+            for run in np.split(sel, np.flatnonzero(np.diff(sel) != 1) + 1):
+                flag.append((self.gt_t[run], self.eval_detected[idx[run]]))
+                truth.append((self.gt_t[run], self.gt_detected[run]))
         return pooled_flips_per_minute(flag), pooled_flips_per_minute(truth)
+
+    def outside_protocol(self, idx: np.ndarray) -> dict[str, Any] | None:
+        """Figures of the evaluated frames outside the protocol phases (None: no phase).
+
+        Every figure of :func:`~gaze_object_detector.core.metrics.binary_metrics`, the flips
+        per minute of the published flag and of the truth, and ``frames``.
+        """
+        if not len(self.gt_protocol) or not np.asarray(self.gt_protocol, bool).any():
+            return None
+        keep = ~np.asarray(self.gt_protocol, bool)
+        ok = (idx >= 0) & keep
+        figures = binary_metrics(self.gt_detected[ok], self.eval_detected[idx[ok]],
+                                 self.frame_scores(idx[ok]))
+        flips, truth = self.flips(idx, keep)
+        return {**figures, 'flips_per_min': flips, 'truth_flips_per_min': truth,
+                'frames': int(ok.sum())}
 
     def metrics(self) -> dict[str, Any]:
         """Frames evaluated, honest per-frame figures, flips, box MAE (px), latency, speed."""
@@ -107,10 +129,7 @@ class DemoResult:
         err = np.abs(gt_cs[both] - pred_cs[both])
         lat = self.eval_latency_s[np.isfinite(self.eval_latency_s)] * 1e3
         nan = math.nan
-        outside = ~np.asarray(self.gt_protocol, bool)[ok] if len(self.gt_protocol) else None
-        deployment = None if outside is None or outside.all() else binary_metrics(
-            gt[outside], pred[outside], None if (sc := self.frame_scores(idx[ok])) is None
-            else sc[outside])
+        deployment = self.outside_protocol(idx)
         return {
             'frames_total': int(len(self.gt_t)), 'frames_evaluated': int(ok.sum()),
             'frames_with_object': int(gt.sum()),
@@ -127,13 +146,14 @@ class DemoResult:
             'scores_received': self.scores_received, 'score_pairing': self.score_pairing,
             'speed_x_real_time': self.bag_s / self.wall_s if self.wall_s > 0 else nan,
             'outside_protocol': deployment,
-            'frames_outside_protocol': int(outside.sum()) if deployment is not None else None,
+            'frames_outside_protocol': None if deployment is None else deployment['frames'],
         }
 
     def summary(self) -> str:
-        """Return the figures as a few lines of text."""
+        """Return the figures as a few lines of text: outside the protocol phases first."""
         m = self.metrics()
         mae = m['box_mae_px']
+        scores = '' if self.score_pairing == 'ok' else f' (scores: {self.score_pairing})'
         return '\n'.join([
             f'demo: {len(self.bags)} bag(s) ({", ".join(self.bags)}), model {self.model}, '
             f'replay {self.rate:g}x, node eval_rate_hz {self.eval_rate_hz:g}',
@@ -143,15 +163,16 @@ class DemoResult:
             f'scene frames evaluated: {m["frames_evaluated"]} of {m["frames_total"]} '
             f'({m["frames_total"] - m["frames_evaluated"]} before the first full window); '
             f'{m["frames_with_object"]} with an object',
-            f'per scene frame: accuracy {m["accuracy"]:.3f} (majority baseline '
+            *self._deployment_lines(m, scores),
+            ('whole run (the calibration/validation phases are labelled "no object" although '
+             'the wearer fixates a marker there):' if m['outside_protocol'] else 'whole run:'),
+            f'  per scene frame: accuracy {m["accuracy"]:.3f} (majority baseline '
             f'{m["majority"]:.3f})   balanced accuracy {m["balanced_accuracy"]:.3f}   ROC AUC '
-            f'{m["roc_auc"]:.3f}' + ('' if self.score_pairing == 'ok' else
-                                     f' (scores: {self.score_pairing})'),
+            f'{m["roc_auc"]:.3f}{scores}',
+            f'  flag flips per minute: published {m["flips_per_min"]:.1f}, ground truth '
+            f'{m["truth_flips_per_min"]:.1f}',
             f'at the operating point ({self._operating_text()}): precision '
             f'{m["precision"]:.3f}   recall {m["recall"]:.3f}',
-            *self._deployment_lines(m),
-            f'flag flips per minute: published {m["flips_per_min"]:.1f}, ground truth '
-            f'{m["truth_flips_per_min"]:.1f}',
             f'box MAE over {m["box_frames"]} frames with both boxes (px): cx {mae["cx"]:.1f}  '
             f'cy {mae["cy"]:.1f}  w {mae["w"]:.1f}  h {mae["h"]:.1f}',
             f'latency gaze published -> detection received: p50 {m["latency_p50_ms"]:.2f} ms, '
@@ -163,14 +184,19 @@ class DemoResult:
         ])
 
     @staticmethod
-    def _deployment_lines(m: dict[str, Any]) -> list[str]:
+    def _deployment_lines(m: dict[str, Any], scores: str) -> list[str]:
         d = m['outside_protocol']
         if d is None:
             return []
-        return [f'outside the calibration/validation phases ({m["frames_outside_protocol"]} '
-                f'frames): accuracy {d["accuracy"]:.3f} (majority baseline {d["majority"]:.3f})'
-                f'   balanced accuracy {d["balanced_accuracy"]:.3f}   ROC AUC '
-                f'{d["roc_auc"]:.3f}']
+        ratio = d['flips_per_min'] / d['truth_flips_per_min'] \
+            if d['truth_flips_per_min'] > 0 else math.nan
+        return [f'outside the calibration/validation phases (what a deployment sees; '
+                f'{d["frames"]} frames):',
+                f'  per scene frame: accuracy {d["accuracy"]:.3f} (majority baseline '
+                f'{d["majority"]:.3f}; {d["accuracy"] - d["majority"]:+.3f})   balanced '
+                f'accuracy {d["balanced_accuracy"]:.3f}   ROC AUC {d["roc_auc"]:.3f}{scores}',
+                f'  flag flips per minute: published {d["flips_per_min"]:.1f}, ground truth '
+                f'{d["truth_flips_per_min"]:.1f} ({ratio:.2f} x the truth)']
 
     def _operating_text(self) -> str:
         op = self.operating
@@ -189,6 +215,39 @@ def write_json(result: DemoResult, path: Path | str) -> Path:
         data[field.name] = value.tolist() if isinstance(value, np.ndarray) else value
     text = json.dumps(data, default=lambda v: None if v != v else v).replace('NaN', 'null')
     return atomic_write_bytes(path, text.encode())
+
+
+def _shade_phases(axes: Any, offset: np.ndarray, result: DemoResult) -> None:
+    """Shade each run of frames inside a protocol phase on every axis (labelled once)."""
+    inside = np.asarray(result.gt_protocol, bool)
+    if not len(inside) or not inside.any():
+        return
+    label = 'calibration / validation (labelled "no object")'
+    for k in range(len(result.bags)):
+        sel = np.flatnonzero(inside & (result.gt_recording == k))
+        for run in np.split(sel, np.flatnonzero(np.diff(sel) != 1) + 1):
+            if not len(run):
+                continue
+            for ax in axes:
+                ax.axvspan(offset[run[0]], offset[run[-1]], color='tab:orange', alpha=0.15,
+                           lw=0, label=label if ax is axes[0] else None)
+            label = None
+
+
+def _plot_title(result: DemoResult) -> str:
+    m = result.metrics()
+    d = m['outside_protocol']
+    head = f'gaze-object-detector demo on {len(result.bags)} ' \
+           f'{"simulated " if result.simulated else ""}bag(s), per scene frame'
+    whole = (f'accuracy {m["accuracy"]:.3f} (majority {m["majority"]:.3f}), balanced accuracy '
+             f'{m["balanced_accuracy"]:.3f}, ROC AUC {m["roc_auc"]:.3f}, flips/min '
+             f'{m["flips_per_min"]:.1f} (truth {m["truth_flips_per_min"]:.1f})')
+    if d is None:
+        return f'{head}: {whole}'
+    return (f'{head}, outside the shaded phases: accuracy {d["accuracy"]:.3f} (majority '
+            f'{d["majority"]:.3f}), balanced accuracy {d["balanced_accuracy"]:.3f}, ROC AUC '
+            f'{d["roc_auc"]:.3f}, flips/min {d["flips_per_min"]:.1f} (truth '
+            f'{d["truth_flips_per_min"]:.1f})\nwhole run: {whole}')
 
 
 def plot_result(result: DemoResult, path: Path | str) -> Path:
@@ -230,16 +289,10 @@ def plot_result(result: DemoResult, path: Path | str) -> Path:
         ax.plot(offset, gt_cs[:, col], '.', ms=2, color='black', label='ground truth')
         ax.plot(offset, pred_cs[:, col], '.', ms=2, color='tab:red', label='node')
         ax.set_ylabel(name)
+    _shade_phases(axes, offset, result)
     axes[0].legend(loc='upper right', fontsize=8, framealpha=0.9)
     axes[-1].set_xlabel('time (s; recordings one after another)')
-    m = result.metrics()
-    fig.suptitle(f'gaze-object-detector demo on {len(result.bags)} '
-                 f'{"simulated " if result.simulated else ""}bag(s), per scene frame: accuracy '
-                 f'{m["accuracy"]:.3f} (majority baseline {m["majority"]:.3f}), balanced '
-                 f'accuracy {m["balanced_accuracy"]:.3f}, ROC AUC {m["roc_auc"]:.3f}\n'
-                 f'flag flips per minute {m["flips_per_min"]:.1f} (ground truth '
-                 f'{m["truth_flips_per_min"]:.1f}); box MAE cx {m["box_mae_px"]["cx"]:.0f} px, '
-                 f'cy {m["box_mae_px"]["cy"]:.0f} px', fontsize=11)
+    fig.suptitle(_plot_title(result), fontsize=10)
     fig.tight_layout()
     try:
         with atomic_file(path, 'wb') as fh:

@@ -1,0 +1,189 @@
+"""``adapt``: the bundle's recipe refitted on its re-simulated prior plus the user's labels.
+
+Real files throughout: simulated datasets written in the native layout, bundles trained by
+``train`` and saved, the CLI end to end; the bad-input cases leave nothing written.
+"""
+
+import json
+
+from gaze_object_detector.cli.main import main
+from gaze_object_detector.core.bundle import load_bundle, save_bundle
+from gaze_object_detector.core.heatmap import FeatureConfig
+from gaze_object_detector.core.metrics import binary_metrics
+from gaze_object_detector.data.recording import read_dataset
+from gaze_object_detector.data.simulate.dataset import simulate_dataset
+from gaze_object_detector.learning import adapt
+from gaze_object_detector.learning.prior import simulate_entry
+from gaze_object_detector.learning.training import dataset_windows, fit_bundle
+import numpy as np
+import pytest
+from sklearn.metrics import roc_auc_score
+
+TRAIN = ['--classifier', 'moments', '--regressor', 'moments', '--preset', 'tuned',
+         '--window', '100', '--grid', '8', '--dims', '3', '--stride', '2']
+
+
+@pytest.fixture(scope='module')
+def data(tmp_path_factory):
+    """A two-recording walking prior, its bundle, and tabletop user recordings."""
+    tmp = tmp_path_factory.mktemp('adapt')
+    simulate_dataset(tmp / 'walk', recordings=2, minutes=0.5, seed=3, progress=False)
+    simulate_dataset(tmp / 'user1', recordings=1, minutes=1.0, seed=41, progress=False,
+                     scenario='tabletop', protocol=False)
+    simulate_dataset(tmp / 'user2', recordings=2, minutes=0.5, seed=42, progress=False,
+                     scenario='tabletop', protocol=False)
+    simulate_dataset(tmp / 'neon', recordings=1, minutes=0.3, seed=5, progress=False,
+                     camera='neon', protocol=False)
+    assert main(['train', str(tmp / 'walk'), *TRAIN, '--out', str(tmp / 'walk.npz')]) == 0
+    return tmp
+
+
+def _listing(folder):
+    return sorted(p.name for p in folder.iterdir())
+
+
+def test_train_stores_what_re_simulates_its_prior(data):
+    prior = load_bundle(data / 'walk.npz').metadata['prior']
+    recs = read_dataset(data / 'walk')
+    assert [e['id'] for e in prior['recordings']] == [r.recording_id for r in recs]
+    for entry, rec in zip(prior['recordings'], recs):
+        again = simulate_entry(entry)
+        np.testing.assert_array_equal(again.gaze_t, rec.gaze_t)
+        np.testing.assert_allclose(again.gaze_xyz, rec.gaze_xyz, atol=1e-6, equal_nan=True)
+        np.testing.assert_array_equal(again.box_t, rec.box_t)
+
+
+def test_prior_re_simulated_equals_the_training_datasets_and_the_cache(data, tmp_path):
+    bundle = load_bundle(data / 'walk.npz')
+    recipe = adapt.Recipe.of(bundle.metadata, 'walk.npz')
+    assert (recipe.classifier, recipe.regressor, recipe.preset, recipe.label,
+            recipe.stride) == ('moments', 'moments', 'tuned', 'frame', 2)
+    sim = adapt.prior_windows(bundle.metadata, bundle.config, recipe, 'w',
+                              cache=tmp_path / 'cache')
+    read = adapt.prior_windows(bundle.metadata, bundle.config, recipe, 'w',
+                               datasets=[data / 'walk'])
+    cached = adapt.prior_windows(bundle.metadata, bundle.config, recipe, 'w',
+                                 cache=tmp_path / 'cache')   # read back from the cache
+    assert len(list((tmp_path / 'cache').iterdir())) == 1
+    assert bundle.metadata['training']['windows'] == len(sim) == len(read) == len(cached)
+    for other in (read, cached):
+        np.testing.assert_array_equal(other.frame_label, sim.frame_label)
+        np.testing.assert_array_equal(other.X.indices, sim.X.indices)
+        np.testing.assert_allclose(other.X.data, sim.X.data, atol=1e-6)
+
+
+def test_folds_by_recording_and_blocked_in_time(data):
+    config = load_bundle(data / 'walk.npz').config
+    two = dataset_windows(read_dataset(data / 'user2'), config)
+    folds, scheme = adapt.user_folds(two, 5)
+    assert scheme == '2 folds by recording' and len(folds) == 2
+    for train, test in folds:
+        assert not set(two.recording[train]) & set(two.recording[test])
+    one = dataset_windows(read_dataset(data / 'user1'), config)
+    folds, scheme = adapt.user_folds(one, 4)
+    assert 'blocked in time' in scheme and len(folds) == 4
+    assert sorted(np.concatenate([te for _, te in folds]).tolist()) == list(range(len(one)))
+    for train, test in folds:
+        lo, hi = one.t_first[test].min(), one.t_end[test].max()
+        assert len(train) > 0
+        # No training window shares a moment with the test block.
+        assert ((one.t_end[train] < lo) | (one.t_first[train] > hi)).all()
+        assert len(train) < len(one) - len(test)   # the overlapping neighbours were purged
+
+
+def test_adapt_end_to_end_one_recording(data, tmp_path, capsys):
+    out = tmp_path / 'mine.npz'
+    assert main(['adapt', str(data / 'walk.npz'), str(data / 'user1'), '--out', str(out),
+                 '--weight', '4', '--folds', '3', '--no-progress']) == 0
+    text = capsys.readouterr().out
+    new, old = load_bundle(out), load_bundle(data / 'walk.npz')
+    report = new.metadata['adapt']
+    assert report['scheme'] == '3 folds blocked in time (one recording)'
+    assert report['weight'] == 4 and report['user_recordings'] == ['user.rec00']
+    # The recipe is the bundle's: methods, preset, label, feature config.
+    for role in ('classifier', 'regressor'):
+        assert new.metadata[role]['method'] == old.metadata[role]['method']
+        assert new.metadata[role]['preset'] == old.metadata[role]['preset']
+    assert new.config == old.config and new.metadata['classifier']['label'] == 'frame'
+    assert new.metadata['prior'] == old.metadata['prior']
+    user = dataset_windows(read_dataset(data / 'user1'), old.config).take(slice(None, None, 2))
+    assert report['user_windows'] == len(user)
+    assert new.metadata['training']['windows'] == report['prior_windows'] + 4 * len(user)
+    # The unadapted figures are the old bundle's on the same windows, recomputed here.
+    score, detected, _ = old.predict(user.X)
+    assert report['unadapted']['roc_auc'] == pytest.approx(
+        roc_auc_score(user.frame_label, score), abs=1e-9)
+    assert report['unadapted'] == pytest.approx(
+        binary_metrics(user.frame_label, detected, score), nan_ok=True)
+    assert 'unadapted bundle' in text and 'adapted (held-out folds)' in text
+    for name in ('unadapted', 'adapted'):
+        assert f'{report[name]["roc_auc"]:6.3f} {report[name]["balanced_accuracy"]:9.3f}' in text
+    if report['threshold_chosen']:
+        assert new.metadata['threshold'] == pytest.approx(new.threshold)
+        assert new.metadata['chosen_on']['windows'] == len(user)
+    assert f'adapt: wrote {out}' in text
+    assert sorted(p.name for p in tmp_path.iterdir()) == ['mine.npz', 'mine.npz.sha256']
+
+
+def test_adapt_by_recording_with_a_prior_cache_is_repeatable(data, tmp_path):
+    args = ['adapt', str(data / 'walk.npz'), str(data / 'user2'), '--folds', '2',
+            '--prior-cache', str(tmp_path / 'cache'), '--no-progress']
+    assert main([*args, '--out', str(tmp_path / 'a.npz')]) == 0
+    assert main([*args, '--out', str(tmp_path / 'b.npz')]) == 0   # from the cache
+    a, b = load_bundle(tmp_path / 'a.npz'), load_bundle(tmp_path / 'b.npz')
+    assert a.metadata['adapt']['scheme'] == '2 folds by recording'
+    user = dataset_windows(read_dataset(data / 'user2'), a.config)
+    np.testing.assert_allclose(a.predict(user.X)[0], b.predict(user.X)[0], atol=1e-9)
+
+
+def test_too_little_data_keeps_the_bundles_operating_point_and_says_so(data, tmp_path,
+                                                                       capsys):
+    simulate_dataset(tmp_path / 'short', recordings=1, minutes=0.15, seed=8, progress=False,
+                     scenario='tabletop', protocol=False)
+    out = tmp_path / 'short.npz'
+    assert main(['adapt', str(data / 'walk.npz'), str(tmp_path / 'short'), '--out', str(out),
+                 '--folds', '2', '--no-progress']) == 0
+    text = capsys.readouterr().out
+    assert 'too little data to choose a threshold' in text
+    new, old = load_bundle(out), load_bundle(data / 'walk.npz')
+    assert not new.metadata['adapt']['threshold_chosen']
+    assert new.threshold == old.threshold and new.flag_filter == old.flag_filter
+
+
+def _bad(argv, capsys):
+    assert main(argv) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith('error: ')
+    return err[0]
+
+
+def test_bad_input_gives_one_error_line_and_writes_nothing(data, tmp_path, capsys):
+    walk, user = str(data / 'walk.npz'), str(data / 'user1')
+    out = tmp_path / 'out' / 'new.npz'
+    (tmp_path / 'out').mkdir()
+    # A bundle trained before adapt existed (no prior stored).
+    old = fit_bundle(read_dataset(data / 'walk'), FeatureConfig(dims=3, grid=8, window=100),
+                     'moments', 'moments', 'tuned')
+    save_bundle(old, tmp_path / 'old.npz')
+    assert 'stores no prior recipe' in _bad(
+        ['adapt', str(tmp_path / 'old.npz'), user, '--out', str(out)], capsys)
+    assert 'resolution' in _bad(['adapt', walk, str(data / 'neon'), '--out', str(out)], capsys)
+    assert 'missing' in _bad(['adapt', walk, str(tmp_path / 'missing'), '--out', str(out)],
+                             capsys)
+    assert '.npz' in _bad(['adapt', walk, user, '--out', str(tmp_path / 'out' / 'x.txt')],
+                          capsys)
+    assert 'nothing.npz' in _bad(['adapt', str(tmp_path / 'nothing.npz'), user, '--out',
+                               str(out)], capsys)
+    meta = json.loads(json.dumps(load_bundle(data / 'walk.npz').metadata))
+    meta['prior']['simulator_version'] = -1
+    save_bundle(fit_bundle(read_dataset(data / 'walk'), FeatureConfig(dims=3, grid=8,
+                                                                      window=100),
+                           metadata={'prior': meta['prior']}), tmp_path / 'future.npz')
+    assert 'simulator version' in _bad(
+        ['adapt', str(tmp_path / 'future.npz'), user, '--out', str(out)], capsys)
+    assert _listing(tmp_path / 'out') == []
+    out.write_bytes(b'mine')
+    assert 'exists' in _bad(['adapt', walk, user, '--out', str(out)], capsys)
+    assert out.read_bytes() == b'mine'
+    with pytest.raises(SystemExit):
+        main(['adapt', walk, user, '--out', str(out), '--weight', '0'])
