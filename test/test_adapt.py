@@ -25,7 +25,7 @@ TRAIN = ['--classifier', 'moments', '--regressor', 'moments', '--preset', 'tuned
 
 @pytest.fixture(scope='module')
 def data(tmp_path_factory):
-    """A two-recording walking prior, its bundle, and tabletop user recordings."""
+    """Simulate a two-recording walking prior, train its bundle, simulate user recordings."""
     tmp = tmp_path_factory.mktemp('adapt')
     simulate_dataset(tmp / 'walk', recordings=2, minutes=0.5, seed=3, progress=False)
     simulate_dataset(tmp / 'user1', recordings=1, minutes=1.0, seed=41, progress=False,
@@ -172,12 +172,12 @@ def test_bad_input_gives_one_error_line_and_writes_nothing(data, tmp_path, capsy
                              capsys)
     assert '.npz' in _bad(['adapt', walk, user, '--out', str(tmp_path / 'out' / 'x.txt')],
                           capsys)
-    assert 'nothing.npz' in _bad(['adapt', str(tmp_path / 'nothing.npz'), user, '--out',
-                               str(out)], capsys)
+    missing = str(tmp_path / 'nothing.npz')
+    assert 'nothing.npz' in _bad(['adapt', missing, user, '--out', str(out)], capsys)
     meta = json.loads(json.dumps(load_bundle(data / 'walk.npz').metadata))
     meta['prior']['simulator_version'] = -1
-    save_bundle(fit_bundle(read_dataset(data / 'walk'), FeatureConfig(dims=3, grid=8,
-                                                                      window=100),
+    config = FeatureConfig(dims=3, grid=8, window=100)
+    save_bundle(fit_bundle(read_dataset(data / 'walk'), config,
                            metadata={'prior': meta['prior']}), tmp_path / 'future.npz')
     assert 'simulator version' in _bad(
         ['adapt', str(tmp_path / 'future.npz'), user, '--out', str(out)], capsys)

@@ -225,3 +225,47 @@ def test_frames_inside_protocol_phases_are_marked_per_bag():
     t = np.array([9, 10, 20, 21, 15, 15, 55])
     assert demo.in_protocol(recording, t, infos).tolist() == \
         [False, True, True, False, False, False, True]
+
+
+def test_summary_leads_with_the_figures_outside_the_protocol_phases(result, setup):
+    """Outside the phases: accuracy, majority, balanced accuracy, AUC, flips; recomputed."""
+    _, _, recs = setup
+    inside = np.zeros(len(result.gt_t), bool)
+    for k, rec in enumerate(recs):
+        sel = result.gt_recording == k
+        for lo, hi in rec.meta['protocol'].values():
+            inside[sel] |= (result.gt_t[sel] >= lo) & (result.gt_t[sel] <= hi)
+    np.testing.assert_array_equal(result.gt_protocol, inside)
+    assert inside.any() and not inside.all()
+    frames = []   # (bag, time, truth, flag, score) of every evaluated frame outside
+    for k, t, gt, phase in zip(result.gt_recording, result.gt_t, result.gt_detected, inside):
+        mine = [i for i in range(len(result.eval_stamp))
+                if result.eval_recording[i] == k and result.eval_stamp[i] <= t]
+        if mine and not phase:
+            frames.append((k, t, bool(gt), bool(result.eval_detected[mine[-1]]),
+                           result.eval_score[mine[-1]]))
+    d = result.metrics()['outside_protocol']
+    gts, preds = np.array([f[2] for f in frames]), np.array([f[3] for f in frames])
+    assert d['frames'] == len(frames) == result.metrics()['frames_outside_protocol']
+    assert d['accuracy'] == pytest.approx(np.mean(gts == preds))
+    assert d['majority'] == pytest.approx(max(gts.mean(), 1 - gts.mean()))
+    assert d['balanced_accuracy'] == pytest.approx(balanced_accuracy_score(gts, preds))
+    assert d['roc_auc'] == pytest.approx(roc_auc_score(gts, [f[4] for f in frames]))
+    # Flips per minute within the stretch between the phases of each bag (one run each).
+    flips, truth, minutes = 0, 0, 0.0
+    for k in {f[0] for f in frames}:
+        mine = [f for f in frames if f[0] == k]
+        minutes += (mine[-1][1] - mine[0][1]) / 60e9
+        flips += sum(a[3] != b[3] for a, b in zip(mine, mine[1:]))
+        truth += sum(a[2] != b[2] for a, b in zip(mine, mine[1:]))
+    assert d['flips_per_min'] == pytest.approx(flips / minutes)
+    assert d['truth_flips_per_min'] == pytest.approx(truth / minutes)
+    text = result.summary()
+    first = text.index('outside the calibration/validation phases')
+    whole = text.index('whole run')
+    assert first < whole < text.index(f'accuracy {result.metrics()["accuracy"]:.3f}', whole)
+    for figure in (f'accuracy {d["accuracy"]:.3f} (majority baseline {d["majority"]:.3f}',
+                   f'balanced accuracy {d["balanced_accuracy"]:.3f}',
+                   f'ROC AUC {d["roc_auc"]:.3f}', f'published {d["flips_per_min"]:.1f}, '
+                   f'ground truth {d["truth_flips_per_min"]:.1f}'):
+        assert text.index(figure, first) < text.index('whole run'), figure

@@ -136,7 +136,7 @@ def _add_learning_curve(sub: argparse._SubParsersAction) -> None:
 
     d = CurveSizes()
     p = sub.add_parser('learning-curve',
-                       help="frame AUC on an unseen simulated scenario after adapt with 0, 1, "
+                       help='frame AUC on an unseen simulated scenario after adapt with 0, 1, '
                             "2, 5 minutes of it, for a bundle's recipe (table and figure)")
     p.add_argument('bundle', type=Path, help='the bundle whose recipe is measured')
     p.add_argument('--source', choices=list(SCENARIOS), default='walk',

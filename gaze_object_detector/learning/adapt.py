@@ -107,7 +107,8 @@ def prior_windows(metadata: dict[str, Any], config: FeatureConfig, recipe: Recip
         except (OSError, ValueError, KeyError):
             pass  # a damaged cache entry is recomputed
     if prior is not None:
-        win = simulated_windows(prior['recordings'], config, recipe.protocol_phases, jobs, tick)
+        win = simulated_windows(prior['recordings'], config, recipe.protocol_phases, jobs,
+                                tick)
     else:
         win = dataset_windows(read_recordings(list(datasets or [])), config,
                               recipe.protocol_phases)
@@ -146,7 +147,7 @@ def user_folds(win: LabelledWindows, k: int) -> tuple[list[tuple[np.ndarray, np.
 
 def combine(prior: LabelledWindows, user: LabelledWindows, rows: np.ndarray,
             weight: int) -> LabelledWindows:
-    """The prior's windows, then the user's ``rows`` each repeated ``weight`` times."""
+    """Return the prior's windows, then the user's ``rows`` each repeated ``weight`` times."""
     return LabelledWindows.concat([prior, user.take(np.repeat(rows, weight))],
                                   prior.X.shape[1])
 
@@ -205,7 +206,7 @@ def summary(report: dict[str, Any]) -> str:
 
 def _operating(user: LabelledWindows, oof: np.ndarray, label: str,
                bundle: Any, n_folds: int) -> tuple[dict[str, Any], bool, str]:
-    """The operating point from the user's out-of-fold scores, or the bundle's, and why."""
+    """Return the operating point from the user's out-of-fold scores (or the bundle's), why."""
     pos, neg = class_seconds(user)
     if n_folds >= 2 and min(pos, neg) >= MIN_CLASS_SECONDS and np.isfinite(oof).all():
         return choose_operating(user, oof, label), True, ''
@@ -276,7 +277,7 @@ def adapt_bundle(bundle_path: Path | str, datasets: Sequence[Path | str], out: P
                  prior_datasets: Sequence[Path] | None = None, prior_cache: Path | None = None,
                  force: bool = False, progress: bool = True, command: str = '',
                  jobs: int = 1) -> tuple[Any, dict[str, Any]]:
-    """The ``adapt`` command: read, check, fit (:func:`adapt_windows`), save atomically.
+    """Run the ``adapt`` command: read, check, fit (:func:`adapt_windows`), save atomically.
 
     Every input is checked (bundle, user datasets and their resolution, the prior) before
     anything is fitted, and nothing is written unless everything succeeds.

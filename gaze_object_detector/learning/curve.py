@@ -54,7 +54,7 @@ def _entry(rid: str, subject: str, seed: int, minutes: float, scenario: str, cam
 
 def source_entries(scenario: str, camera: str, sizes: CurveSizes,
                    seed: int = 0) -> list[dict[str, Any]]:
-    """The recordings ``simulate --scenario S --camera C --seed SEED`` makes (prior entries)."""
+    """Return the recordings ``simulate --scenario S --camera C --seed SEED`` makes."""
     from gaze_object_detector.data.simulate.dataset import recording_seed
 
     return [_entry(f'rec{k:02d}', f's{k % sizes.subjects}', recording_seed(seed, k),
@@ -63,7 +63,7 @@ def source_entries(scenario: str, camera: str, sizes: CurveSizes,
 
 
 def camera_of(bundle: Any) -> str:
-    """The simulated camera of a bundle: its prior's, else the one at its resolution."""
+    """Return a bundle's simulated camera: its prior's, else the one at its resolution."""
     from gaze_object_detector.data.simulate.camera import CAMERAS
 
     prior = bundle.metadata.get('prior') or {}
@@ -89,7 +89,7 @@ def _operating_point(win: Any, recipe: Recipe, config: Any) -> dict[str, Any]:
 
 def source_bundle(bundle: Any, scenario: str, sizes: CurveSizes, jobs: int = 1,
                   tick: Callable[[], None] | None = None) -> tuple[Any, Any]:
-    """The bundle's recipe trained on one scenario; return (bundle, its prior windows)."""
+    """Train the bundle's recipe on one scenario; return (bundle, its prior windows)."""
     from gaze_object_detector.data.simulate.simulation import SIMULATOR_VERSION
     from gaze_object_detector.learning.training import fit_bundle
 

@@ -22,7 +22,7 @@ _SIM_KEYS = ('seed', 'population_seed', 'minutes', 'object_share', 'scenario', '
 
 
 def prior_recipe(recordings: Sequence[Any]) -> dict[str, Any] | None:
-    """What re-simulates the recordings (``None`` unless every one was simulated)."""
+    """Return what re-simulates the recordings (``None`` unless every one was simulated)."""
     entries = []
     versions = set()
     for rec in recordings:
