@@ -1,0 +1,71 @@
+"""``learning-curve``: the one command behind docs/learning_curve.md, on a tiny input."""
+
+import json
+
+from gaze_object_detector.cli.main import main
+from gaze_object_detector.core.bundle import load_bundle
+from gaze_object_detector.data.simulate.dataset import simulate_dataset
+from gaze_object_detector.learning import curve
+import pytest
+
+TRAIN = ['--classifier', 'moments', '--regressor', 'moments', '--preset', 'tuned',
+         '--window', '100', '--grid', '6', '--dims', '3', '--stride', '3']
+TINY = ['--source-recordings', '3', '--source-minutes', '0.4', '--test-recordings', '1',
+        '--test-minutes', '0.5', '--repeats', '1', '--folds', '2', '--no-progress']
+
+
+@pytest.fixture(scope='module')
+def bundle(tmp_path_factory):
+    """Train a small bundle whose recipe the curve measures."""
+    tmp = tmp_path_factory.mktemp('curve')
+    simulate_dataset(tmp / 'walk', recordings=2, minutes=0.4, seed=2, progress=False)
+    assert main(['train', str(tmp / 'walk'), *TRAIN, '--out', str(tmp / 'b.npz')]) == 0
+    return tmp / 'b.npz'
+
+
+def test_source_entries_are_what_simulate_writes(tmp_path):
+    from gaze_object_detector.data.recording import read_dataset
+    from gaze_object_detector.learning.prior import prior_recipe
+
+    simulate_dataset(tmp_path / 'd', recordings=2, minutes=0.2, subjects=5, seed=4,
+                     progress=False, scenario='tabletop', camera='neon')
+    sizes = curve.CurveSizes(source_recordings=2, source_minutes=0.2)
+    stored = prior_recipe(read_dataset(tmp_path / 'd'))['recordings']
+    assert curve.source_entries('tabletop', 'neon', sizes, seed=4) == stored
+
+
+def test_learning_curve_command_prints_the_table_and_writes_the_figure(bundle, tmp_path,
+                                                                       capsys):
+    png, rows_file = tmp_path / 'lc.png', tmp_path / 'lc.json'
+    assert main(['learning-curve', str(bundle), '--minutes', '0', '0.5', '--weights', '1',
+                 '5', *TINY, '--out', str(png), '--json', str(rows_file)]) == 0
+    text = capsys.readouterr().out
+    assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+    rows = json.loads(rows_file.read_text())
+    assert [(r['minutes'], r['weight']) for r in rows] == [(0.0, 0), (0.5, 1), (0.5, 5)]
+    for row in rows:
+        assert 0.0 <= row['roc_auc'] <= 1.0 and 0.5 <= row['majority'] <= 1.0
+        line = (f'| {row["minutes"]:g} | {row["weight"] if row["minutes"] else "-"} | 1 | '
+                f'{row["roc_auc"]:.3f} ({row["roc_auc"]:.3f} - {row["roc_auc"]:.3f}) | '
+                f'{row["balanced_accuracy"]:.3f} |')
+        assert line in text, line
+    # One test set: the majority baseline is the same for every row.
+    assert len({round(r['majority'], 9) for r in rows}) == 1
+    assert 'walk' in text and 'tabletop' in text and f'wrote {png}' in text
+
+
+def test_the_recipe_is_the_bundles(bundle):
+    b = load_bundle(bundle)
+    one, prior = curve.source_bundle(b, 'tabletop', curve.CurveSizes(2, 0.3))
+    assert one.config == b.config
+    for role in ('classifier', 'regressor'):
+        assert one.metadata[role]['method'] == b.metadata[role]['method']
+        assert one.metadata[role]['preset'] == b.metadata[role]['preset']
+    assert one.metadata['classifier']['label'] == b.metadata['classifier']['label']
+    assert set(prior.scenario.tolist()) == {'tabletop'} and one.threshold is not None
+
+
+def test_same_scenario_is_refused(bundle, tmp_path, capsys):
+    assert main(['learning-curve', str(bundle), '--source', 'walk', '--target', 'walk',
+                 *TINY, '--out', str(tmp_path / 'x.png')]) == 1
+    assert 'both' in capsys.readouterr().err and not (tmp_path / 'x.png').exists()
