@@ -212,9 +212,7 @@ def plot_curve(rows: Sequence[dict[str, Any]], path: Path | str, title: str) -> 
     ax.legend(fontsize=8, loc='lower right')
     fig.tight_layout()
     path = Path(path)
-    try:
-        with atomic_file(path, 'wb') as fh:
-            fig.savefig(fh, format='png', dpi=100)
-    finally:
-        plt.close(fig)
+    with atomic_file(path, 'wb') as fh:
+        fig.savefig(fh, format='png', dpi=100)
+    plt.close(fig)
     return path

@@ -244,7 +244,7 @@ def _plot_title(result: DemoResult) -> str:
              f'{m["flips_per_min"]:.1f} (truth {m["truth_flips_per_min"]:.1f})')
     if d is None:
         return f'{head}: {whole}'
-    return (f'{head}, outside the shaded phases: accuracy {d["accuracy"]:.3f} (majority '
+    return (f'{head}\noutside the shaded phases: accuracy {d["accuracy"]:.3f} (majority '
             f'{d["majority"]:.3f}), balanced accuracy {d["balanced_accuracy"]:.3f}, ROC AUC '
             f'{d["roc_auc"]:.3f}, flips/min {d["flips_per_min"]:.1f} (truth '
             f'{d["truth_flips_per_min"]:.1f})\nwhole run: {whole}')
