@@ -123,7 +123,8 @@ def _add_adapt(sub: argparse._SubParsersAction) -> None:
     p.add_argument('--prior-cache', type=Path, default=None, metavar='DIR',
                    help="keep the prior's windows in DIR and reuse them next time")
     p.add_argument('--jobs', type=int, default=1,
-                   help='processes that re-simulate the prior (joblib; -1 = all; default 1)')
+                   help='processes that re-simulate the prior and fit (joblib; -1 = all; '
+                        'default 1)')
     p.add_argument('--force', action='store_true',
                    help='replace an existing --out (and its .sha256)')
     p.add_argument('--no-progress', action='store_true')
@@ -132,6 +133,7 @@ def _add_adapt(sub: argparse._SubParsersAction) -> None:
 
 def _add_learning_curve(sub: argparse._SubParsersAction) -> None:
     from gaze_object_detector.data.simulate.scenarios import SCENARIOS
+    from gaze_object_detector.learning.adapt import DEFAULT_FOLDS
     from gaze_object_detector.learning.curve import CurveSizes
 
     d = CurveSizes()
@@ -152,7 +154,8 @@ def _add_learning_curve(sub: argparse._SubParsersAction) -> None:
     p.add_argument('--source-minutes', type=positive_float, default=d.source_minutes)
     p.add_argument('--test-recordings', type=positive_int, default=d.test_recordings)
     p.add_argument('--test-minutes', type=positive_float, default=d.test_minutes)
-    p.add_argument('--folds', type=positive_int, default=5, help='adapt --folds (5)')
+    p.add_argument('--folds', type=positive_int, default=DEFAULT_FOLDS,
+                   help=f'adapt --folds ({DEFAULT_FOLDS})')
     p.add_argument('--jobs', type=int, default=1, help='simulation processes (joblib)')
     p.add_argument('--out', type=Path, required=True, help='figure (.png)')
     p.add_argument('--json', type=Path, default=None, help='also write every row as JSON')

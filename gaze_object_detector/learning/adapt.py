@@ -34,8 +34,8 @@ import numpy as np
 #: (docs/learning_curve.md: the weight sweep at 2 minutes that chose it).
 DEFAULT_WEIGHT = 10
 
-#: Default number of folds on the user's data.
-DEFAULT_FOLDS = 5
+#: Default number of folds on the user's data (each costs one fit of the recipe).
+DEFAULT_FOLDS = 3
 
 #: Fewest seconds of each frame class ("object", "no object") in the user's data needed to
 #: choose a threshold on it (a one-minute recording with a quarter of objects has about 15).
@@ -152,10 +152,11 @@ def combine(prior: LabelledWindows, user: LabelledWindows, rows: np.ndarray,
                                   prior.X.shape[1])
 
 
-def fit_classifier(win: LabelledWindows, recipe: Recipe, config: FeatureConfig) -> Any:
+def fit_classifier(win: LabelledWindows, recipe: Recipe, config: FeatureConfig,
+                   n_jobs: int | None = None) -> Any:
     """Fit the recipe's classifier (as ``training.fit_bundle`` does) on ``win``."""
     clf = make_classifier(recipe.classifier, recipe.preset, config.n_cells,
-                          recipe.random_state, None, config.shape)
+                          recipe.random_state, n_jobs, config.shape)
     clf.fit(to_scipy(win.X), win.target(recipe.label))
     return clf
 
@@ -222,8 +223,8 @@ def _operating(user: LabelledWindows, oof: np.ndarray, label: str,
 
 def adapt_windows(bundle: Any, prior: LabelledWindows, user: LabelledWindows,
                   weight: int = DEFAULT_WEIGHT, k: int = DEFAULT_FOLDS,
-                  tick: Callable[[], None] | None = None,
-                  where: str = 'bundle') -> tuple[Any, dict[str, Any]]:
+                  tick: Callable[[], None] | None = None, where: str = 'bundle',
+                  n_jobs: int | None = None) -> tuple[Any, dict[str, Any]]:
     """Fit the bundle's recipe on prior + weighted user windows; return (bundle, report).
 
     The report holds the scheme, the pooled figures of the adapted recipe (out of fold,
@@ -243,7 +244,7 @@ def adapt_windows(bundle: Any, prior: LabelledWindows, user: LabelledWindows,
     folds, scheme = user_folds(user, k)
     oof = np.full(len(user), math.nan)
     for train, test in folds:
-        clf = fit_classifier(combine(prior, user, train, weight), recipe, config)
+        clf = fit_classifier(combine(prior, user, train, weight), recipe, config, n_jobs)
         oof[test] = classifier_scores(clf, to_scipy(user.X.take(test)))
         if tick:
             tick()
@@ -263,8 +264,8 @@ def adapt_windows(bundle: Any, prior: LabelledWindows, user: LabelledWindows,
                      'source_bundle': where}
     everything = combine(prior, user, np.arange(len(user)), weight)
     new = fit_bundle([], config, recipe.classifier, recipe.regressor, recipe.preset,
-                     random_state=recipe.random_state, metadata=meta, windows=everything,
-                     label=recipe.label)
+                     random_state=recipe.random_state, n_jobs=n_jobs, metadata=meta,
+                     windows=everything, label=recipe.label)
     new.metadata['training'].update(recordings=sorted(set(everything.recording.tolist())),
                                     user_weight=weight)
     if tick:
@@ -325,7 +326,7 @@ def adapt_bundle(bundle_path: Path | str, datasets: Sequence[Path | str], out: P
         bar.n = n_sim
         bar.refresh()
         new, report = adapt_windows(bundle, prior, user, weight, k, lambda: bar.update(),
-                                    where)
+                                    where, jobs)
     new.metadata['training']['simulated'] = bool(
         not prior_datasets and all(r.meta.get('source') == 'simulated' for r in recs))
     if command:

@@ -77,12 +77,12 @@ def camera_of(bundle: Any) -> str:
                      f'(cameras: {", ".join(sorted(CAMERAS))})')
 
 
-def _operating_point(win: Any, recipe: Recipe, config: Any) -> dict[str, Any]:
+def _operating_point(win: Any, recipe: Recipe, config: Any, jobs: int) -> dict[str, Any]:
     from gaze_object_detector.learning.cv import folds
 
     oof = np.full(len(win), math.nan)
     for train, test in folds(len(win), win.recording, 'recording', 3):
-        clf = fit_classifier(win.take(train), recipe, config)
+        clf = fit_classifier(win.take(train), recipe, config, jobs)
         oof[test] = classifier_scores(clf, to_scipy(win.X.take(test)))
     return choose_operating(win, oof, recipe.label)
 
@@ -100,10 +100,10 @@ def source_bundle(bundle: Any, scenario: str, sizes: CurveSizes, jobs: int = 1,
     meta = {'prior': {'format': PRIOR_FORMAT, 'kind': 'simulated',
                       'simulator_version': SIMULATOR_VERSION, 'recordings': entries},
             'training_stride': recipe.stride, 'protocol_phases': recipe.protocol_phases,
-            **_operating_point(win, recipe, bundle.config)}
+            **_operating_point(win, recipe, bundle.config, jobs)}
     one = fit_bundle([], bundle.config, recipe.classifier, recipe.regressor, recipe.preset,
-                     random_state=recipe.random_state, metadata=meta, windows=win,
-                     label=recipe.label)
+                     random_state=recipe.random_state, n_jobs=jobs, metadata=meta,
+                     windows=win, label=recipe.label)
     return one, win
 
 
@@ -115,7 +115,7 @@ def _score(bundle: Any, test: Any) -> dict[str, float]:
 def learning_curve(bundle_path: Path | str, source: str = 'walk', target: str = 'tabletop',
                    minutes: Sequence[float] = (0, 1, 2, 5),
                    weights: Sequence[int] = (10,), sizes: CurveSizes = CurveSizes(),
-                   folds: int = 5, jobs: int = 1,
+                   folds: int = 3, jobs: int = 1,
                    progress: bool = True) -> list[dict[str, Any]]:
     """Rows ``{minutes, weight, repeat, roc_auc, balanced_accuracy, accuracy, majority}``.
 
@@ -153,7 +153,8 @@ def learning_curve(bundle_path: Path | str, source: str = 'walk', target: str = 
                     bundle.config, 'keep').take(slice(None, None, recipe.stride))
                 bar.update()
                 for w in weights:
-                    new, report = adapt_windows(one, prior, user, w, folds, bar.update)
+                    new, report = adapt_windows(one, prior, user, w, folds, bar.update,
+                                                str(bundle_path), jobs)
                     rows.append({'minutes': float(m), 'weight': int(w), 'repeat': r,
                                  'threshold_chosen': report['threshold_chosen'],
                                  **_score(new, test)})
