@@ -187,3 +187,39 @@ def test_bad_input_gives_one_error_line_and_writes_nothing(data, tmp_path, capsy
     assert out.read_bytes() == b'mine'
     with pytest.raises(SystemExit):
         main(['adapt', walk, user, '--out', str(out), '--weight', '0'])
+
+
+def test_shipped_bundles_prior_is_the_documented_one():
+    """A bundle made by models/README.md before ``prior`` existed: its recipe, re-derived."""
+    from gaze_object_detector.data.simulate.dataset import recording_seed
+    from gaze_object_detector.learning.prior import check_prior
+    from gaze_object_detector.resources import default_bundle_path
+
+    meta = load_bundle(default_bundle_path(3)).metadata
+    if 'prior' in meta:
+        pytest.skip('this bundle stores its prior itself')
+    prior = check_prior(meta, 'gaze_3d.npz')
+    entries = prior['recordings']
+    assert [e['id'] for e in entries] == meta['training']['recordings']
+    assert prior['expect'] == {'windows': meta['training']['windows'],
+                               'positive': meta['training']['positive']}
+    for e in entries:
+        scenario, k = e['id'].split('_')[0], int(e['id'].rsplit('rec', 1)[1])
+        seed = {'walk': 0, 'tabletop': 1}[scenario]
+        assert (e['scenario'], e['seed'], e['population_seed'], e['subject'], e['minutes']) \
+            == (scenario, recording_seed(seed, k), seed, f's{k % 5}', 5.0)
+
+
+def test_a_documented_prior_that_does_not_reproduce_the_bundle_is_refused(data, tmp_path,
+                                                                          capsys):
+    bundle = load_bundle(data / 'walk.npz')
+    meta = {k: v for k, v in bundle.metadata.items() if k != 'prior'}
+    meta['training'] = {**meta['training'], 'recordings': ['walk_pupil-invisible.rec00'],
+                        'simulated': True, 'windows': 7, 'positive': 3}
+    save_bundle(fit_bundle(read_dataset(data / 'walk'), bundle.config, 'moments', 'moments',
+                           'tuned', metadata=meta, label='frame'), tmp_path / 'made.npz')
+    out = tmp_path / 'new.npz'
+    err = _bad(['adapt', str(tmp_path / 'made.npz'), str(data / 'user1'), '--out', str(out),
+                '--no-progress'], capsys)
+    assert 'documented one' in err and "not the bundle's 7 (3)" in err
+    assert not out.exists()

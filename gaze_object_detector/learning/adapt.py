@@ -113,6 +113,14 @@ def prior_windows(metadata: dict[str, Any], config: FeatureConfig, recipe: Recip
         win = dataset_windows(read_recordings(list(datasets or [])), config,
                               recipe.protocol_phases)
     win = win.take(slice(None, None, recipe.stride))
+    expect = (prior or {}).get('expect')
+    if expect and (len(win), int(win.target(recipe.label).sum())) != (expect['windows'],
+                                                                       expect['positive']):
+        raise BundleError(
+            f'{where}: stores no prior recipe, and the documented one (models/README.md) gives '
+            f'{len(win)} windows ({int(win.target(recipe.label).sum())} positive), not the '
+            f"bundle's {expect['windows']} ({expect['positive']}): it was made otherwise; "
+            'give its training datasets with --prior DATASET')
     if path is not None:
         path.parent.mkdir(parents=True, exist_ok=True)
         win.save(path)
@@ -307,7 +315,7 @@ def adapt_bundle(bundle_path: Path | str, datasets: Sequence[Path | str], out: P
     where = str(bundle_path)
     recipe = Recipe.of(bundle.metadata, where)
     if not prior_datasets:
-        check_prior(bundle.metadata, where)  # fail before reading anything else
+        bundle.metadata.setdefault('prior', check_prior(bundle.metadata, where))  # fail early
     recs = read_recordings(list(datasets) if len(datasets) > 1 else datasets[0])
     user = dataset_windows(recs, bundle.config, recipe.protocol_phases)
     if not len(user):

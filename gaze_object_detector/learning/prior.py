@@ -20,6 +20,10 @@ PRIOR_FORMAT = 1
 #: Per simulated recording: the ``recording.json`` keys that fix it (with its id, subject).
 _SIM_KEYS = ('seed', 'population_seed', 'minutes', 'object_share', 'scenario', 'camera')
 
+#: The ``simulate`` seeds of models/README.md per scenario (bundles shipped before ``train``
+#: stored their prior: 15 x 5 min, 5 subjects, the scenario's seed).
+DOCUMENTED_SEEDS = {'walk': 0, 'tabletop': 1}
+
 
 def prior_recipe(recordings: Sequence[Any]) -> dict[str, Any] | None:
     """Return what re-simulates the recordings (``None`` unless every one was simulated)."""
@@ -39,6 +43,38 @@ def prior_recipe(recordings: Sequence[Any]) -> dict[str, Any] | None:
             'simulator_version': versions.pop(), 'recordings': entries}
 
 
+def documented_prior(metadata: dict[str, Any]) -> dict[str, Any] | None:
+    """Return the prior of a bundle made by models/README.md's commands before ``prior`` existed.
+
+    Its training recordings are named ``<scenario>_<camera>.recNN`` and were simulated with
+    the scenario's :data:`DOCUMENTED_SEEDS`, 15 x 5 min, 5 subjects. The entry carries
+    ``expect`` (the bundle's stored window counts), which ``adapt`` checks after simulating:
+    a bundle made otherwise is refused then, not silently adapted on other data.
+    """
+    import re
+
+    from gaze_object_detector.data.simulate.camera import CAMERAS
+    from gaze_object_detector.data.simulate.dataset import recording_seed
+    from gaze_object_detector.data.simulate.simulation import SIMULATOR_VERSION
+
+    training = metadata.get('training') or {}
+    ids = training.get('recordings') or []
+    if training.get('simulated') is not True or not ids:
+        return None
+    entries = []
+    for rid in ids:
+        m = re.fullmatch(r'([a-z]+)_([a-z-]+)\.rec(\d+)', str(rid))
+        if not m or m[1] not in DOCUMENTED_SEEDS or m[2] not in CAMERAS:
+            return None
+        seed, k = DOCUMENTED_SEEDS[m[1]], int(m[3])
+        entries.append({'id': rid, 'subject': f's{k % 5}', 'seed': recording_seed(seed, k),
+                        'population_seed': seed, 'minutes': 5.0, 'object_share': 0.27,
+                        'scenario': m[1], 'camera': m[2], 'protocol': True})
+    return {'format': PRIOR_FORMAT, 'kind': 'simulated', 'simulator_version': SIMULATOR_VERSION,
+            'recordings': entries, 'documented': True,
+            'expect': {'windows': training.get('windows'), 'positive': training.get('positive')}}
+
+
 def check_prior(metadata: dict[str, Any], where: str) -> dict[str, Any]:
     """Return the bundle's ``prior`` metadata, or raise one clear error why it cannot be used.
 
@@ -48,7 +84,7 @@ def check_prior(metadata: dict[str, Any], where: str) -> dict[str, Any]:
     """
     from gaze_object_detector.data.simulate.simulation import SIMULATOR_VERSION
 
-    prior = metadata.get('prior')
+    prior = metadata.get('prior') or documented_prior(metadata)
     if not isinstance(prior, dict) or prior.get('kind') != 'simulated':
         raise BundleError(
             f'{where}: the bundle stores no prior recipe (metadata "prior"): it was trained '
