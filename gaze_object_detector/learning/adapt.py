@@ -114,11 +114,11 @@ def prior_windows(metadata: dict[str, Any], config: FeatureConfig, recipe: Recip
                               recipe.protocol_phases)
     win = win.take(slice(None, None, recipe.stride))
     expect = (prior or {}).get('expect')
-    if expect and (len(win), int(win.target(recipe.label).sum())) != (expect['windows'],
-                                                                       expect['positive']):
+    counts = (len(win), int(win.target(recipe.label).sum()))
+    if expect and counts != (expect['windows'], expect['positive']):
         raise BundleError(
             f'{where}: stores no prior recipe, and the documented one (models/README.md) gives '
-            f'{len(win)} windows ({int(win.target(recipe.label).sum())} positive), not the '
+            f'{counts[0]} windows ({counts[1]} positive), not the '
             f"bundle's {expect['windows']} ({expect['positive']}): it was made otherwise; "
             'give its training datasets with --prior DATASET')
     if path is not None:
