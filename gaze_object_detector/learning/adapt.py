@@ -30,9 +30,10 @@ from gaze_object_detector.learning.prior import check_prior, simulated_windows
 from gaze_object_detector.learning.sparse import to_scipy
 import numpy as np
 
-#: Default ``--weight``: each user window counts this many times a prior window
-#: (docs/learning_curve.md: the weight sweep at 2 minutes that chose it).
-DEFAULT_WEIGHT = 10
+#: Default ``--weight``: each user window counts this many times a prior window. Chosen by
+#: the weight sweep of docs/learning_curve.md: highest frame AUC on held-out target
+#: recordings after 2 minutes of the target scenario (weights 1, 3, 10, 30).
+DEFAULT_WEIGHT = 3
 
 #: Default number of folds on the user's data (each costs one fit of the recipe).
 DEFAULT_FOLDS = 3

@@ -114,7 +114,7 @@ def _score(bundle: Any, test: Any) -> dict[str, float]:
 
 def learning_curve(bundle_path: Path | str, source: str = 'walk', target: str = 'tabletop',
                    minutes: Sequence[float] = (0, 1, 2, 5),
-                   weights: Sequence[int] = (10,), sizes: CurveSizes = CurveSizes(),
+                   weights: Sequence[int] = (3,), sizes: CurveSizes = CurveSizes(),
                    folds: int = 3, jobs: int = 1,
                    progress: bool = True) -> list[dict[str, Any]]:
     """Rows ``{minutes, weight, repeat, roc_auc, balanced_accuracy, accuracy, majority}``.
