@@ -180,11 +180,6 @@ def class_seconds(win: LabelledWindows) -> tuple[float, float]:
     return share * span, (1.0 - share) * span
 
 
-def figures(truth: np.ndarray, score: np.ndarray, detected: np.ndarray) -> dict[str, float]:
-    """Pooled per-frame figures of out-of-fold scores (:func:`~.metrics.binary_metrics`)."""
-    return binary_metrics(truth, detected, score)
-
-
 def nested_detected(user: LabelledWindows, oof: np.ndarray,
                     folds: list[tuple[np.ndarray, np.ndarray]], label: str) -> np.ndarray:
     """Flag of each fold at the threshold chosen on the other folds' out-of-fold scores."""
@@ -263,8 +258,8 @@ def adapt_windows(bundle: Any, prior: LabelledWindows, user: LabelledWindows,
         oof > (bundle.threshold if bundle.threshold is not None else 0.5)
     report = {'scheme': scheme, 'folds': len(folds), 'weight': weight,
               'user_windows': len(user), 'prior_windows': len(prior),
-              'adapted': figures(user.frame_label, oof, detected),
-              'unadapted': figures(user.frame_label, base_score, base_detected),
+              'adapted': binary_metrics(user.frame_label, detected, oof),
+              'unadapted': binary_metrics(user.frame_label, base_detected, base_score),
               'threshold_chosen': chosen, 'note': note}
     meta = {k: v for k, v in bundle.metadata.items()
             if k in ('prior', 'training_stride', 'protocol_phases')}
