@@ -1,0 +1,141 @@
+"""A bundle's prior data: what ``train`` stores to re-simulate it, and its cached windows.
+
+``train`` stores, in the bundle's ``prior`` metadata, the simulation parameters of every
+training recording when all of them were simulated (``recording.json`` of a simulated
+recording holds its seed, population seed, minutes, object share, scenario and camera).
+:func:`simulate_entry` makes the same recordings again; :func:`prior_windows` cuts them
+and cuts them into windows (:func:`simulated_windows`, in parallel processes). No ROS.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from gaze_object_detector.core.errors import BundleError
+
+#: Version of the ``prior`` metadata layout.
+PRIOR_FORMAT = 1
+
+#: Per simulated recording: the ``recording.json`` keys that fix it (with its id, subject).
+_SIM_KEYS = ('seed', 'population_seed', 'minutes', 'object_share', 'scenario', 'camera')
+
+#: The ``simulate`` seeds of models/README.md per scenario (bundles shipped before ``train``
+#: stored their prior: 15 x 5 min, 5 subjects, the scenario's seed).
+DOCUMENTED_SEEDS = {'walk': 0, 'tabletop': 1}
+
+
+def prior_recipe(recordings: Sequence[Any]) -> dict[str, Any] | None:
+    """Return what re-simulates the recordings (``None`` unless every one was simulated)."""
+    entries = []
+    versions = set()
+    for rec in recordings:
+        meta = getattr(rec, 'meta', {}) or {}
+        if meta.get('source') != 'simulated' or any(k not in meta for k in _SIM_KEYS):
+            return None
+        versions.add(meta.get('simulator_version'))
+        entries.append({'id': rec.recording_id, 'subject': rec.subject,
+                        'protocol': bool(meta.get('protocol')),
+                        **{k: meta[k] for k in _SIM_KEYS}})
+    if not entries or len(versions) != 1:
+        return None
+    return {'format': PRIOR_FORMAT, 'kind': 'simulated',
+            'simulator_version': versions.pop(), 'recordings': entries}
+
+
+def documented_prior(metadata: dict[str, Any]) -> dict[str, Any] | None:
+    """Return the prior of a bundle made by models/README.md's commands before ``prior`` existed.
+
+    Its training recordings are named ``<scenario>_<camera>.recNN`` and were simulated with
+    the scenario's :data:`DOCUMENTED_SEEDS`, 15 x 5 min, 5 subjects. The entry carries
+    ``expect`` (the bundle's stored window counts), which ``adapt`` checks after simulating:
+    a bundle made otherwise is refused then, not silently adapted on other data.
+    """
+    import re
+
+    from gaze_object_detector.data.simulate.camera import CAMERAS
+    from gaze_object_detector.data.simulate.dataset import recording_seed
+    from gaze_object_detector.data.simulate.simulation import SIMULATOR_VERSION
+
+    training = metadata.get('training') or {}
+    ids = training.get('recordings') or []
+    if training.get('simulated') is not True or not ids:
+        return None
+    entries = []
+    for rid in ids:
+        m = re.fullmatch(r'([a-z]+)_([a-z-]+)\.rec(\d+)', str(rid))
+        if not m or m[1] not in DOCUMENTED_SEEDS or m[2] not in CAMERAS:
+            return None
+        seed, k = DOCUMENTED_SEEDS[m[1]], int(m[3])
+        entries.append({'id': rid, 'subject': f's{k % 5}', 'seed': recording_seed(seed, k),
+                        'population_seed': seed, 'minutes': 5.0, 'object_share': 0.27,
+                        'scenario': m[1], 'camera': m[2], 'protocol': True})
+    return {'format': PRIOR_FORMAT, 'kind': 'simulated', 'simulator_version': SIMULATOR_VERSION,
+            'recordings': entries, 'documented': True,
+            'expect': {'windows': training.get('windows'), 'positive': training.get('positive')}}
+
+
+def check_prior(metadata: dict[str, Any], where: str) -> dict[str, Any]:
+    """Return the bundle's ``prior`` metadata, or raise one clear error why it cannot be used.
+
+    Raises:
+        BundleError: no prior stored (a bundle trained before ``adapt`` existed, or on
+            recordings that were not simulated), another simulator version, a bad entry.
+    """
+    from gaze_object_detector.data.simulate.simulation import SIMULATOR_VERSION
+
+    prior = metadata.get('prior') or documented_prior(metadata)
+    if not isinstance(prior, dict) or prior.get('kind') != 'simulated':
+        raise BundleError(
+            f'{where}: the bundle stores no prior recipe (metadata "prior"): it was trained '
+            'before adapt existed, or on recordings that were not simulated; give its '
+            'training datasets with --prior DATASET [DATASET ...], or retrain it with '
+            "this version's train")
+    if prior.get('simulator_version') != SIMULATOR_VERSION:
+        raise BundleError(
+            f'{where}: the prior was simulated by simulator version '
+            f'{prior.get("simulator_version")!r}, this is {SIMULATOR_VERSION!r}: it would not '
+            'be the same data; give the training datasets with --prior DATASET')
+    recs = prior.get('recordings')
+    if not isinstance(recs, list) or not recs or not all(
+            isinstance(r, dict) and all(k in r for k in ('id', 'subject', *_SIM_KEYS))
+            for r in recs):
+        raise BundleError(f'{where}: the prior metadata is damaged (recordings: each needs '
+                          f'id, subject, {", ".join(_SIM_KEYS)})')
+    return prior
+
+
+def simulate_entry(entry: dict[str, Any]) -> Any:
+    """Simulate the recording of one ``prior`` entry (id, subject, seed, minutes, ...)."""
+    from gaze_object_detector.data.simulate.simulation import simulate_recording
+
+    return simulate_recording(
+        str(entry['id']), str(entry['subject']), int(entry['seed']),
+        minutes=float(entry['minutes']), object_share=float(entry['object_share']),
+        population_seed=int(entry['population_seed']), scenario=str(entry['scenario']),
+        camera=str(entry['camera']), protocol=bool(entry.get('protocol', True)))
+
+
+def _entry_windows(entry: dict[str, Any], config: Any, protocol_phases: str) -> Any:
+    from gaze_object_detector.core.labels import labelled_windows
+
+    return labelled_windows([simulate_entry(entry)], config, protocol_phases)
+
+
+def simulated_windows(entries: Sequence[dict[str, Any]], config: Any, protocol_phases: str,
+                      jobs: int = 1, tick: Callable[[], None] | None = None) -> Any:
+    """Windows of the simulated recordings ``entries``, in order (``jobs`` processes).
+
+    ``tick`` is called as each recording is done.
+    """
+    from joblib import delayed, Parallel
+
+    from gaze_object_detector.core.labels import LabelledWindows
+
+    parts = []
+    run = Parallel(n_jobs=jobs, return_as='generator')
+    for part in run(delayed(_entry_windows)(e, config, protocol_phases) for e in entries):
+        parts.append(part)
+        if tick:
+            tick()
+    return LabelledWindows.concat(parts, config.n_cells)
