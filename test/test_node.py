@@ -367,7 +367,8 @@ def test_nan_bursts_time_jumps_and_bad_messages_are_survived(harness_factory, bu
     h.publish(t, xyz)
     _assert_online_equals_offline(h, rec, lo, hi, bundle, first_output=n_out)
     # A forward gap of 10 s, with a late (out-of-order) sample, a malformed stamp and a
-    # 10,000-character frame_id inside: all are dropped, so the answers still equal the offline ones.
+    # 10,000-character frame_id inside: all are dropped, so the answers still equal the
+    # offline ones.
     shifted = t + 10_000_000_000
     h.publish(shifted[:50], xyz[:50])
     bad = PointStamped()

@@ -22,11 +22,11 @@ import time
 from typing import Any
 
 from gaze_object_detector.core.bundle import Bundle, load_bundle
-from gaze_object_detector.core.strings import frame_id_problem, MAX_FRAME_ID_CHARS
 from gaze_object_detector.core.detector import (check_resolution, DEFAULT_RATE_HZ,
                                                 DENSE_MAX_CELLS, Detection, MAX_RATE_HZ,
                                                 MIN_RATE_HZ, NS_PER_S, OnlineDetector,
                                                 OPERATING, schedule_problem)
+from gaze_object_detector.core.strings import frame_id_problem, MAX_FRAME_ID_CHARS
 from gaze_object_detector.core.errors import GazeDetectorError
 from gaze_object_detector.resources import bundle_for, DEFAULT_RESOLUTION
 from gaze_object_detector.ros import conversions
