@@ -67,7 +67,7 @@ class Bundle:
         self.estimators: tuple[Any, Any] | None = None
         self.classifier_model = classifier
         self.regressor_model = regressor
-        n = config.n_cells
+        n = config.n_features
         try:
             self._clf = lean_model(classifier, n)
             self._reg = lean_model(regressor, n)
@@ -124,9 +124,9 @@ class Bundle:
                     threshold: float | None = None) -> tuple[float, bool, np.ndarray]:
         """Score, detection and normalised box of one dense feature vector."""
         features = np.asarray(features).ravel()
-        if features.shape[0] != self.config.n_cells:
+        if features.shape[0] != self.config.n_features:
             raise FeatureConfigError(f'feature vector has {features.shape[0]} cells; the bundle '
-                                     f'expects {self.config.n_cells} ({self.config.describe()})')
+                                     f'expects {self.config.n_features} ({self.config.describe()})')
         idx = np.flatnonzero(features)
         return self.predict_sparse_one(idx, features[idx], threshold)
 
@@ -157,9 +157,9 @@ class Bundle:
         X = as_rows(X, np.float64)
         if not isinstance(X, Csr) and X.ndim != 2:
             raise FeatureConfigError(f'features must be 2D rows, got shape {X.shape}')
-        if X.shape[1] != self.config.n_cells:
+        if X.shape[1] != self.config.n_features:
             raise FeatureConfigError(f'features have {X.shape[1]} cells; the bundle expects '
-                                     f'{self.config.n_cells} ({self.config.describe()})')
+                                     f'{self.config.n_features} ({self.config.describe()})')
         return X
 
     @property

@@ -24,6 +24,7 @@ import math
 from typing import Any
 
 from gaze_object_detector.core.errors import BundleError, FeatureConfigError, GazeDetectorError
+from gaze_object_detector.core.events import SlidingEvents
 from gaze_object_detector.core.flag_filter import FlagFilter
 from gaze_object_detector.core.heatmap import FeatureConfig, SlidingHeatmap
 import numpy as np
@@ -165,7 +166,11 @@ class OnlineDetector:
         self.width, self.height = self.config.width, self.config.height
         self.heatmap = SlidingHeatmap(self.config)
         self.dense = self.config.n_cells <= dense_max_cells
-        self._features = np.zeros(self.config.n_cells, dtype=np.float32)
+        self._features = np.zeros(self.config.n_features, dtype=np.float32)
+        ev = self.config.events
+        self.events = None if ev is None else SlidingEvents(ev, self.config.window,
+                                                            self.config.window_s,
+                                                            self.config.dims == 3)
         self.enabled = True
         self.eval_rate_hz, self.min_fill, self.reset_gap_s = 0.0, 1.0, 0.0
         self.expected_rate_hz = DEFAULT_RATE_HZ
@@ -229,17 +234,24 @@ class OnlineDetector:
             step = t_ns - prev
             if abs(step) > self._gap_ns:
                 self.heatmap.reset()
+                if self.events is not None:
+                    self.events.reset()
                 self._t_eval = None
                 self.resets += 1
                 self.last_jump_ns = step
             elif 2 * step > 3 * self.sample_period_ns:
                 self.missed += int(round(step / self.sample_period_ns)) - 1
         self._t_prev = t_ns
+        events = self.events
         if not self.heatmap.push(t_ns, x, y, z):
+            if events is not None:
+                events.push_invalid()
             self.invalid += 1
             if self.config.dims == 3 and math.isfinite(x) and math.isfinite(y):
                 self.no_depth += 1
             return None
+        if events is not None:
+            events.push(t_ns, x, y, z)
         if not (0.0 <= x <= self.width and 0.0 <= y <= self.height):
             self.clamped += 1
         if not self.enabled or self.heatmap.fill < self.min_fill:
@@ -252,13 +264,19 @@ class OnlineDetector:
 
     def evaluate(self) -> Detection:
         """Run the model on the current window (the schedule is not consulted)."""
-        heatmap = self.heatmap
+        heatmap, events, n_cells = self.heatmap, self.events, self.config.n_cells
         if self.dense:
-            score, detected, box = self.bundle.predict_one(
-                heatmap.features(out=self._features), self.threshold)
+            heatmap.features(out=self._features[:n_cells])
+            if events is not None:
+                self._features[n_cells:] = events.features()
+            score, detected, box = self.bundle.predict_one(self._features, self.threshold)
         else:
-            score, detected, box = self.bundle.predict_sparse_one(*heatmap.sparse(),
-                                                                  self.threshold)
+            idx, val = heatmap.sparse()
+            if events is not None:
+                ev = np.array(events.features(), np.float32)
+                nz = np.flatnonzero(ev)
+                idx, val = np.concatenate([idx, nz + n_cells]), np.concatenate([val, ev[nz]])
+            score, detected, box = self.bundle.predict_sparse_one(idx, val, self.threshold)
         detected = self._filtered(heatmap.t_last or 0, bool(detected))
         self.evaluations += 1
         pixels = None

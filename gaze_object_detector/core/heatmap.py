@@ -20,6 +20,8 @@ import math
 from typing import Any, Literal
 
 from gaze_object_detector.core.errors import FeatureConfigError
+from gaze_object_detector.core.event_windows import stream_events
+from gaze_object_detector.core.events import event_names, EventConfig
 from gaze_object_detector.core.sparse import Csr
 import numpy as np
 
@@ -42,6 +44,8 @@ class FeatureConfig:
         width: Scene width in pixels (R for x).
         height: Scene height in pixels (R for y).
         depth_max: Depth in metres that maps to the last depth cell (R for z).
+        events: If set, the eye-movement event features (:mod:`.events`, with this camera
+            geometry and these thresholds) follow the cells as extra columns.
     """
 
     dims: int = 3
@@ -53,6 +57,7 @@ class FeatureConfig:
     width: int = 1088
     height: int = 1080
     depth_max: float = 10.0
+    events: EventConfig | None = None
 
     def __post_init__(self) -> None:
         """Validate every field; raise :class:`FeatureConfigError` naming the bad one."""
@@ -80,6 +85,10 @@ class FeatureConfig:
                 and self.depth_max > 0):
             raise bad('depth_max', 'use a positive number of metres')
         object.__setattr__(self, 'depth_max', float(self.depth_max))
+        if isinstance(self.events, dict):
+            object.__setattr__(self, 'events', EventConfig.from_dict(self.events))
+        elif self.events is not None and not isinstance(self.events, EventConfig):
+            raise bad('events', 'use an events config (mapping) or None')
         if self.n_cells > 2_000_000:
             raise FeatureConfigError(f'feature config: {self.n_cells} cells is too many '
                                      '(at most 2,000,000)')
@@ -102,13 +111,26 @@ class FeatureConfig:
         return self.grid * self.grid * self.gz
 
     @property
+    def n_events(self) -> int:
+        """Event feature columns after the cells (0 without ``events``)."""
+        return 0 if self.events is None else len(event_names(self.dims))
+
+    @property
+    def n_features(self) -> int:
+        """Columns of a window's feature row: the cells, then the event features."""
+        return self.n_cells + self.n_events
+
+    @property
     def seconds(self) -> float:
         """Window length in seconds at 200 Hz (the paper's Sec = T / 200) or ``window_s``."""
         return self.window_s if self.window_s is not None else self.window / 200.0
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain-JSON form (inverse of :meth:`from_dict`)."""
-        return dataclasses.asdict(self)
+        """Plain-JSON form (inverse of :meth:`from_dict`; no ``events`` key without events)."""
+        out = dataclasses.asdict(self)
+        if self.events is None:
+            del out['events']
+        return out
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> FeatureConfig:
@@ -125,7 +147,8 @@ class FeatureConfig:
         grid = 'x'.join(str(s) for s in self.shape)
         win = (f'{self.window_s:g} s' if self.window_s is not None
                else f'T={self.window} ({self.seconds:g} s)')
-        return f'{self.dims}D grid {grid}, {win}, {self.binning}'
+        events = ', eye-movement events' if self.events is not None else ''
+        return f'{self.dims}D grid {grid}, {win}, {self.binning}{events}'
 
 
 def _axis_cells(values: np.ndarray, resolution: float, cells: int, binning: str) -> np.ndarray:
@@ -374,7 +397,7 @@ def featurize_arrays(gaze_t: np.ndarray, gaze_xyz: np.ndarray, frame_t: np.ndarr
     n_rows = len(frames)
     if n_rows == 0:
         z = np.zeros(0, np.int64)
-        return Csr.empty(config.n_cells), z, z.copy(), z.copy()
+        return Csr.empty(config.n_features), z, z.copy(), z.copy()
     # Gather each window's cells; equal (row, cell) pairs are counted.
     rows = np.repeat(np.arange(n_rows, dtype=np.int64), lengths)
     offsets = np.arange(lengths.sum()) - np.repeat(np.cumsum(lengths) - lengths, lengths)
@@ -385,4 +408,20 @@ def featurize_arrays(gaze_t: np.ndarray, gaze_xyz: np.ndarray, frame_t: np.ndarr
     np.cumsum(np.bincount(key_rows, minlength=n_rows), out=indptr[1:])
     data = (counts / lengths[key_rows]).astype(np.float32)
     X = Csr(indptr, (keys % config.n_cells).astype(np.int32), data, (n_rows, config.n_cells))
+    if config.events is not None:
+        events = stream_events(gaze_t, gaze_xyz, valid, start, end, config.events, config.dims)
+        X = append_columns(X, events.astype(np.float32))
     return X, v_t[start], frames, v_t[end - 1]
+
+
+def append_columns(X: Csr, dense: np.ndarray) -> Csr:
+    """Return ``X`` with the non-zero entries of ``dense`` (one row per row) as new columns."""
+    n, width = X.shape
+    e_rows, e_cols = np.nonzero(dense)
+    rows = np.concatenate([np.repeat(np.arange(n), np.diff(X.indptr)), e_rows])
+    order = np.argsort(rows, kind='stable')   # per row: the cells, then the new columns
+    indices = np.concatenate([X.indices.astype(np.int32), (e_cols + width).astype(np.int32)])
+    data = np.concatenate([X.data, dense[e_rows, e_cols].astype(X.data.dtype)])
+    indptr = np.zeros(n + 1, np.int64)
+    np.cumsum(np.bincount(rows, minlength=n), out=indptr[1:])
+    return Csr(indptr, indices[order], data[order], (n, width + dense.shape[1]))

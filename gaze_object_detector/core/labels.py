@@ -329,4 +329,4 @@ def labelled_windows(recordings: Sequence[Recording], config: FeatureConfig,
     recs: Sequence[Recording] = (recordings if isinstance(recordings, (list, tuple))
                                  else [recordings])  # type: ignore[list-item]
     return LabelledWindows.concat([recording_windows(rec, config, protocol_phases)
-                                   for rec in recs], config.n_cells)
+                                   for rec in recs], config.n_features)

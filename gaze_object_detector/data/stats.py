@@ -218,7 +218,7 @@ def write_features(dataset: Path | str, out: Path | str,
         config = cfg
         parts.append(labelled_windows([rec], cfg, protocol_phases))
     assert config is not None
-    win = LabelledWindows.concat(parts, config.n_cells)
+    win = LabelledWindows.concat(parts, config.n_features)
     if len(win) == 0:
         hint = ''
         if config.dims == 3:

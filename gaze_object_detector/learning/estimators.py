@@ -21,23 +21,28 @@ def _iqr(y: np.ndarray) -> float:
 
 
 class HeatmapMoments(TransformerMixin, BaseEstimator):
-    """Heatmap rows to summary features (``core.predict.moments.heatmap_moments``).
+    """Window rows to summary features (``core.predict.moments.window_summary``).
 
     Per-axis mean and spread of the gaze cells, occupied cells, peak share, concentration
-    and entropy.
+    and entropy, then the ``n_events`` eye-movement event columns; ``columns`` (None: all)
+    picks which of them the model sees.
     """
 
-    def __init__(self, shape: tuple[int, ...] = (10, 10, 10)) -> None:
-        """Store the grid shape (``FeatureConfig.shape``)."""
+    def __init__(self, shape: tuple[int, ...] = (10, 10, 10), n_events: int = 0,
+                 columns: tuple[int, ...] | None = None) -> None:
+        """Store the grid shape (``FeatureConfig.shape``), event columns and selection."""
         self.shape = shape
+        self.n_events = n_events
+        self.columns = columns
 
     def fit(self, X: Any, y: Any = None) -> HeatmapMoments:
         """Nothing to learn."""
         return self
 
     def transform(self, X: Any) -> np.ndarray:
-        """Summary features, ``(n, 2 * dims + 4)``."""
-        return moments_of(X, tuple(self.shape))
+        """Summary features, ``(n, 2 * dims + 4 + n_events)`` or the chosen columns."""
+        out = moments_of(X, tuple(self.shape), self.n_events)
+        return out if self.columns is None else out[:, list(self.columns)]
 
 
 class MatlabSVR(RegressorMixin, BaseEstimator):

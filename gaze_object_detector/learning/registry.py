@@ -19,7 +19,12 @@ METHODS: dict[str, tuple[tuple[str, ...], str]] = {
     'svm': (('classifier', 'regressor'), 'svm'),
     'gpr': (('regressor',), 'gpr'),
     'moments': (('classifier', 'regressor'), 'moments'),
+    'events': (('classifier', 'regressor'), 'events'),
+    'events_moments': (('classifier', 'regressor'), 'events_moments'),
 }
+
+#: Methods that need the eye-movement event columns (``FeatureConfig.events``).
+EVENT_METHODS = ('events', 'events_moments')
 
 ROLES = ('classifier', 'regressor')
 CLASSIFIERS = tuple(m for m, (roles, _mod) in METHODS.items() if 'classifier' in roles)

@@ -24,7 +24,7 @@ from gaze_object_detector.learning.cv import (cached_windows, folds, groups_of,
 from gaze_object_detector.learning.methods import (check, describe_estimator, export_model,
                                                    make, make_classifier, make_regressor,
                                                    method_module, method_params,
-                                                   regression_rows, TARGETS)
+                                                   regression_rows, TARGETS, with_events)
 from gaze_object_detector.learning.operating import (choose_operating, CLASSIFIER_METRICS,
                                                      classifier_scores, fold_metrics)
 from gaze_object_detector.learning.sparse import to_scipy
@@ -73,6 +73,7 @@ def fit_bundle(recordings: list[Any], config: FeatureConfig, classifier: str = '
 
     check(classifier, 'classifier', preset)
     check(regressor, 'regressor', preset)
+    config = with_events(config, classifier, regressor)
     win = windows if windows is not None else labelled_windows(recordings, config)
     if len(win) == 0:
         raise ModelError(f'no full window of {config.window} samples in the recordings')
@@ -81,7 +82,7 @@ def fit_bundle(recordings: list[Any], config: FeatureConfig, classifier: str = '
         raise ModelError('training windows hold only one class; need windows with and '
                          'without an object')
     reg_rows = regression_rows(win.label, win.box)
-    n, X = config.n_cells, to_scipy(win.X)
+    n, X = config.n_features, to_scipy(win.X)
     clf = make_classifier(classifier, preset, n, random_state, n_jobs, config.shape)
     clf.fit(X, target)
     reg = make_regressor(regressor, preset, n, random_state, n_jobs, config.shape)
@@ -219,7 +220,7 @@ def train_bundle(dataset: Path | str | list[Path], make_config: Any, classifier:
     check_output(out, inputs, force, what='bundle')
     check_output(Path(str(out) + '.sha256'), inputs, force, what='checksum file')
     recs = read_recordings(dataset)
-    config = make_config(recs[0].width, recs[0].height)
+    config = with_events(make_config(recs[0].width, recs[0].height), classifier, regressor)
     win = dataset_windows(recs, config, protocol_phases)
     if stride > 1:
         win = win.take(slice(None, None, stride))

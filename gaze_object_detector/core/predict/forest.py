@@ -6,8 +6,8 @@ only send a window right if its feature is one of the window's non-zero cells. A
 right turns are found at once from a feature -> nodes index, and each tree is walked turn
 by turn (not node by node): from a node, the path follows left children (consecutive ids
 in pre-order) to the first right turn or the chain's leaf. ``moments`` forests first
-reduce the heatmap to a few summary features (:mod:`.moments`) and walk the trees node by
-node. NumPy only.
+reduce the window to a few summary features (:mod:`.moments`: heatmap moments, then any
+eye-movement event columns) and walk the trees node by node. NumPy only.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from typing import Any
 
 from gaze_object_detector.core.predict.base import (as_rows, batch_rows, gather, join_batches,
                                                     LeanModel)
-from gaze_object_detector.core.predict.moments import heatmap_moments, moment_names, moments_of
+from gaze_object_detector.core.predict.moments import moment_names, moments_of, window_summary
 from gaze_object_detector.core.sparse import Csr
 import numpy as np
 
@@ -36,11 +36,12 @@ class LeanForest(LeanModel):
         super().__init__(arrays, meta, n_features)
         a, params = arrays, self.params
         self.moments = params.get('features') == 'moments'
-        if self.moments:
+        if self.moments:  # the window summary: moments, then the event columns
             self.shape = tuple(int(v) for v in params['shape'])
-            if int(np.prod(self.shape)) != n_features:
+            self.n_events = n_features - int(np.prod(self.shape))
+            if self.n_events < 0:
                 raise ValueError(f'moments of shape {self.shape} but {n_features} cells')
-            n_features = len(moment_names(len(self.shape)))
+            n_features = len(moment_names(len(self.shape))) + self.n_events
         self.left = a['left'].astype(np.intp)
         self.right = a['right'].astype(np.intp)
         self.feature = a['feature'].astype(np.intp)
@@ -125,7 +126,7 @@ class LeanForest(LeanModel):
         keep = val != 0
         if not keep.all():
             idx, val = idx[keep], val[keep]
-        return heatmap_moments(idx, val, self.shape).astype(np.float32).tolist()
+        return window_summary(idx, val, self.shape, self.n_events).astype(np.float32).tolist()
 
     def predict_features(self, x: list[float]) -> Any:
         """One window given by its moment features (a moments forest only)."""
@@ -178,7 +179,7 @@ class LeanForest(LeanModel):
         """Many windows (dense or CSR)."""
         # scikit-learn's trees compare float32 features with float64 thresholds.
         if self.moments:
-            X = moments_of(X, self.shape).astype(np.float32)
+            X = moments_of(X, self.shape, self.n_events).astype(np.float32)
         else:
             X = as_rows(X, np.float32)
         parts = []

@@ -1,9 +1,11 @@
 """Heatmap summary statistics (the ``moments`` features), shared by training and predict.
 
 Per axis the mean and standard deviation of the cell centre, then the number of occupied
-cells, the largest share, the concentration and the entropy. Training (the learning
-layer's ``HeatmapMoments`` step) and the lean predict both call :func:`heatmap_moments`, so
-their features are the same bits. NumPy only.
+cells, the largest share, the concentration and the entropy. A window's summary
+(:func:`window_summary`) is its moments followed by its eye-movement event columns (those
+after the cells, ``FeatureConfig.n_events``; none without events). Training (the learning
+layer's ``WindowSummary`` step) and the lean predict both call it, so their features are
+the same bits. NumPy only.
 """
 
 from __future__ import annotations
@@ -59,8 +61,22 @@ def heatmap_moments(idx: np.ndarray, val: np.ndarray, shape: tuple[int, ...]) ->
     return out
 
 
-def moments_of(X: Any, shape: tuple[int, ...]) -> np.ndarray:
-    """:func:`heatmap_moments` of every row of a dense array, a Csr or a SciPy CSR matrix."""
+def window_summary(idx: np.ndarray, val: np.ndarray, shape: tuple[int, ...],
+                   n_events: int = 0) -> np.ndarray:
+    """:func:`heatmap_moments` of the cells, then the ``n_events`` event columns (dense).
+
+    ``idx`` sorted; entries at or past the cells (``prod(shape)``) are event columns.
+    """
+    if not n_events:
+        return heatmap_moments(idx, val, shape)
+    split = int(np.searchsorted(idx, int(np.prod(shape))))
+    events = np.zeros(n_events)
+    events[idx[split:] - int(np.prod(shape))] = val[split:]
+    return np.concatenate([heatmap_moments(idx[:split], val[:split], shape), events])
+
+
+def moments_of(X: Any, shape: tuple[int, ...], n_events: int = 0) -> np.ndarray:
+    """:func:`window_summary` of every row of a dense array, a Csr or a SciPy CSR matrix."""
     rows = as_rows(X, np.float64)
     if not isinstance(rows, Csr):
         rows = Csr.from_dense(rows, np.float64)
@@ -71,5 +87,5 @@ def moments_of(X: Any, shape: tuple[int, ...]) -> np.ndarray:
         keep = val != 0
         if not keep.all():
             idx, val = idx[keep], val[keep]
-        out.append(heatmap_moments(idx, val, shape))
-    return np.array(out).reshape(rows.shape[0], 2 * len(shape) + 4)
+        out.append(window_summary(idx, val, shape, n_events))
+    return np.array(out).reshape(rows.shape[0], 2 * len(shape) + 4 + n_events)

@@ -15,13 +15,13 @@ from typing import Any
 
 from gaze_object_detector.core.errors import ModelError
 from gaze_object_detector.learning.methods.common import describe_estimator, preset_params
-from gaze_object_detector.learning.registry import (check, CLASSIFIERS, method_module, PRESETS,
-                                                    REGRESSORS)
+from gaze_object_detector.learning.registry import (check, CLASSIFIERS, EVENT_METHODS,
+                                                    method_module, PRESETS, REGRESSORS)
 import numpy as np
 
 TARGETS = ('cx', 'cy', 'w', 'h')
 
-__all__ = ['CLASSIFIERS', 'describe_estimator', 'export_model', 'make',
+__all__ = ['CLASSIFIERS', 'describe_estimator', 'export_model', 'make', 'with_events',
            'make_classifier', 'make_regressor', 'method_params', 'PRESETS', 'REGRESSORS',
            'regression_rows', 'TARGETS']
 
@@ -88,3 +88,18 @@ def export_model(pipeline: Any, n_features: int, method: str | None = None) -> d
 def regression_rows(label: np.ndarray, box: np.ndarray) -> np.ndarray:
     """Windows the regressor is trained on: class 1 with a finite box."""
     return np.flatnonzero((np.asarray(label) == 1) & np.isfinite(box).all(axis=1))
+
+
+def with_events(config: Any, *methods: str) -> Any:
+    """Return ``config`` with the camera's default events config if a method needs events.
+
+    A config that has events, or methods that need none, come back unchanged.
+    """
+    import dataclasses
+
+    from gaze_object_detector.core.events import EventConfig
+
+    if config.events is not None or not set(methods) & set(EVENT_METHODS):
+        return config
+    return dataclasses.replace(config, events=EventConfig.for_camera(config.width,
+                                                                     config.height))

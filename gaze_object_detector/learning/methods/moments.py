@@ -3,7 +3,9 @@
 The heatmap is first reduced to per-axis mean and spread, occupied cells, peak,
 concentration and entropy (``core.predict.moments``); 20 trees of depth <= 10 cost 0.5
 points of grouped accuracy against 30 of depth 12 and are 45 % faster. Both presets use the
-same parameters. Lean form: ``core.predict.forest`` with ``features: moments``.
+same parameters. Lean form: ``core.predict.forest`` with ``features: moments``. The
+``events`` and ``events_moments`` methods are the same forest on other columns of the
+window summary (:func:`summary_forest`).
 """
 
 from __future__ import annotations
@@ -11,7 +13,9 @@ from __future__ import annotations
 from typing import Any
 
 from gaze_object_detector.core.errors import ModelError
+from gaze_object_detector.core.predict.moments import moment_names
 from gaze_object_detector.learning.methods.common import check_binary, export_forests, step
+import numpy as np
 
 ROLES = ('classifier', 'regressor')
 _BEST = {'classifier': {'n_estimators': 20, 'min_samples_leaf': 20, 'max_depth': 10},
@@ -29,25 +33,57 @@ def cube(n_features: int) -> tuple[int, ...]:
     raise ModelError(f'moments: pass the grid shape for {n_features} cells')
 
 
-def make(role: str, params: dict[str, Any], n_features: int, random_state: int = 0,
-         n_jobs: int | None = None, shape: tuple[int, ...] | None = None) -> Any:
-    """Return the pipeline: HeatmapMoments, then a random forest."""
+def summary_forest(role: str, params: dict[str, Any], n_features: int, random_state: int,
+                   n_jobs: int | None, shape: tuple[int, ...] | None, part: str) -> Any:
+    """Return HeatmapMoments (``part``: ``moments``, ``events`` or ``all`` of the window
+    summary), then a random forest.
+
+    Raises:
+        ModelError: ``events`` / ``all`` on windows without event columns.
+    """
     from sklearn.ensemble import RandomForestClassifier, RandomForestRegressor
     from sklearn.pipeline import Pipeline
 
     from gaze_object_detector.learning.estimators import HeatmapMoments
 
+    shape = tuple(shape or cube(n_features))
+    n_events = n_features - int(np.prod(shape))
+    n_mom = len(moment_names(len(shape)))
+    if part != 'moments' and n_events <= 0:
+        raise ModelError('this method needs the eye-movement event features: train with an '
+                         'events config (FeatureConfig.events)')
+    columns = {'moments': tuple(range(n_mom)), 'events': tuple(range(n_mom, n_mom + n_events)),
+               'all': None}[part]
     cls = RandomForestClassifier if role == 'classifier' else RandomForestRegressor
-    return Pipeline([('moments', HeatmapMoments(tuple(shape or cube(n_features)))),
+    return Pipeline([('moments', HeatmapMoments(shape, n_events, columns)),
                      ('tree', cls(random_state=random_state, n_jobs=n_jobs, **params))])
 
 
+def make(role: str, params: dict[str, Any], n_features: int, random_state: int = 0,
+         n_jobs: int | None = None, shape: tuple[int, ...] | None = None) -> Any:
+    """Return the pipeline: HeatmapMoments, then a random forest."""
+    return summary_forest(role, params, n_features, random_state, n_jobs, shape, 'moments')
+
+
 def export(fitted: Any, n_features: int) -> dict[str, Any]:
-    """Return the forest with the grid shape its moments need (lean kind ``forest``)."""
-    shape = [int(v) for v in step(fitted, 'moments').shape]
+    """Return the forest with the grid shape its moments need (lean kind ``forest``).
+
+    The trees' features are renumbered into the whole window summary (moments, then event
+    columns), which the lean forest computes.
+    """
+    summary = step(fitted, 'moments')
+    shape = [int(v) for v in summary.shape]
     est = step(fitted, 'tree')
     params = {'features': 'moments', 'shape': shape}
     if hasattr(est, 'classes_'):
         check_binary(est)
-        return export_forests([est], [[0, 1]], 2, True, params)
-    return export_forests([est], [list(range(est.n_outputs_))], est.n_outputs_, False, params)
+        out = export_forests([est], [[0, 1]], 2, True, params)
+    else:
+        out = export_forests([est], [list(range(est.n_outputs_))], est.n_outputs_, False,
+                             params)
+    if summary.columns is not None:
+        feature = out['arrays']['feature']
+        table = np.asarray(summary.columns, np.int32)
+        out['arrays']['feature'] = np.where(feature >= 0, table[np.maximum(feature, 0)],
+                                            -1).astype(np.int32)
+    return out
