@@ -15,11 +15,14 @@ from gaze_object_detector.core.bundle import load_bundle
 from gaze_object_detector.core.detector import Detection, OnlineDetector
 from gaze_object_detector.core.errors import FeatureConfigError, GazeDetectorError
 from gaze_object_detector.core.flag_filter import FlagFilter
-from gaze_object_detector.core.heatmap import cell_indices, featurize_arrays, SlidingHeatmap
+from gaze_object_detector.core.events import EventConfig
+from gaze_object_detector.core.heatmap import (cell_indices, FeatureConfig, featurize_arrays,
+                                               SlidingHeatmap)
 from gaze_object_detector.core.labels import cxcywh_to_boxes, recording_windows
 from gaze_object_detector.data.simulate.simulation import simulate_recording
+from gaze_object_detector.learning.training import fit_bundle
 from gaze_object_detector.resources import default_bundle_path
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, HealthCheck, settings, strategies as st
 import numpy as np
 import pytest
 
@@ -36,6 +39,21 @@ def rec():
     return simulate_recording('online', 's3', seed=5, minutes=0.4)
 
 
+@pytest.fixture(scope='module')
+def events_bundle():
+    """A small bundle on eye-movement events + moments (3D, T=100), trained here."""
+    recs = [simulate_recording(f'ev{k}', f's{k}', seed=40 + k, minutes=0.5) for k in range(3)]
+    config = FeatureConfig(dims=3, grid=10, window=100, events=EventConfig.for_camera(
+        recs[0].width, recs[0].height))
+    return fit_bundle(recs, config, 'events_moments', 'moments', label='frame')
+
+
+@pytest.fixture(params=['shipped', 'events'])
+def any_bundle(request, bundle, events_bundle):
+    """The shipped bundle, and one whose windows carry the event features."""
+    return bundle if request.param == 'shipped' else events_bundle
+
+
 def _feed(detector: OnlineDetector, t: np.ndarray, xyz: np.ndarray) -> list[Detection]:
     out = []
     for ti, (x, y, z) in zip(t.tolist(), xyz.tolist()):
@@ -46,7 +64,8 @@ def _feed(detector: OnlineDetector, t: np.ndarray, xyz: np.ndarray) -> list[Dete
 
 
 @pytest.mark.parametrize('dense_max_cells', [0, 10**6], ids=['sparse', 'dense'])
-def test_online_equals_offline_predict(bundle, rec, dense_max_cells):
+def test_online_equals_offline_predict(any_bundle, rec, dense_max_cells):
+    bundle = any_bundle
     windows = recording_windows(rec, bundle.config)
     score, detected, box = bundle.predict(windows.X)
     assert len(windows) > 100 and detected.any() and not detected.all()
@@ -72,11 +91,17 @@ def test_online_equals_offline_predict(bundle, rec, dense_max_cells):
     assert online.detections == sum(d.detected for d in got.values())
 
 
-@settings(max_examples=20, deadline=None)
+@settings(max_examples=20, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(seed=st.integers(0, 2**32 - 1), n=st.integers(100, 260), nan_share=st.floats(0, 0.3),
        min_fill=st.sampled_from([1.0, 0.5]))
-def test_online_equals_offline_on_random_streams(bundle, seed, n, nan_share, min_fill):
-    """Property: at every valid sample, online = offline on the same window (no resets)."""
+def test_online_equals_offline_on_random_streams(any_bundle, seed, n, nan_share, min_fill):
+    """Property: at every valid sample, online = offline on the same window (no resets).
+
+    With events, the offline window of the first ``end + 1`` samples carries the event
+    features of the whole stream up to there (the online history), cut to the window.
+    """
+    bundle = any_bundle
     cfg = bundle.config
     rng = np.random.default_rng(seed)
     t = 7 * NS + np.cumsum(rng.integers(0, 10_000_000, n)).astype(np.int64)  # ties too
@@ -95,6 +120,9 @@ def test_online_equals_offline_on_random_streams(bundle, seed, n, nan_share, min
         tail = np.flatnonzero(part)[-min(cfg.window, int(part.sum())):]
         X = featurize_arrays(t[sel][tail], xyz[sel][tail], t[end:end + 1],
                              dataclasses.replace(cfg, window=len(tail)))[0]
+        if cfg.events is not None:   # event features see the whole history (velocities)
+            X = featurize_arrays(t[sel], xyz[sel], t[end:end + 1],
+                                 dataclasses.replace(cfg, window=len(tail)))[0]
         score, detected, box = bundle.predict(X)
         assert det.samples == len(tail) and det.detected == bool(detected[0])
         assert det.score == score[0] and det.window_start_ns == t[sel][tail][0]

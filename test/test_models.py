@@ -4,6 +4,7 @@ from __future__ import annotations
 
 
 from gaze_object_detector.core.errors import ModelError
+from gaze_object_detector.core.events import EventConfig
 from gaze_object_detector.core.heatmap import FeatureConfig
 from gaze_object_detector.core.labels import labelled_windows
 from gaze_object_detector.core.predict import KINDS, lean_model
@@ -24,15 +25,31 @@ from sklearn.preprocessing import StandardScaler
 from sklearn.svm import SVC
 
 
-@pytest.fixture(scope='module')
-def data() -> dict:
-    """Windows of 4 simulated 40 s recordings: 3 to train, 1 to test (3D grid 8, T=200)."""
+def _windows(config: FeatureConfig) -> dict:
+    """Windows of 4 simulated 40 s recordings: 3 to train, 1 to test."""
     recs = simulate_recordings(4, minutes=40 / 60, subjects=2, seed=7)
-    config = FeatureConfig(dims=3, grid=8, window=200)
     train = labelled_windows(recs[:3], config).take(slice(None, None, 2))  # keeps it fast
     test = labelled_windows(recs[3:], config).take(slice(None, None, 3))
     return {'config': config, 'X': to_scipy(train.X), 'y': train.label, 'box': train.box,
             'Xt': to_scipy(test.X), 'yt': test.label}
+
+
+@pytest.fixture(scope='module')
+def data() -> dict:
+    """Heatmap windows (3D grid 8, T=200)."""
+    return _windows(FeatureConfig(dims=3, grid=8, window=200))
+
+
+@pytest.fixture(scope='module')
+def data_events() -> dict:
+    """The same windows with the eye-movement event columns after the cells."""
+    return _windows(FeatureConfig(dims=3, grid=8, window=200,
+                                  events=EventConfig.for_camera(1088, 1080)))
+
+
+def _data(method: str, data: dict, data_events: dict) -> dict:
+    """The event methods (and ``moments`` once more) run on windows with event columns."""
+    return data_events if method in registry.EVENT_METHODS else data
 
 
 def test_paper_presets_mirror_matlab_defaults() -> None:
@@ -88,7 +105,7 @@ def test_row_space_embedding_keeps_distances() -> None:
 
 
 def _check_lean_classifier(est, config, Xt, tied=None) -> None:
-    lean = lean_model(models.export_model(est, config.n_cells), config.n_cells)
+    lean = lean_model(models.export_model(est, config.n_features), config.n_features)
     ref = est.predict(Xt)
     if tied is not None:  # see test_lean_regressor_equals_sklearn
         assert tied.mean() < 0.15
@@ -116,8 +133,10 @@ REGRESSOR_CASES = sorted({(m, 'paper') for m in registry.REGRESSORS}
 
 
 @pytest.mark.parametrize('method,preset', CLASSIFIER_CASES)
-def test_lean_classifier_equals_sklearn(data, method, preset) -> None:
-    est = models.make_classifier(method, preset, data['config'].n_cells)
+def test_lean_classifier_equals_sklearn(data, data_events, method, preset) -> None:
+    data = _data(method, data, data_events)
+    config = data['config']
+    est = models.make_classifier(method, preset, config.n_features, shape=config.shape)
     est.fit(data['X'], data['y'])
     tied = None
     if method == 'knn':
@@ -126,19 +145,21 @@ def test_lean_classifier_equals_sklearn(data, method, preset) -> None:
 
 
 @pytest.mark.parametrize('method,preset', REGRESSOR_CASES)
-def test_lean_regressor_equals_sklearn(data, method, preset) -> None:
+def test_lean_regressor_equals_sklearn(data, data_events, method, preset) -> None:
+    data = _data(method, data, data_events)
     config = data['config']
     rows = models.regression_rows(data['y'], data['box'])
-    est = models.make_regressor(method, preset, config.n_cells)
+    est = models.make_regressor(method, preset, config.n_features, shape=config.shape)
     if method == 'gpr':  # a small active set keeps the test fast; 512 cells > 250 rows
         est.set_params(gpr__active_set_size=250)
     est.fit(data['X'][rows], data['box'][rows])
     if method == 'gpr':
         assert est.steps[-1][1].embed_ is not None
-    lean = lean_model(models.export_model(est, config.n_cells), config.n_cells)
+    lean = lean_model(models.export_model(est, config.n_features), config.n_features)
     Xt = data['Xt']
     ref = est.predict(Xt)
-    exact = method in ('tree', 'moments') or (method == 'knn' and preset == 'paper')
+    exact = method in ('tree', 'moments', *registry.EVENT_METHODS) or (
+        method == 'knn' and preset == 'paper')
     tol = {'rtol': 0, 'atol': 0} if exact else {'rtol': 1e-6, 'atol': 1e-6}
     single = np.array([lean.predict_sparse(Xt[i].indices.astype(np.intp),
                                            Xt[i].data.astype(float))
@@ -167,6 +188,25 @@ def _boundary_ties(Xt, X, k) -> np.ndarray:
     d = (a * a).sum(1)[:, None] + (b * b).sum(1)[None] - 2 * a @ b.T
     d = np.sort(d, axis=1)
     return np.abs(d[:, k - 1] - d[:, k]) <= 1e-6 * (1 + d[:, k])
+
+
+def test_moments_on_windows_with_event_columns_ignores_them(data, data_events) -> None:
+    """``moments`` on event windows: the same trees as on heatmaps, lean == scikit-learn."""
+    config = data_events['config']
+    est = models.make_classifier('moments', 'tuned', config.n_features, shape=config.shape)
+    est.fit(data_events['X'], data_events['y'])
+    _check_lean_classifier(est, config, data_events['Xt'])
+    plain = models.make_classifier('moments', 'tuned', data['config'].n_cells,
+                                   shape=config.shape).fit(data['X'], data['y'])
+    assert np.array_equal(est.predict_proba(data_events['Xt']),
+                          plain.predict_proba(data['Xt']))
+
+
+def test_event_methods_refuse_windows_without_events(data) -> None:
+    for method in registry.EVENT_METHODS:
+        with pytest.raises(ModelError, match='event features'):
+            models.make_classifier(method, 'paper', data['config'].n_cells,
+                                   shape=data['config'].shape)
 
 
 def test_export_refuses_unknown_estimators() -> None:
@@ -206,7 +246,8 @@ def test_registry_modules_agree_with_their_names():
         for role in roles:
             assert set(mod.PARAMS) == set(registry.PRESETS)
             assert set(mod.PARAMS['tuned'][role]) == set(mod.PARAMS['paper'][role])
-            pipe = models.make(name, role, 'paper', 512, shape=(8, 8, 8))
+            n = 512 + (20 if name in registry.EVENT_METHODS else 0)   # 3D event columns
+            pipe = models.make(name, role, 'paper', n, shape=(8, 8, 8))
             assert pipe.gaze_method == name
         assert callable(mod.export)
     assert set(registry.CLASSIFIERS) | set(registry.REGRESSORS) == set(registry.METHODS)

@@ -71,6 +71,8 @@ class EventConfig:
         max_gap_s: No velocity across a longer step between valid samples.
         idt_dispersion_deg: I-DT dispersion threshold (deg).
         idt_min_samples: I-DT minimum window (samples; 20 = 100 ms at 200 Hz).
+        window: The event features' window in valid samples (the newest ``window``);
+            0: the heatmap's window (count or time).
     """
 
     fx: float
@@ -84,6 +86,7 @@ class EventConfig:
     max_gap_s: float = 0.05
     idt_dispersion_deg: float = 1.5
     idt_min_samples: int = 20
+    window: int = 0
 
     def __post_init__(self) -> None:
         """Validate; raise :class:`FeatureConfigError` naming the bad field."""
@@ -93,15 +96,15 @@ class EventConfig:
                   and math.isfinite(value))
             if f.name in ('cx', 'cy'):
                 ok = ok and True
-            elif f.name == 'idt_min_samples':
-                ok = ok and isinstance(value, int) and value >= 2
+            elif f.name in ('idt_min_samples', 'window'):
+                ok = ok and isinstance(value, int) and value >= (2 if f.name[0] == 'i' else 0)
             else:
                 ok = ok and value > 0
             if not ok:
                 raise FeatureConfigError(f'events config: {f.name}={value!r} is invalid; use a '
                                          'finite number (> 0; an integer >= 2 for '
-                                         'idt_min_samples)')
-            if f.name != 'idt_min_samples':
+                                         'idt_min_samples, >= 0 for window)')
+            if f.name not in ('idt_min_samples', 'window'):
                 object.__setattr__(self, f.name, float(value))
         if not self.fixation_deg_s <= self.saccade_off_deg_s <= self.saccade_on_deg_s:
             raise FeatureConfigError(
@@ -125,9 +128,13 @@ class EventConfig:
     def from_dict(cls, data: dict[str, Any]) -> EventConfig:
         """Build from :func:`dataclasses.asdict` output; unknown keys are an error."""
         names = {f.name for f in dataclasses.fields(cls)}
-        if not isinstance(data, dict) or set(data) - names:
-            raise FeatureConfigError(f'events config: {data!r:.200} is not a mapping of '
-                                     f'{sorted(names)}')
+        if not isinstance(data, dict):
+            raise FeatureConfigError(f'events config: {data!r:.200} is not a mapping')
+        unknown = sorted(set(data) - names)
+        missing = sorted({'fx', 'fy', 'cx', 'cy'} - set(data))
+        if unknown or missing:
+            raise FeatureConfigError(f'events config: unknown field(s) {unknown}, missing '
+                                     f'{missing}; allowed: {sorted(names)}')
         return cls(**data)
 
 
@@ -294,7 +301,8 @@ def _contrib(label: int, fix_q: int, amp_q: int) -> tuple[int, int, int, int]:
 
 class SlidingEvents:
     """The event features of the sliding window (the heatmap's rule: last T valid samples,
-    or the last ``window_s`` seconds), O(1) per sample (amortised).
+    or the last ``window_s`` seconds; or the config's own ``window``), O(1) per sample
+    (amortised).
 
     Runs of equal I-VT label count while any of their samples is in the window, with
     their whole duration / amplitude so far; extremes come from monotonic deques.
@@ -304,8 +312,9 @@ class SlidingEvents:
                  depth: bool = False) -> None:
         """Create an empty window."""
         self.labeller = SampleLabeller(config)
-        self.window = window
-        self._window_ns = None if window_s is None else int(round(window_s * _NS))
+        self.window = config.window or window
+        self._window_ns = (None if window_s is None or config.window
+                           else int(round(window_s * _NS)))
         self.depth = depth
         self.n_features = len(event_names(3 if depth else 2))
         self.reset()

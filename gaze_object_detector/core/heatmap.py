@@ -409,7 +409,9 @@ def featurize_arrays(gaze_t: np.ndarray, gaze_xyz: np.ndarray, frame_t: np.ndarr
     data = (counts / lengths[key_rows]).astype(np.float32)
     X = Csr(indptr, (keys % config.n_cells).astype(np.int32), data, (n_rows, config.n_cells))
     if config.events is not None:
-        events = stream_events(gaze_t, gaze_xyz, valid, start, end, config.events, config.dims)
+        ev = config.events
+        ev_start = np.maximum(end - ev.window, 0) if ev.window else start
+        events = stream_events(gaze_t, gaze_xyz, valid, ev_start, end, ev, config.dims)
         X = append_columns(X, events.astype(np.float32))
     return X, v_t[start], frames, v_t[end - 1]
 
