@@ -14,8 +14,8 @@ import math
 from gaze_object_detector.core.bundle import load_bundle
 from gaze_object_detector.core.detector import Detection, OnlineDetector
 from gaze_object_detector.core.errors import FeatureConfigError, GazeDetectorError
-from gaze_object_detector.core.flag_filter import FlagFilter
 from gaze_object_detector.core.events import EventConfig
+from gaze_object_detector.core.flag_filter import FlagFilter
 from gaze_object_detector.core.heatmap import (cell_indices, FeatureConfig, featurize_arrays,
                                                SlidingHeatmap)
 from gaze_object_detector.core.labels import cxcywh_to_boxes, recording_windows

@@ -9,7 +9,7 @@ from gaze_object_detector.core.errors import FeatureConfigError
 from gaze_object_detector.core.event_windows import label_stream, stream_events
 from gaze_object_detector.core.events import (CAMERA_INTRINSICS, event_names, EventConfig,
                                               SlidingEvents)
-from gaze_object_detector.core.heatmap import cell_indices, featurize_arrays, FeatureConfig
+from gaze_object_detector.core.heatmap import cell_indices, FeatureConfig, featurize_arrays
 from gaze_object_detector.data.simulate.simulation import simulate_recording
 from hypothesis import given, settings, strategies as st
 import numpy as np

@@ -88,30 +88,45 @@ def bench_bundle(path: Path | str, n_windows: int = 2000, seed: int = 0) -> str:
     compares with 0.1 ms per window (200 Hz leaves 5 ms per sample).
     """
     from gaze_object_detector.core.bundle import load_bundle
+    from gaze_object_detector.core.events import SlidingEvents, with_events
     from gaze_object_detector.core.heatmap import SlidingHeatmap
     from gaze_object_detector.data.simulate.dataset import simulate_recordings
 
     bundle = load_bundle(path)
+    cfg = bundle.config
     rec = simulate_recordings(1, minutes=1.0, subjects=1, seed=seed)[0]
-    hm = SlidingHeatmap(bundle.config)
+    hm = SlidingHeatmap(cfg)
+    ev = None if cfg.events is None else SlidingEvents(cfg.events, cfg.window, cfg.window_s,
+                                                       cfg.dims == 3)
     windows = []
     step = max(1, len(rec.gaze_t) // n_windows)
-    for i, (t, (x, y, z)) in enumerate(zip(rec.gaze_t, rec.gaze_xyz)):
-        hm.push(int(t), x, y, z)
+    t_push = 0.0
+    for i, (t, (x, y, z)) in enumerate(zip(rec.gaze_t.tolist(), rec.gaze_xyz.tolist())):
+        if hm.push(int(t), x, y, z) and ev is not None:
+            t0 = time.perf_counter()
+            ev.push(int(t), x, y, z)
+            t_push += time.perf_counter() - t0
         if hm.full and i % step == 0:
-            windows.append(hm.sparse())
+            windows.append(hm.sparse() if ev is None else
+                           with_events(*hm.sparse(), cfg.n_cells, ev.features()))
     t0, c0 = time.perf_counter(), time.process_time()
     for _ in windows:
-        hm.sparse()
+        if ev is None:
+            hm.sparse()
+        else:
+            with_events(*hm.sparse(), cfg.n_cells, ev.features())
     t_feat = (time.perf_counter() - t0) / len(windows)
     c_feat = (time.process_time() - c0) / len(windows)
+    t_push /= len(rec.gaze_t)
     t0, c0 = time.perf_counter(), time.process_time()
     for idx, val in windows:
         bundle.predict_sparse_one(idx, val)
     t_pred = (time.perf_counter() - t0) / len(windows)
     c_pred = (time.process_time() - c0) / len(windows)
     total, cpu = (t_feat + t_pred) * 1e6, (c_feat + c_pred) * 1e6
+    events = ('' if ev is None else "; plus the events' update per sample "
+              f'{t_push * 1e6:.1f} us (every sample, evaluated or not)')
     return (f'bundle {path}: {bundle.config.describe()}; {len(windows)} windows: features '
             f'(sparse) {t_feat * 1e6:.1f} us + classifier and regressor {t_pred * 1e6:.1f} us '
             f'= {total:.1f} us per window wall clock ({total / 100:.2f} x the 0.1 ms budget), '
-            f'{cpu:.1f} us CPU time ({cpu / 100:.2f} x)')
+            f'{cpu:.1f} us CPU time ({cpu / 100:.2f} x){events}')

@@ -24,7 +24,7 @@ import math
 from typing import Any
 
 from gaze_object_detector.core.errors import BundleError, FeatureConfigError, GazeDetectorError
-from gaze_object_detector.core.events import SlidingEvents
+from gaze_object_detector.core.events import SlidingEvents, with_events
 from gaze_object_detector.core.flag_filter import FlagFilter
 from gaze_object_detector.core.heatmap import FeatureConfig, SlidingHeatmap
 import numpy as np
@@ -273,9 +273,7 @@ class OnlineDetector:
         else:
             idx, val = heatmap.sparse()
             if events is not None:
-                ev = np.array(events.features(), np.float32)
-                nz = np.flatnonzero(ev)
-                idx, val = np.concatenate([idx, nz + n_cells]), np.concatenate([val, ev[nz]])
+                idx, val = with_events(idx, val, n_cells, events.features())
             score, detected, box = self.bundle.predict_sparse_one(idx, val, self.threshold)
         detected = self._filtered(heatmap.t_last or 0, bool(detected))
         self.evaluations += 1

@@ -200,9 +200,15 @@ class SampleLabeller:
         return (x - self.c.cx) * self._kx, (y - self.c.cy) * self._ky
 
     def step(self, t: int, x: float, y: float) -> tuple[Any, ...]:
-        """Label one valid sample; return ``(a, b, v, step_q, label, new_run, fix_contrib,
-        sacc_amp_q, fix_age_ns, slow_age_ns, idt_age_ns)`` (label -1 unknown, 0 fixation,
-        1 pursuit, 2 saccade; step_q micro-degrees to the previous sample, 0 if none)."""
+        """Label one valid sample and return its record.
+
+        Returns:
+            ``(a, b, v, step_q, label, new_run, fix_q, amp_q, fix_age_ns, slow_age_ns,
+            idt_age_ns)``: label -1 unknown, 0 fixation, 1 pursuit, 2 saccade; step_q the
+            micro-degrees to the previous sample (0 if none); fix_q the run's duration (ns)
+            once it is a fixation, else -1; amp_q the saccade's amplitude so far (udeg);
+            idt_age_ns -1 when no I-DT fixation holds.
+        """
         self.k += 1
         self.closed = None
         a, b = self.angles(x, y)
@@ -274,7 +280,7 @@ class SampleLabeller:
 def _finish(n: int, n_inv: int, span_ns: int, ages: tuple[int, int, int], fix_n: int,
             fix_ns: int, sacc_n: int, amp_q: int, v_peak: float, path_q: int, disp: float,
             labels: tuple[int, int, int], idt_n: int, depth: tuple[int, ...] | None) -> list:
-    """The window's features from its exact aggregates (shared by online and offline)."""
+    """Return the window's features from its exact aggregates (online and offline)."""
     out = [ages[0] / 1e9, ages[1] / 1e9, max(ages[2], 0) / 1e9, float(fix_n),
            fix_ns / fix_n / 1e9 if fix_n else 0.0, float(sacc_n),
            amp_q / sacc_n / 1e6 if sacc_n else 0.0, v_peak,
@@ -295,14 +301,15 @@ def depth_mm(z: float) -> int:
 
 
 def _contrib(label: int, fix_q: int, amp_q: int) -> tuple[int, int, int, int]:
-    """A run's share of the window sums: fixations, their ns, saccades, amplitude (udeg)."""
+    """Return a run's share of the window sums: fixation, its ns, saccade, amplitude (udeg)."""
     return (int(fix_q >= 0), max(fix_q, 0), int(label == 2), amp_q if label == 2 else 0)
 
 
 class SlidingEvents:
-    """The event features of the sliding window (the heatmap's rule: last T valid samples,
-    or the last ``window_s`` seconds; or the config's own ``window``), O(1) per sample
-    (amortised).
+    """The event features of the sliding window, O(1) per sample (amortised).
+
+    The window follows the heatmap's rule (the last T valid samples, or the last
+    ``window_s`` seconds) or the events config's own ``window``.
 
     Runs of equal I-VT label count while any of their samples is in the window, with
     their whole duration / amplitude so far; extremes come from monotonic deques.
@@ -391,7 +398,7 @@ class SlidingEvents:
                 self._closed[i] -= c
 
     def features(self) -> list[float]:
-        """The window's features (:func:`event_names` order); zeros for an empty window."""
+        """Return the window's event features in :func:`event_names` order; zeros when empty."""
         samples = self._samples
         if not samples:
             return [0.0] * self.n_features
@@ -413,3 +420,10 @@ class SlidingEvents:
                        (m[1] - m[2]) + (m[3] - m[4]), (lab[1], lab[2], lab[3]),
                        len(self._idt), depth)
 
+
+def with_events(idx: np.ndarray, val: np.ndarray, n_cells: int,
+                events: list[float]) -> tuple[np.ndarray, np.ndarray]:
+    """Return a window's sparse row: its cells, then its non-zero event features (float32)."""
+    ev = np.array(events, np.float32)
+    nz = np.flatnonzero(ev)
+    return np.concatenate([idx, nz + n_cells]), np.concatenate([val, ev[nz]])

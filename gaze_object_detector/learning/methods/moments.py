@@ -35,8 +35,9 @@ def cube(n_features: int) -> tuple[int, ...]:
 
 def summary_forest(role: str, params: dict[str, Any], n_features: int, random_state: int,
                    n_jobs: int | None, shape: tuple[int, ...] | None, part: str) -> Any:
-    """Return HeatmapMoments (``part``: ``moments``, ``events`` or ``all`` of the window
-    summary), then a random forest.
+    """Return the pipeline: a part of the window summary, then a random forest.
+
+    ``part``: ``moments`` (heatmap moments), ``events`` (the event columns) or ``all``.
 
     Raises:
         ModelError: ``events`` / ``all`` on windows without event columns.
