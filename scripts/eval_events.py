@@ -66,6 +66,8 @@ def main() -> None:
     p.add_argument('--methods', nargs='+', default=list(METHODS))
     p.add_argument('--events-window', type=int, default=0,
                    help='event features window in samples (0: the heatmap window)')
+    p.add_argument('--idt-dispersion', type=float, default=None,
+                   help='I-DT dispersion threshold (deg; default: the events default)')
     p.add_argument('--out', default='')
     a = p.parse_args()
     results = []
@@ -79,7 +81,9 @@ def main() -> None:
         for dims in a.dims:
             config = FeatureConfig(dims=dims, grid=20 if dims == 3 else 30, window=100,
                                    width=w, height=h, events=dataclasses.replace(
-                                       EventConfig.for_camera(w, h), window=a.events_window))
+                                       EventConfig.for_camera(w, h), window=a.events_window,
+                                       **({} if a.idt_dispersion is None else {
+                                           'idt_dispersion_deg': a.idt_dispersion})))
             t0 = time.perf_counter()
             win = {sc: labelled_windows(recs, config, 'drop').take(slice(None, None, a.stride))
                    for sc, recs in data.items()}

@@ -17,6 +17,7 @@ import pytest
 
 NS = 1_000_000_000
 CFG = EventConfig.for_camera(1088, 1080)
+RAW = dataclasses.replace(CFG, smooth_samples=1)   # velocity from the previous sample
 PX_PER_DEG = CFG.fx * math.pi / 180.0
 
 
@@ -54,12 +55,12 @@ def test_fixation_saccade_and_pursuit_are_labelled_by_velocity():
     x[106:] = 300 + 10 * PX_PER_DEG
     x[200:] += np.arange(60) * 0.005 * 40 * PX_PER_DEG   # 40 deg/s: pursuit (30..60)
     xy = np.c_[x, np.full(260, 500.0)]
-    s = label_stream(t, xy, CFG)
+    s = label_stream(t, xy, RAW)
     assert s['label'][0] == -1 and (s['label'][1:100] == 0).all()
     assert (s['label'][100:106] == 2).all() and (s['label'][106:200] == 0).all()
     assert (s['label'][201:] == 1).all()
     np.testing.assert_allclose(s['v'][101], 10 / 6 / 0.005, rtol=1e-9)
-    f = _named(_online(CFG, t, np.c_[xy, np.full(260, np.nan)], np.ones(260, bool),
+    f = _named(_online(RAW, t, np.c_[xy, np.full(260, np.nan)], np.ones(260, bool),
                        window=200)[199])
     assert f['sacc_count'] == 1 and f['sacc_amp_mean'] == pytest.approx(10.0, abs=1e-5)
     assert f['fix_count'] == 2 and f['fix_age'] == pytest.approx(93 * 0.005)
@@ -67,7 +68,7 @@ def test_fixation_saccade_and_pursuit_are_labelled_by_velocity():
     assert f['v_peak'] == pytest.approx(10 / 6 / 0.005)
     assert f['dispersion'] == pytest.approx(10.0) and f['path'] == pytest.approx(10.0, 1e-5)
     assert f['idt_age'] > 0.4 and f['idt_count'] == 2
-    last = _named(_online(CFG, t, np.c_[xy, np.full(260, np.nan)], np.ones(260, bool))[-1])
+    last = _named(_online(RAW, t, np.c_[xy, np.full(260, np.nan)], np.ones(260, bool))[-1])
     assert last['fix_age'] == 0 and last['pursuit_share'] > 0.5
     assert last['slow_age'] == pytest.approx((259 - 106) * 0.005)
 
@@ -76,14 +77,25 @@ def test_hysteresis_keeps_a_saccade_until_it_slows_below_the_off_threshold():
     t = np.arange(8) * 5_000_000
     v = [0, 0, 120, 80, 70, 50, 20, 20]   # deg/s per step: on above 100, off below 60
     a = np.cumsum(np.array(v) * 0.005)
-    s = label_stream(t, np.c_[300 + a * PX_PER_DEG, np.full(8, 500.0)], CFG)
+    s = label_stream(t, np.c_[300 + a * PX_PER_DEG, np.full(8, 500.0)], RAW)
     assert s['label'].tolist() == [-1, 0, 2, 2, 2, 1, 0, 0]
 
 
 def test_no_velocity_across_a_gap_or_a_tie():
     t = np.array([0, 5, 5, 300, 305]) * 1_000_000   # a tie, then a 295 ms gap
-    s = label_stream(t, np.c_[np.arange(5) * 1.0, np.zeros(5)], CFG)
+    s = label_stream(t, np.c_[np.arange(5) * 1.0, np.zeros(5)], RAW)
     assert s['label'].tolist() == [-1, 0, -1, -1, 0]
+
+
+def test_smoothing_keeps_tracker_noise_below_the_fixation_threshold():
+    """0.3 deg of white noise per sample: raw velocity reads pursuit, smoothed fixation."""
+    rng = np.random.default_rng(3)
+    t = np.arange(400) * 5_000_000
+    xy = 500 + rng.normal(0, 0.3 * PX_PER_DEG, (400, 2))
+    raw, smooth = label_stream(t, xy, RAW), label_stream(t, xy, CFG)
+    assert (raw['label'][1:] != 0).mean() > 0.5
+    assert (smooth['label'][CFG.smooth_samples:] == 0).mean() > 0.95
+    assert (smooth['label'][:CFG.smooth_samples] == -1).all()
 
 
 def test_config_checks_and_round_trip():

@@ -4,7 +4,7 @@ The real Pupil Invisible example in ``test/data`` (about 17 s at 200 Hz, Pupil C
 is read with the package's importer, converted to angles with the Invisible's intrinsics
 (``EventConfig.for_camera``) and pushed sample by sample through ``SlidingEvents`` (the
 online path of ``OnlineDetector``). pymovements (a test dependency only) gets the very same
-angles and velocities. Its ``idt`` counts its minimum duration in samples of a constant
+(smoothed) angles and velocities. Its ``idt`` counts its minimum duration in samples of a constant
 interval, so it is given sample indices as time; the online I-DT counts samples too
 (``idt_min_samples``), so both see the same input.
 """
@@ -38,17 +38,16 @@ def stream() -> dict:
 def _online(t: np.ndarray, xy: np.ndarray, config: EventConfig) -> dict:
     """Push every sample online; return the I-VT labels, ages and closed I-DT fixations."""
     ev = SlidingEvents(config, window=100)
-    labels, idt_ages, closed, rows = [], [], [], []
+    labels, idt_ages, closed = [], [], []
     for ti, (x, y) in zip(t.tolist(), xy.tolist()):
         ev.push(ti, x, y)
         lab = ev.labeller
-        rows.append(lab.angles(x, y))
         labels.append(ev._samples[-1][2])
         idt_ages.append(ev._ages[2])
         if lab.closed is not None:
             closed.append((lab.closed[0], lab.closed[2]))
     return {'label': np.array(labels), 'idt_age': np.array(idt_ages),
-            'closed': closed, 'ab': np.array(rows)}
+            'closed': closed}
 
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
@@ -87,7 +86,8 @@ def test_online_idt_fixations_equal_pymovements(stream, dispersion, min_samples)
     t, xy = stream['t'], stream['xy']
     online = _online(t, xy, config)
     n = len(t)
-    ab = online['ab']
+    s = label_stream(t, xy, config)
+    ab = np.c_[s['a'], s['b']]   # the (smoothed) angles the online I-DT works on
     ref = pm_events.idt(ab, timesteps=np.arange(n), minimum_duration=min_samples,
                         dispersion_threshold=dispersion).frame
     theirs = list(zip(ref['onset'].to_list(), ref['offset'].to_list()))

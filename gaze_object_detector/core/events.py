@@ -5,14 +5,16 @@ lengths and principal point, an equidistant (f-theta) lens, which is what the wi
 lenses roughly are; lens distortion is not applied): ``a = (x - cx) / fx`` and
 ``b = (y - cy) / fy`` in degrees. Per valid sample (the samples the heatmap keeps):
 
-- angular velocity from the previous valid sample (none across a step of more than
-  ``max_gap_s`` or of zero time);
+- positions smoothed by a causal mean over ``smooth_samples`` valid samples, and the
+  angular velocity between smoothed positions as many samples apart (none within the
+  first samples after a step of more than ``max_gap_s``);
 - I-VT with hysteresis: a saccade starts above ``saccade_on_deg_s`` and ends below
   ``saccade_off_deg_s``; outside saccades a sample is a fixation below ``fixation_deg_s``,
   else smooth pursuit. A fixation is a run of fixation samples lasting at least
   ``fixation_min_s`` (as pymovements' ``ivt``; ``saccade_off_deg_s >= fixation_deg_s``
   makes its fixations exactly those of ``ivt`` at ``fixation_deg_s``);
-- I-DT (Salvucci and Goldberg, as pymovements' ``idt``): a window of ``idt_min_samples``
+- I-DT (Salvucci and Goldberg, as pymovements' ``idt``, on the smoothed positions): a
+  window of ``idt_min_samples``
   whose dispersion ``(max a - min a) + (max b - min b)`` is within ``idt_dispersion_deg``
   grows until a sample breaks it (that sample closes the fixation, as in pymovements).
 
@@ -58,6 +60,10 @@ def event_names(dims: int) -> list[str]:
     return list(_BASE_NAMES) + (list(_DEPTH_NAMES) if dims == 3 else [])
 
 
+#: The integer fields of :class:`EventConfig` and their least values.
+_COUNTS = {'idt_min_samples': 2, 'window': 0, 'smooth_samples': 1}
+
+
 @dataclasses.dataclass(frozen=True)
 class EventConfig:
     """Camera geometry and the named thresholds of the event detectors.
@@ -73,6 +79,9 @@ class EventConfig:
         idt_min_samples: I-DT minimum window (samples; 20 = 100 ms at 200 Hz).
         window: The event features' window in valid samples (the newest ``window``);
             0: the heatmap's window (count or time).
+        smooth_samples: Positions are the mean of the last this many samples (20 ms at
+            200 Hz: a tracker's sample noise of 0.3 deg would otherwise read as 85 deg/s);
+            velocity is over as many samples. 1: raw positions, the previous sample.
     """
 
     fx: float
@@ -87,6 +96,7 @@ class EventConfig:
     idt_dispersion_deg: float = 1.5
     idt_min_samples: int = 20
     window: int = 0
+    smooth_samples: int = 4
 
     def __post_init__(self) -> None:
         """Validate; raise :class:`FeatureConfigError` naming the bad field."""
@@ -96,15 +106,15 @@ class EventConfig:
                   and math.isfinite(value))
             if f.name in ('cx', 'cy'):
                 ok = ok and True
-            elif f.name in ('idt_min_samples', 'window'):
-                ok = ok and isinstance(value, int) and value >= (2 if f.name[0] == 'i' else 0)
+            elif f.name in _COUNTS:
+                ok = ok and isinstance(value, int) and value >= _COUNTS[f.name]
             else:
                 ok = ok and value > 0
             if not ok:
                 raise FeatureConfigError(f'events config: {f.name}={value!r} is invalid; use a '
-                                         'finite number (> 0; an integer >= 2 for '
-                                         'idt_min_samples, >= 0 for window)')
-            if f.name not in ('idt_min_samples', 'window'):
+                                         'finite number (> 0; integers: '
+                                         f'{_COUNTS} at least)')
+            if f.name not in _COUNTS:
                 object.__setattr__(self, f.name, float(value))
         if not self.fixation_deg_s <= self.saccade_off_deg_s <= self.saccade_on_deg_s:
             raise FeatureConfigError(
@@ -184,7 +194,10 @@ class SampleLabeller:
         self.k = -1
         #: The I-DT fixation the last step closed, ``(onset_ns, offset_ns, k)``, or None.
         self.closed: tuple[int, int, int] | None = None
-        self._prev: tuple[int, float, float] | None = None
+        self._raw: deque[tuple[int, float, float]] = deque(maxlen=self.c.smooth_samples)
+        self._smooth: deque[tuple[float, float, float]] = deque(
+            maxlen=self.c.smooth_samples + 1)
+        self._t0 = 0
         self._sacc = False
         self._label = -2
         self._run_t = self._slow_t = 0
@@ -212,14 +225,26 @@ class SampleLabeller:
         self.k += 1
         self.closed = None
         a, b = self.angles(x, y)
-        prev = self._prev
-        v, step_q = 0.0, 0
-        label = -1
-        if prev is not None and 0 < t - prev[0] <= self._gap_ns:
+        raw, sm = self._raw, self._smooth
+        if raw and not 0 <= t - raw[-1][0] - self._t0 <= self._gap_ns:   # a new segment
+            raw.clear()
+            sm.clear()
+        if not raw:
+            self._t0 = t
+        raw.append((t - self._t0, a, b))
+        n = len(raw)
+        ts = sum(r[0] for r in raw) / n
+        a, b = sum(r[1] for r in raw) / n, sum(r[2] for r in raw) / n
+        prev = sm[-1] if sm else None
+        sm.append((ts, a, b))
+        v, step_q, label = 0.0, 0, -1
+        if prev is not None:
             da, db = a - prev[1], b - prev[2]
-            dist = math.sqrt(da * da + db * db)
-            v = dist * 1e9 / (t - prev[0])
-            step_q = math.floor(dist * 1e6)
+            step_q = math.floor(math.sqrt(da * da + db * db) * 1e6)
+        old = sm[0]
+        if len(sm) == self.c.smooth_samples + 1 and ts > old[0]:
+            da, db = a - old[1], b - old[2]
+            v = math.sqrt(da * da + db * db) * 1e9 / (ts - old[0])
             if self._sacc:
                 self._sacc = not v < self.c.saccade_off_deg_s
             else:
@@ -241,7 +266,6 @@ class SampleLabeller:
         if slow and not self._slow:
             self._slow_t = t
         self._slow = slow
-        self._prev = (t, a, b)
         idt_age = self._idt(t, a, b)
         return (a, b, v, step_q, label, new_run, fix_q, amp_q, fix_dur if label == 0 else 0,
                 t - self._slow_t if slow else 0, idt_age)
