@@ -81,23 +81,41 @@ def window_event_features(t: np.ndarray, xyz: np.ndarray, inv_after: np.ndarray,
     z1, z2 = _prefix(zq), _prefix(zq * zq)
     inv_after = np.asarray(inv_after, np.int64)
     ages = np.stack([s['fix_age'], s['slow_age'], s['idt_age']], axis=1).tolist()
+    start, end = np.asarray(start, np.int64), np.asarray(end, np.int64)
+    last = end - 1
+    tot = (run_prefix[run[last]] - run_prefix[run[start]] + contrib[last]).tolist()
+    n_inv = (np.searchsorted(inv_after, last, 'left')
+             - np.searchsorted(inv_after, start, 'left')).tolist()
+    idt_n = (np.searchsorted(s['idt_close'], last, 'right')
+             - np.searchsorted(s['idt_close'], start, 'left')).tolist()
+    ext = _extremes([s['v'], s['a'], s['b'], zq], start, end)
+    disp = ((ext[1][0] - ext[1][1]) + (ext[2][0] - ext[2][1])).tolist()
+    v_peak = ext[0][0].tolist()
+    lab = np.stack([c[end] - c[start] for c in counts], axis=1).tolist()
+    span, path = (t[last] - t[start]).tolist(), (steps[end] - steps[start + 1]).tolist()
+    depth = (np.stack([zq[last], z1[end] - z1[start], z2[end] - z2[start], ext[3][0],
+                       ext[3][1]], axis=1).tolist() if dims == 3 else None)
     out = np.empty((len(start), n_feat))
-    for w, (a, e) in enumerate(zip(np.asarray(start).tolist(), np.asarray(end).tolist())):
-        last = e - 1
-        tot = (run_prefix[run[last]] - run_prefix[run[a]] + contrib[last]).tolist()
-        sl = slice(a, e)
-        n_inv = int(np.searchsorted(inv_after, last, 'left')
-                    - np.searchsorted(inv_after, a, 'left'))
-        disp = ((float(s['a'][sl].max()) - float(s['a'][sl].min()))
-                + (float(s['b'][sl].max()) - float(s['b'][sl].min())))
-        idt_n = int(np.searchsorted(s['idt_close'], last, 'right')
-                    - np.searchsorted(s['idt_close'], a, 'left'))
-        depth = ((int(zq[last]), int(z1[e] - z1[a]), int(z2[e] - z2[a]), int(zq[sl].max()),
-                  int(zq[sl].min())) if dims == 3 else None)
-        out[w] = _finish(e - a, n_inv, int(t[last] - t[a]), tuple(ages[last]), tot[0], tot[1],
-                         tot[2], tot[3], float(s['v'][sl].max()),
-                         int(steps[e] - steps[a + 1]), disp,
-                         tuple(int(c[e] - c[a]) for c in counts), idt_n, depth)
+    for w, n in enumerate((end - start).tolist()):
+        k = tot[w]
+        out[w] = _finish(n, n_inv[w], span[w], tuple(ages[last[w]]), k[0], k[1], k[2], k[3],
+                         v_peak[w], path[w], disp[w], tuple(lab[w]), idt_n[w],
+                         None if depth is None else tuple(depth[w]))
+    return out
+
+
+def _extremes(columns: list[np.ndarray], start: np.ndarray,
+              end: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Per window ``[start, end)``: (max, min) of each column (exact: no arithmetic)."""
+    lengths = end - start
+    out = []
+    for col in columns:
+        if len(lengths) and (lengths == lengths[0]).all():   # equal windows: one view
+            view = np.lib.stride_tricks.sliding_window_view(col, int(lengths[0]))[start]
+            out.append((view.max(axis=1), view.min(axis=1)))
+        else:
+            out.append((np.array([col[a:e].max() for a, e in zip(start, end)]),
+                        np.array([col[a:e].min() for a, e in zip(start, end)])))
     return out
 
 
