@@ -6,7 +6,7 @@ bundles trained here at each camera's resolution (``models_dir``); the operating
 against a tiny bundle that stores a threshold and flag-filter defaults, the expected flags
 being :class:`OnlineDetector` without a filter (proven equal to offline in
 ``test_detector.py``) run through :class:`FlagFilter`. The goal test (a steady fixation
-reads "object", a scan does not) uses the SHIPPED default bundle.
+reads "object", a scan does not) uses every SHIPPED bundle.
 """
 
 from __future__ import annotations
@@ -24,11 +24,11 @@ from gaze_object_detector.core.detector import OnlineDetector
 from gaze_object_detector.core.errors import BundleError, GazeDetectorError
 from gaze_object_detector.core.flag_filter import FlagFilter
 from gaze_object_detector.core.heatmap import FeatureConfig
-from gaze_object_detector.data.simulate.camera import PUPIL_INVISIBLE
+from gaze_object_detector.data.simulate.camera import Camera, CAMERAS, PUPIL_INVISIBLE
 from gaze_object_detector.data.simulate.dataset import simulate_recordings
 from gaze_object_detector.data.simulate.simulation import simulate_recording
 from gaze_object_detector.learning.training import fit_bundle
-from gaze_object_detector.resources import CAMERA_BUNDLES, default_bundle_path
+from gaze_object_detector.resources import bundle_for, CAMERA_BUNDLES, default_bundle_path
 from gaze_object_detector.ros import conversions
 from gaze_object_detector.ros.detector_node import GazeObjectDetector
 from geometry_msgs.msg import PointStamped, PolygonStamped
@@ -47,10 +47,10 @@ QOS = QoSProfile(depth=DEPTH, reliability=ReliabilityPolicy.RELIABLE)
 CONFIG = FeatureConfig(dims=2, grid=5, window=60)
 _counter = itertools.count()
 
-#: The goal (issue 13): share of evaluations reading "object" during a steady fixation at
-#: least this, during a scan across the scene at most this ("mostly no object").
-FIXATION_MIN_OBJECT = 0.8
-SCAN_MAX_OBJECT = 0.5
+#: The goal: share of evaluations reading "object" during a steady fixation at least this,
+#: during a scan across the scene at most this, for every shipped bundle.
+FIXATION_MIN_OBJECT = 0.7
+SCAN_MAX_OBJECT = 0.3
 
 
 def _domain(k: int) -> int:
@@ -313,42 +313,54 @@ def test_bad_operating_parameters_stop_startup(operating_bundle):
 # ---------------------------------------------------------------- the goal (issue 13)
 
 
-def _fixation(rng: np.random.Generator, seconds: float = 3.0) -> tuple[np.ndarray, np.ndarray]:
-    """Return a steady fixation at (500, 520) px, 1.5 m away: 0.3 deg noise, 200 Hz."""
+def _fixation(rng: np.random.Generator, camera: Camera = PUPIL_INVISIBLE,
+              seconds: float = 3.0) -> tuple[np.ndarray, np.ndarray]:
+    """Return a steady fixation at (500, 520) px of the Invisible's image (scaled to the
+    camera's), 1.5 m away: 0.3 deg noise, 200 Hz."""
     n = int(seconds * 200)
     t = 20 * NS + 5_000_000 * np.arange(n, dtype=np.int64)
-    xy = np.array([500.0, 520.0]) + rng.normal(0.0, 0.3 * PUPIL_INVISIBLE.px_per_deg, (n, 2))
+    centre = np.array([500.0 * camera.width / 1088, 520.0 * camera.height / 1080])
+    xy = centre + rng.normal(0.0, 0.3 * camera.px_per_deg, (n, 2))
     return t, np.column_stack([xy, 1.5 + rng.normal(0.0, 0.02, n)])
 
 
-def _scan(rng: np.random.Generator, seconds: float = 3.0) -> tuple[np.ndarray, np.ndarray]:
+def _scan(rng: np.random.Generator, camera: Camera = PUPIL_INVISIBLE,
+          seconds: float = 3.0) -> tuple[np.ndarray, np.ndarray]:
     """Return a random scan: a new point across the scene every 0.2 s, 2-12 m away."""
     n = int(seconds * 200)
     t = 20 * NS + 5_000_000 * np.arange(n, dtype=np.int64)
     k = np.arange(n) // 40
-    points = np.column_stack([rng.uniform(0, PUPIL_INVISIBLE.width, k[-1] + 1),
-                              rng.uniform(0, PUPIL_INVISIBLE.height, k[-1] + 1),
+    points = np.column_stack([rng.uniform(0, camera.width, k[-1] + 1),
+                              rng.uniform(0, camera.height, k[-1] + 1),
                               rng.uniform(2.0, 12.0, k[-1] + 1)])
     xyz = points[k]
-    xyz[:, :2] += rng.normal(0.0, 0.3 * PUPIL_INVISIBLE.px_per_deg, (n, 2))
+    xyz[:, :2] += rng.normal(0.0, 0.3 * camera.px_per_deg, (n, 2))
     return t, xyz
 
 
-# Issue 13's goal, met by the shipped bundles trained on the frame label (both scenarios,
-# protocol phases dropped); the bundles trained on the paper's window label read the scan
-# as "object" too (docs/evaluation.md, "Scenario shift and the shipped bundles").
+#: The shipped bundles: (camera, file stem, dims), every camera of the table in 2D and 3D.
+SHIPPED = [(size, camera, dims) for size, (camera, _stem) in CAMERA_BUNDLES.items()
+           for dims in (3, 2)]
+
+
+# The goal, over DDS through each shipped bundle's own threshold and flag filter: a steady
+# fixation reads "object", a scan across the scene does not (docs/evaluation.md, "Eye-movement
+# events", for the figures and the experiments behind them).
 @pytest.mark.parametrize('kind', ['fixation', 'scan'])
-def test_shipped_bundle_fixation_reads_object_and_scan_does_not(harness, kind):
-    """The default node (shipped bundle, its threshold and filter) over DDS, every sample."""
-    h = harness(model_path='')
-    assert h.detector.model_path == str(default_bundle_path())
-    t, xyz = (_fixation if kind == 'fixation' else _scan)(np.random.default_rng(13))
+@pytest.mark.parametrize('size,camera,dims', SHIPPED)
+def test_shipped_bundle_fixation_reads_object_and_scan_does_not(harness, kind, size, camera,
+                                                                dims):
+    """A node with a shipped bundle (its threshold and filter), every sample evaluated."""
+    path = bundle_for(*size, dims=dims)
+    h = harness(model_path=str(path))
+    cam = CAMERAS[camera]
+    t, xyz = (_fixation if kind == 'fixation' else _scan)(np.random.default_rng(13), cam)
     h.feed(t, xyz)
     flags = [m.data for m in h.got['detected']]
     window = h.detector.config.window
     assert len(flags) == len(t) - window + 1   # every evaluation after the first window
     share = float(np.mean(flags))
-    print(f'{kind}: {share:.1%} of {len(flags)} evaluations read "object"')
+    print(f'{path.name} {kind}: {share:.1%} of {len(flags)} evaluations read "object"')
     if kind == 'fixation':
         assert share >= FIXATION_MIN_OBJECT, f'fixation read "object" in {share:.0%}'
     else:

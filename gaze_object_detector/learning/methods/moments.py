@@ -13,6 +13,7 @@ from __future__ import annotations
 from typing import Any
 
 from gaze_object_detector.core.errors import ModelError
+from gaze_object_detector.core.events import event_names
 from gaze_object_detector.core.predict.moments import moment_names
 from gaze_object_detector.learning.methods.common import check_binary, export_forests, step
 import numpy as np
@@ -37,7 +38,8 @@ def summary_forest(role: str, params: dict[str, Any], n_features: int, random_st
                    n_jobs: int | None, shape: tuple[int, ...] | None, part: str) -> Any:
     """Return the pipeline: a part of the window summary, then a random forest.
 
-    ``part``: ``moments`` (heatmap moments), ``events`` (the event columns) or ``all``.
+    ``part``: ``moments`` (heatmap moments), ``events`` (the event columns) or ``all``;
+    ``params['exclude']`` (if given) names event features to leave out.
 
     Raises:
         ModelError: ``events`` / ``all`` on windows without event columns.
@@ -53,8 +55,19 @@ def summary_forest(role: str, params: dict[str, Any], n_features: int, random_st
     if part != 'moments' and n_events <= 0:
         raise ModelError('this method needs the eye-movement event features: train with an '
                          'events config (FeatureConfig.events)')
-    columns = {'moments': tuple(range(n_mom)), 'events': tuple(range(n_mom, n_mom + n_events)),
-               'all': None}[part]
+    params = dict(params)
+    exclude = set(params.pop('exclude', ()))
+    names = moment_names(len(shape)) + event_names(len(shape))[:max(n_events, 0)]
+    unknown = exclude - set(names[n_mom:])
+    if unknown:
+        raise ModelError(f'exclude: unknown event feature(s) {sorted(unknown)}; known: '
+                         f'{names[n_mom:]}')
+    first = {'moments': 0, 'events': n_mom, 'all': 0}[part]
+    last = n_mom if part == 'moments' else len(names)
+    columns: tuple[int, ...] | None = tuple(i for i in range(first, last)
+                                            if names[i] not in exclude)
+    if part == 'all' and not exclude:
+        columns = None
     cls = RandomForestClassifier if role == 'classifier' else RandomForestRegressor
     return Pipeline([('moments', HeatmapMoments(shape, n_events, columns)),
                      ('tree', cls(random_state=random_state, n_jobs=n_jobs, **params))])
