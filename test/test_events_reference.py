@@ -2,8 +2,8 @@
 
 The real Pupil Invisible example in ``test/data`` (about 17 s at 200 Hz, Pupil Cloud export)
 is read with the package's importer, converted to angles with the Invisible's intrinsics
-(``EventConfig.for_camera``) and pushed sample by sample through ``SlidingEvents`` (the
-online path of ``OnlineDetector``). pymovements (a test dependency only) gets the very same
+(``EventConfig.for_camera``) and pushed sample by sample through ``SampleLabeller`` (the
+per-sample stage of ``SlidingEvents`` in ``OnlineDetector``). pymovements (a test dependency only) gets the very same
 (smoothed) angles and velocities. Its ``idt`` counts its minimum duration in samples of a constant
 interval, so it is given sample indices as time; the online I-DT counts samples too
 (``idt_min_samples``), so both see the same input.
@@ -15,7 +15,7 @@ import dataclasses
 from pathlib import Path
 
 from gaze_object_detector.core.event_windows import label_stream
-from gaze_object_detector.core.events import EventConfig, SlidingEvents
+from gaze_object_detector.core.events import EventConfig, SampleLabeller
 from gaze_object_detector.data.importers.pupil_cloud import import_pupil_cloud
 import numpy as np
 import pytest
@@ -36,18 +36,16 @@ def stream() -> dict:
 
 
 def _online(t: np.ndarray, xy: np.ndarray, config: EventConfig) -> dict:
-    """Push every sample online; return the I-VT labels, ages and closed I-DT fixations."""
-    ev = SlidingEvents(config, window=100)
+    """Push every sample through the online stage; return labels, I-DT ages and closings."""
+    lab = SampleLabeller(config)
     labels, idt_ages, closed = [], [], []
     for ti, (x, y) in zip(t.tolist(), xy.tolist()):
-        ev.push(ti, x, y)
-        lab = ev.labeller
-        labels.append(ev._samples[-1][2])
-        idt_ages.append(ev._ages[2])
+        rec = lab.step(ti, x, y)
+        labels.append(rec[4])
+        idt_ages.append(rec[10])
         if lab.closed is not None:
             closed.append((lab.closed[0], lab.closed[2]))
-    return {'label': np.array(labels), 'idt_age': np.array(idt_ages),
-            'closed': closed}
+    return {'label': np.array(labels), 'idt_age': np.array(idt_ages), 'closed': closed}
 
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:

@@ -127,7 +127,8 @@ def _check_lean_classifier(est, config, Xt, tied=None) -> None:
 # Every registered method with its paper preset (a new method is checked without editing
 # this file), plus the tuned presets of the fast ones.
 CLASSIFIER_CASES = sorted({(m, 'paper') for m in registry.CLASSIFIERS}
-                          | {('knn', 'tuned'), ('tree', 'tuned'), ('moments', 'tuned')})
+                          | {('knn', 'tuned'), ('tree', 'tuned'), ('moments', 'tuned'),
+                             ('events_moments', 'tuned')})
 REGRESSOR_CASES = sorted({(m, 'paper') for m in registry.REGRESSORS}
                          | {('tree', 'tuned'), ('knn', 'tuned'), ('moments', 'tuned')})
 

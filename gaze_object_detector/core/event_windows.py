@@ -9,8 +9,8 @@ prefix sums over samples and runs and slice extremes, exactly what
 
 from __future__ import annotations
 
-from gaze_object_detector.core.events import (_contrib, _finish, depth_mm, event_names,
-                                              EventConfig, SampleLabeller)
+from gaze_object_detector.core.events import (depth_mm, event_names, EventConfig,
+                                              finish_window, run_contrib, SampleLabeller)
 import numpy as np
 
 _NAMES = ('a', 'b', 'v', 'step_q', 'label', 'new_run', 'fix_q', 'amp_q', 'fix_age',
@@ -68,7 +68,7 @@ def window_event_features(t: np.ndarray, xyz: np.ndarray, inv_after: np.ndarray,
         return np.zeros((0, n_feat))
     s = label_stream(t, xyz, config)
     label = s['label']
-    contrib = np.array([_contrib(int(lb), int(f), int(q)) for lb, f, q in
+    contrib = np.array([run_contrib(int(lb), int(f), int(q)) for lb, f, q in
                         zip(label.tolist(), s['fix_q'].tolist(), s['amp_q'].tolist())],
                        np.int64).reshape(-1, 4)
     run = np.cumsum(s['new_run']) - 1
@@ -98,9 +98,9 @@ def window_event_features(t: np.ndarray, xyz: np.ndarray, inv_after: np.ndarray,
     out = np.empty((len(start), n_feat))
     for w, n in enumerate((end - start).tolist()):
         k = tot[w]
-        out[w] = _finish(n, n_inv[w], span[w], tuple(ages[last[w]]), k[0], k[1], k[2], k[3],
-                         v_peak[w], path[w], disp[w], tuple(lab[w]), idt_n[w],
-                         None if depth is None else tuple(depth[w]))
+        out[w] = finish_window(n, n_inv[w], span[w], tuple(ages[last[w]]), k[0], k[1], k[2],
+                               k[3], v_peak[w], path[w], disp[w], tuple(lab[w]), idt_n[w],
+                               None if depth is None else tuple(depth[w]))
     return out
 
 

@@ -104,11 +104,9 @@ class EventConfig:
             value = getattr(self, f.name)
             ok = (isinstance(value, (int, float)) and not isinstance(value, bool)
                   and math.isfinite(value))
-            if f.name in ('cx', 'cy'):
-                ok = ok and True
-            elif f.name in _COUNTS:
+            if f.name in _COUNTS:
                 ok = ok and isinstance(value, int) and value >= _COUNTS[f.name]
-            else:
+            elif f.name not in ('cx', 'cy'):
                 ok = ok and value > 0
             if not ok:
                 raise FeatureConfigError(f'events config: {f.name}={value!r} is invalid; use a '
@@ -117,10 +115,9 @@ class EventConfig:
             if f.name not in _COUNTS:
                 object.__setattr__(self, f.name, float(value))
         if not self.fixation_deg_s <= self.saccade_off_deg_s <= self.saccade_on_deg_s:
-            raise FeatureConfigError(
-                'events config: need fixation_deg_s <= saccade_off_deg_s <= saccade_on_deg_s, '
-                f'got {self.fixation_deg_s:g}, {self.saccade_off_deg_s:g}, '
-                f'{self.saccade_on_deg_s:g}')
+            raise FeatureConfigError('events config: need fixation_deg_s <= saccade_off_deg_s '
+                                     f'<= saccade_on_deg_s, got {self.fixation_deg_s:g}, '
+                                     f'{self.saccade_off_deg_s:g}, {self.saccade_on_deg_s:g}')
 
     @classmethod
     def for_camera(cls, width: int, height: int) -> EventConfig:
@@ -301,7 +298,7 @@ class SampleLabeller:
         return -1
 
 
-def _finish(n: int, n_inv: int, span_ns: int, ages: tuple[int, int, int], fix_n: int,
+def finish_window(n: int, n_inv: int, span_ns: int, ages: tuple[int, int, int], fix_n: int,
             fix_ns: int, sacc_n: int, amp_q: int, v_peak: float, path_q: int, disp: float,
             labels: tuple[int, int, int], idt_n: int, depth: tuple[int, ...] | None) -> list:
     """Return the window's features from its exact aggregates (online and offline)."""
@@ -324,7 +321,7 @@ def depth_mm(z: float) -> int:
     return math.floor(min(max(z, 0.0), 100.0) * 1000.0)
 
 
-def _contrib(label: int, fix_q: int, amp_q: int) -> tuple[int, int, int, int]:
+def run_contrib(label: int, fix_q: int, amp_q: int) -> tuple[int, int, int, int]:
     """Return a run's share of the window sums: fixation, its ns, saccade, amplitude (udeg)."""
     return (int(fix_q >= 0), max(fix_q, 0), int(label == 2), amp_q if label == 2 else 0)
 
@@ -381,7 +378,7 @@ class SlidingEvents:
         if new_run or not runs:
             if runs:
                 last = runs[-1]
-                for i, c in enumerate(_contrib(last[0], last[2], last[3])):
+                for i, c in enumerate(run_contrib(last[0], last[2], last[3])):
                     self._closed[i] += c
             runs.append([label, 1, fix_q, amp_q])
         else:
@@ -418,7 +415,7 @@ class SlidingEvents:
         run[1] -= 1
         if run[1] == 0:
             self._runs.popleft()
-            for i, c in enumerate(_contrib(run[0], run[2], run[3])):
+            for i, c in enumerate(run_contrib(run[0], run[2], run[3])):
                 self._closed[i] -= c
 
     def features(self) -> list[float]:
@@ -433,13 +430,13 @@ class SlidingEvents:
             while q and q[0] < k0:
                 q.popleft()
         last = self._runs[-1]
-        now = _contrib(last[0], last[2], last[3])
+        now = run_contrib(last[0], last[2], last[3])
         tot = [c + d for c, d in zip(self._closed, now)]
         m = [q.value() for q in self._mono]
         lab = self._labels
         depth = ((samples[-1][4], self._s1, self._s2, int(m[5]), int(m[6]))
                  if self.depth else None)
-        return _finish(len(samples), len(self._inv), samples[-1][1] - t_first, self._ages,
+        return finish_window(len(samples), len(self._inv), samples[-1][1] - t_first, self._ages,
                        tot[0], tot[1], tot[2], tot[3], m[0], self._steps - step0,
                        (m[1] - m[2]) + (m[3] - m[4]), (lab[1], lab[2], lab[3]),
                        len(self._idt), depth)

@@ -39,7 +39,7 @@ def summary_forest(role: str, params: dict[str, Any], n_features: int, random_st
     """Return the pipeline: a part of the window summary, then a random forest.
 
     ``part``: ``moments`` (heatmap moments), ``events`` (the event columns) or ``all``;
-    ``params['exclude']`` (if given) names event features to leave out.
+    ``params['exclude']`` (if given) names summary features to leave out.
 
     Raises:
         ModelError: ``events`` / ``all`` on windows without event columns.
@@ -58,10 +58,9 @@ def summary_forest(role: str, params: dict[str, Any], n_features: int, random_st
     params = dict(params)
     exclude = set(params.pop('exclude', ()))
     names = moment_names(len(shape)) + event_names(len(shape))[:max(n_events, 0)]
-    unknown = exclude - set(names[n_mom:])
+    unknown = exclude - set(names)
     if unknown:
-        raise ModelError(f'exclude: unknown event feature(s) {sorted(unknown)}; known: '
-                         f'{names[n_mom:]}')
+        raise ModelError(f'exclude: unknown feature(s) {sorted(unknown)}; known: {names}')
     first = {'moments': 0, 'events': n_mom, 'all': 0}[part]
     last = n_mom if part == 'moments' else len(names)
     columns: tuple[int, ...] | None = tuple(i for i in range(first, last)
