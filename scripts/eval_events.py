@@ -21,10 +21,11 @@ import dataclasses
 import json
 import time
 
-from gaze_object_detector.core.events import EventConfig
+from gaze_object_detector.core.events import event_names, EventConfig
 from gaze_object_detector.core.heatmap import FeatureConfig
 from gaze_object_detector.core.labels import labelled_windows
 from gaze_object_detector.core.metrics import binary_metrics
+from gaze_object_detector.core.predict.moments import moment_names, moments_of
 from gaze_object_detector.data.simulate.dataset import simulate_recordings
 from gaze_object_detector.learning.cv import folds
 from gaze_object_detector.learning.methods import make_classifier
@@ -36,14 +37,30 @@ CAMERAS = ('pupil-invisible', 'neon', 'pupil-core')
 METHODS = ('moments', 'events', 'events_moments')
 
 
+PRESET = ['tuned']
+
+
 def figures(method: str, train, test, config: FeatureConfig) -> dict[str, float]:
     """Fit on ``train`` windows, score ``test`` windows (frame label)."""
-    est = make_classifier(method, 'tuned', config.n_features, shape=config.shape)
+    est = make_classifier(method, PRESET[0], config.n_features, shape=config.shape)
     est.fit(to_scipy(train.X), train.frame_label)
     score = classifier_scores(est, to_scipy(test.X))
     prior = float(train.frame_label.mean())
     m = binary_metrics(test.frame_label, score > prior, score)
     return {k: m[k] for k in ('roc_auc', 'majority', 'balanced_accuracy')}
+
+
+def feature_aucs(win: dict, config: FeatureConfig) -> None:
+    """Print each summary feature's own frame AUC within each scenario."""
+    from sklearn.metrics import roc_auc_score
+
+    names = moment_names(config.dims) + event_names(config.dims)
+    values = {sc: moments_of(w.X, config.shape, config.n_events) for sc, w in win.items()}
+    print('| feature | ' + ' | '.join(f'AUC within {sc}' for sc in win) + ' |')
+    print('|---|' + '---:|' * len(win))
+    for j, name in enumerate(names):
+        print(f'| {name} | ' + ' | '.join(
+            f'{roc_auc_score(win[sc].frame_label, values[sc][:, j]):.3f}' for sc in win) + ' |')
 
 
 def within(method: str, win, config: FeatureConfig, k: int) -> dict[str, float]:
@@ -68,8 +85,12 @@ def main() -> None:
                    help='event features window in samples (0: the heatmap window)')
     p.add_argument('--idt-dispersion', type=float, default=None,
                    help='I-DT dispersion threshold (deg; default: the events default)')
+    p.add_argument('--preset', default='tuned', choices=['paper', 'tuned'])
+    p.add_argument('--feature-aucs', action='store_true',
+                   help="print each feature's own AUC per scenario instead")
     p.add_argument('--out', default='')
     a = p.parse_args()
+    PRESET[0] = a.preset
     results = []
     print('| camera | dims | method | case | frame AUC | majority | bal. acc. |')
     print('|---|---|---|---|---:|---:|---:|')
@@ -88,6 +109,9 @@ def main() -> None:
             win = {sc: labelled_windows(recs, config, 'drop').take(slice(None, None, a.stride))
                    for sc, recs in data.items()}
             feat_s = time.perf_counter() - t0
+            if a.feature_aucs:
+                feature_aucs(win, config)
+                continue
             for method in a.methods:
                 cases = {f'within {sc}': within(method, win[sc], config, a.folds)
                          for sc in win}
