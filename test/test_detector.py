@@ -41,7 +41,7 @@ def rec():
 
 @pytest.fixture(scope='module')
 def events_bundle():
-    """A small bundle on eye-movement events + moments (3D, T=100), trained here."""
+    """Train a small bundle on eye-movement events + moments (3D, T=100), trained here."""
     recs = [simulate_recording(f'ev{k}', f's{k}', seed=40 + k, minutes=0.5) for k in range(3)]
     config = FeatureConfig(dims=3, grid=10, window=100, events=EventConfig.for_camera(
         recs[0].width, recs[0].height))
@@ -50,7 +50,7 @@ def events_bundle():
 
 @pytest.fixture(params=['shipped', 'events'])
 def any_bundle(request, bundle, events_bundle):
-    """The shipped bundle, and one whose windows carry the event features."""
+    """Return the shipped bundle, or one whose windows carry the event features."""
     return bundle if request.param == 'shipped' else events_bundle
 
 

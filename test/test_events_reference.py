@@ -3,10 +3,10 @@
 The real Pupil Invisible example in ``test/data`` (about 17 s at 200 Hz, Pupil Cloud export)
 is read with the package's importer, converted to angles with the Invisible's intrinsics
 (``EventConfig.for_camera``) and pushed sample by sample through ``SampleLabeller`` (the
-per-sample stage of ``SlidingEvents`` in ``OnlineDetector``). pymovements (a test dependency only) gets the very same
-(smoothed) angles and velocities. Its ``idt`` counts its minimum duration in samples of a constant
-interval, so it is given sample indices as time; the online I-DT counts samples too
-(``idt_min_samples``), so both see the same input.
+per-sample stage of ``SlidingEvents`` in ``OnlineDetector``). pymovements (a test dependency
+only) gets the very same (smoothed) angles and velocities. Its ``idt`` counts its minimum
+duration in samples of a constant interval, so it is given sample indices as time; the
+online I-DT counts samples too (``idt_min_samples``), so both see the same input.
 """
 
 from __future__ import annotations

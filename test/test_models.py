@@ -42,13 +42,13 @@ def data() -> dict:
 
 @pytest.fixture(scope='module')
 def data_events() -> dict:
-    """The same windows with the eye-movement event columns after the cells."""
+    """Return the same windows with the eye-movement event columns after the cells."""
     return _windows(FeatureConfig(dims=3, grid=8, window=200,
                                   events=EventConfig.for_camera(1088, 1080)))
 
 
 def _data(method: str, data: dict, data_events: dict) -> dict:
-    """The event methods (and ``moments`` once more) run on windows with event columns."""
+    """Pick the windows: the event methods run on windows with event columns."""
     return data_events if method in registry.EVENT_METHODS else data
 
 

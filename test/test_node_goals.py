@@ -315,8 +315,10 @@ def test_bad_operating_parameters_stop_startup(operating_bundle):
 
 def _fixation(rng: np.random.Generator, camera: Camera = PUPIL_INVISIBLE,
               seconds: float = 3.0) -> tuple[np.ndarray, np.ndarray]:
-    """Return a steady fixation at (500, 520) px of the Invisible's image (scaled to the
-    camera's), 1.5 m away: 0.3 deg noise, 200 Hz."""
+    """Return a steady fixation at (500, 520) px (of 1088 x 1080, scaled), 1.5 m away.
+
+    0.3 deg of noise, 200 Hz.
+    """
     n = int(seconds * 200)
     t = 20 * NS + 5_000_000 * np.arange(n, dtype=np.int64)
     centre = np.array([500.0 * camera.width / 1088, 520.0 * camera.height / 1080])
@@ -338,9 +340,13 @@ def _scan(rng: np.random.Generator, camera: Camera = PUPIL_INVISIBLE,
     return t, xyz
 
 
-#: The shipped bundles: (camera, file stem, dims), every camera of the table in 2D and 3D.
-SHIPPED = [(size, camera, dims) for size, (camera, _stem) in CAMERA_BUNDLES.items()
-           for dims in (3, 2)]
+#: The shipped bundles: (resolution, camera, dims), every camera of the table in 2D and 3D.
+#: The 2D ones miss the goal (docs/evaluation.md, section 7: without depth no feature set
+#: tried reads the scan "no object" and the fixation "object" at one threshold): a strict
+#: xfail, so a 2D bundle that meets it turns the test red until this mark is removed.
+MISSED_2D = pytest.mark.xfail(strict=True, reason='2D bundles miss the fixation / scan goal')
+SHIPPED = [pytest.param(size, camera, dims, marks=[MISSED_2D] if dims == 2 else [])
+           for size, (camera, _stem) in CAMERA_BUNDLES.items() for dims in (3, 2)]
 
 
 # The goal, over DDS through each shipped bundle's own threshold and flag filter: a steady

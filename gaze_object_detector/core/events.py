@@ -299,8 +299,9 @@ class SampleLabeller:
 
 
 def finish_window(n: int, n_inv: int, span_ns: int, ages: tuple[int, int, int], fix_n: int,
-            fix_ns: int, sacc_n: int, amp_q: int, v_peak: float, path_q: int, disp: float,
-            labels: tuple[int, int, int], idt_n: int, depth: tuple[int, ...] | None) -> list:
+                  fix_ns: int, sacc_n: int, amp_q: int, v_peak: float, path_q: int,
+                  disp: float, labels: tuple[int, int, int], idt_n: int,
+                  depth: tuple[int, ...] | None) -> list:
     """Return the window's features from its exact aggregates (online and offline)."""
     out = [ages[0] / 1e9, ages[1] / 1e9, max(ages[2], 0) / 1e9, float(fix_n),
            fix_ns / fix_n / 1e9 if fix_n else 0.0, float(sacc_n),
@@ -426,9 +427,9 @@ class SlidingEvents:
         k0, t_first, _l, step0, _z = samples[0]
         for q in self._mono:
             q.evict(k0)
-        for q in (self._inv, self._idt):
-            while q and q[0] < k0:
-                q.popleft()
+        for fifo in (self._inv, self._idt):
+            while fifo and fifo[0] < k0:
+                fifo.popleft()
         last = self._runs[-1]
         now = run_contrib(last[0], last[2], last[3])
         tot = [c + d for c, d in zip(self._closed, now)]
@@ -436,10 +437,10 @@ class SlidingEvents:
         lab = self._labels
         depth = ((samples[-1][4], self._s1, self._s2, int(m[5]), int(m[6]))
                  if self.depth else None)
-        return finish_window(len(samples), len(self._inv), samples[-1][1] - t_first, self._ages,
-                       tot[0], tot[1], tot[2], tot[3], m[0], self._steps - step0,
-                       (m[1] - m[2]) + (m[3] - m[4]), (lab[1], lab[2], lab[3]),
-                       len(self._idt), depth)
+        return finish_window(len(samples), len(self._inv), samples[-1][1] - t_first,
+                             self._ages, tot[0], tot[1], tot[2], tot[3], m[0],
+                             self._steps - step0, (m[1] - m[2]) + (m[3] - m[4]),
+                             (lab[1], lab[2], lab[3]), len(self._idt), depth)
 
 
 def with_events(idx: np.ndarray, val: np.ndarray, n_cells: int,
