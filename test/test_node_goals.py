@@ -340,22 +340,24 @@ def _scan(rng: np.random.Generator, camera: Camera = PUPIL_INVISIBLE,
     return t, xyz
 
 
-#: The shipped bundles: (resolution, camera, dims), every camera of the table in 2D and 3D.
-#: The 2D ones miss the goal (docs/evaluation.md, section 7: without depth no feature set
-#: tried reads the scan "no object" and the fixation "object" at one threshold): a strict
-#: xfail, so a 2D bundle that meets it turns the test red until this mark is removed.
-MISSED_2D = pytest.mark.xfail(strict=True, reason='2D bundles miss the fixation / scan goal')
-SHIPPED = [pytest.param(size, camera, dims, marks=[MISSED_2D] if dims == 2 else [])
-           for size, (camera, _stem) in CAMERA_BUNDLES.items() for dims in (3, 2)]
+#: The shipped bundles: (resolution, camera, dims), every camera of the table in 2D and 3D,
+#: with each probe. Through the node's flag filter the 2D bundles read the scan right but
+#: miss the fixation (docs/evaluation.md, section 7: without depth no feature set tried
+#: reads both right at one threshold): a strict xfail, so a 2D bundle that meets it turns
+#: the test red until the mark is removed.
+MISSED_2D = pytest.mark.xfail(strict=True, reason='2D bundles miss the fixation goal')
+SHIPPED = [pytest.param(size, camera, dims, kind,
+                        marks=[MISSED_2D] if (dims, kind) == (2, 'fixation') else [])
+           for size, (camera, _stem) in CAMERA_BUNDLES.items() for dims in (3, 2)
+           for kind in ('fixation', 'scan')]
 
 
 # The goal, over DDS through each shipped bundle's own threshold and flag filter: a steady
 # fixation reads "object", a scan across the scene does not (docs/evaluation.md, "Eye-movement
 # events", for the figures and the experiments behind them).
-@pytest.mark.parametrize('kind', ['fixation', 'scan'])
-@pytest.mark.parametrize('size,camera,dims', SHIPPED)
-def test_shipped_bundle_fixation_reads_object_and_scan_does_not(harness, kind, size, camera,
-                                                                dims):
+@pytest.mark.parametrize('size,camera,dims,kind', SHIPPED)
+def test_shipped_bundle_fixation_reads_object_and_scan_does_not(harness, size, camera, dims,
+                                                                kind):
     """A node with a shipped bundle (its threshold and filter), every sample evaluated."""
     path = bundle_for(*size, dims=dims)
     h = harness(model_path=str(path))
