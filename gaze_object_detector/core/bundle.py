@@ -125,7 +125,7 @@ class Bundle:
         """Score, detection and normalised box of one dense feature vector."""
         features = np.asarray(features).ravel()
         if features.shape[0] != self.config.n_features:
-            raise FeatureConfigError(f'feature vector has {features.shape[0]} values; expected '
+            raise FeatureConfigError(f'feature vector has {features.shape[0]} cells; expected '
                                      f'{self.config.n_features} ({self.config.describe()})')
         idx = np.flatnonzero(features)
         return self.predict_sparse_one(idx, features[idx], threshold)

@@ -60,8 +60,7 @@ def event_names(dims: int) -> list[str]:
     return list(_BASE_NAMES) + (list(_DEPTH_NAMES) if dims == 3 else [])
 
 
-#: The integer fields of :class:`EventConfig` and their least values.
-_COUNTS = {'idt_min_samples': 2, 'window': 0, 'smooth_samples': 1}
+_COUNTS = {'idt_min_samples': 2, 'window': 0, 'smooth_samples': 1}   # integers, least values
 
 
 @dataclasses.dataclass(frozen=True)
