@@ -10,16 +10,10 @@ from __future__ import annotations
 
 from typing import Any
 
-from gaze_object_detector.learning.methods.moments import export, PARAMS as FOREST, summary_forest
+from gaze_object_detector.learning.methods.moments import (EVENT_PARAMS as PARAMS, export,
+                                                           summary_forest)
 
 ROLES = ('classifier', 'regressor')
-#: ``paper``: every event feature; ``tuned``: without the saccade-size features (amplitude,
-#: peak and mean velocity, dispersion, path), which read a scan of long jumps as the jump
-#: onto an object (docs/evaluation.md, "Eye-movement events").
-SACCADE_SIZE = ['sacc_amp_mean', 'v_peak', 'v_mean', 'dispersion', 'path']
-PARAMS: dict[str, dict[str, dict[str, Any]]] = {
-    preset: {role: {**FOREST[preset][role], 'exclude': SACCADE_SIZE if preset == 'tuned' else []}
-             for role in ROLES} for preset in FOREST}
 SEARCH: dict[str, dict[str, list[Any]]] = {}
 __all__ = ['export', 'make', 'PARAMS', 'ROLES', 'SEARCH']
 
