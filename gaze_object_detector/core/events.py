@@ -191,8 +191,7 @@ class SampleLabeller:
         #: The I-DT fixation the last step closed, ``(onset_ns, offset_ns, k)``, or None.
         self.closed: tuple[int, int, int] | None = None
         self._raw: deque[tuple[int, float, float]] = deque(maxlen=self.c.smooth_samples)
-        self._smooth: deque[tuple[float, float, float]] = deque(
-            maxlen=self.c.smooth_samples + 1)
+        self._smooth: deque[tuple[float, float, float]] = deque(maxlen=self.c.smooth_samples + 1)
         self._t0 = 0
         self._sacc = False
         self._label = -2
@@ -205,8 +204,9 @@ class SampleLabeller:
         self._ext = [_MonoDeque(1), _MonoDeque(-1), _MonoDeque(1), _MonoDeque(-1)]
 
     def angles(self, x: float, y: float) -> tuple[float, float]:
-        """Scene pixels to the angular coordinates (deg) of the f-theta model."""
-        return (x - self.c.cx) * self._kx, (y - self.c.cy) * self._ky
+        """Scene pixels to the angular coordinates (deg) of the f-theta model, within +-1e4."""
+        return (min(max((x - self.c.cx) * self._kx, -1e4), 1e4),
+                min(max((y - self.c.cy) * self._ky, -1e4), 1e4))
 
     def step(self, t: int, x: float, y: float) -> tuple[Any, ...]:
         """Label one valid sample and return its record.
