@@ -310,7 +310,7 @@ def test_bad_operating_parameters_stop_startup(operating_bundle):
         assert name in str(err) and re.search(allowed, str(err)), str(err)
 
 
-# ---------------------------------------------------------------- the goal (issue 13)
+# ---------------------------------------------------------------- the goal: fixation vs scan
 
 
 def _fixation(rng: np.random.Generator, camera: Camera = PUPIL_INVISIBLE,
