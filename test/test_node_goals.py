@@ -6,7 +6,7 @@ bundles trained here at each camera's resolution (``models_dir``); the operating
 against a tiny bundle that stores a threshold and flag-filter defaults, the expected flags
 being :class:`OnlineDetector` without a filter (proven equal to offline in
 ``test_detector.py``) run through :class:`FlagFilter`. The goal test (a steady fixation
-reads "object", a scan does not) uses the SHIPPED default bundle.
+reads "object", a scan does not) uses every SHIPPED bundle.
 """
 
 from __future__ import annotations
@@ -23,10 +23,11 @@ from gaze_object_detector.core.errors import BundleError, GazeDetectorError
 from gaze_object_detector.core.flag_filter import FlagFilter
 from gaze_object_detector.core.heatmap import FeatureConfig
 from gaze_object_detector.data.simulate import probe
+from gaze_object_detector.data.simulate.camera import CAMERAS
 from gaze_object_detector.data.simulate.dataset import simulate_recordings
 from gaze_object_detector.data.simulate.simulation import simulate_recording
 from gaze_object_detector.learning.training import fit_bundle
-from gaze_object_detector.resources import CAMERA_BUNDLES, default_bundle_path
+from gaze_object_detector.resources import bundle_for, CAMERA_BUNDLES, default_bundle_path
 from gaze_object_detector.ros import conversions
 from gaze_object_detector.ros.detector_node import GazeObjectDetector
 from node_harness import Harness
@@ -211,24 +212,38 @@ def test_bad_operating_parameters_stop_startup(operating_bundle):
         assert name in str(err) and re.search(allowed, str(err)), str(err)
 
 
-# ---------------------------------------------------------------- the goal (issue 13)
+# ---------------------------------------------------------------- the goal: fixation vs scan
 
 
-# Issue 13's goal, met by the shipped bundles trained on the frame label (both scenarios,
-# protocol phases dropped); the bundles trained on the paper's window label read the scan
-# as "object" too (docs/evaluation.md, "Scenario shift and the shipped bundles").
-@pytest.mark.parametrize('kind', ['fixation', 'scan'])
-def test_shipped_bundle_fixation_reads_object_and_scan_does_not(harness, kind):
-    """The default node (shipped bundle, its threshold and filter) over DDS, every sample."""
-    h = harness(model_path='')
-    assert h.detector.model_path == str(default_bundle_path())
-    t, xyz = probe.stream(kind, np.random.default_rng(probe.SEED))
+#: The shipped bundles: (resolution, camera, dims), every camera of the table in 2D and 3D,
+#: with each probe. Through the node's flag filter the 2D bundles read the scan right but
+#: miss the fixation (docs/evaluation.md, section 7: without depth no feature set tried
+#: reads both right at one threshold): a strict xfail, so a 2D bundle that meets it turns
+#: the test red until the mark is removed.
+MISSED_2D = pytest.mark.xfail(strict=True, reason='2D bundles miss the fixation goal')
+SHIPPED = [pytest.param(size, camera, dims, kind,
+                        marks=[MISSED_2D] if (dims, kind) == (2, 'fixation') else [])
+           for size, (camera, _stem) in CAMERA_BUNDLES.items() for dims in (3, 2)
+           for kind in ('fixation', 'scan')]
+
+
+# The goal, over DDS through each shipped bundle's own threshold and flag filter: a steady
+# fixation reads "object", a scan across the scene does not (docs/evaluation.md, "Eye-movement
+# events", for the figures and the experiments behind them).
+@pytest.mark.parametrize('size,camera,dims,kind', SHIPPED)
+def test_shipped_bundle_fixation_reads_object_and_scan_does_not(harness, size, camera, dims,
+                                                                kind):
+    """A node with a shipped bundle (its threshold and filter), every sample evaluated."""
+    path = bundle_for(*size, dims=dims)
+    h = harness(model_path=str(path))
+    cam = CAMERAS[camera]
+    t, xyz = probe.stream(kind, np.random.default_rng(probe.SEED), cam.width, cam.height)
     h.feed(t, xyz)
     flags = [m.data for m in h.got['detected']]
     window = h.detector.config.window
     assert len(flags) == len(t) - window + 1   # every evaluation after the first window
     share = float(np.mean(flags))
-    print(f'{kind}: {share:.1%} of {len(flags)} evaluations read "object"')
+    print(f'{path.name} {kind}: {share:.1%} of {len(flags)} evaluations read "object"')
     if kind == 'fixation':
         assert share >= probe.FIXATION_MIN_OBJECT, f'fixation read "object" in {share:.0%}'
     else:

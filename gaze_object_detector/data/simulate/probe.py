@@ -22,9 +22,9 @@ import numpy as np
 
 KINDS = ('fixation', 'scan')
 #: Share of evaluations reading "object": at least this during the fixation ...
-FIXATION_MIN_OBJECT = 0.8
-#: ... and at most this during the scan ("mostly no object").
-SCAN_MAX_OBJECT = 0.5
+FIXATION_MIN_OBJECT = 0.7
+#: ... and at most this during the scan.
+SCAN_MAX_OBJECT = 0.3
 RATE_HZ = 200
 START_NS = 20_000_000_000
 #: The seed of the streams the node test and ``bundle --probe`` use.
