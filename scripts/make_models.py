@@ -41,8 +41,8 @@ SCENARIOS = {'walk': 0, 'tabletop': 1}
 #: Grid per heatmap dimension.
 GRIDS = {3: 20, 2: 30}
 #: The ``train`` options of every shipped bundle (besides --dims, --grid and --cv).
-RECIPE = ['--classifier', 'moments', '--regressor', 'moments', '--preset', 'tuned',
-          '--window', '100', '--stride', '2', '--protocol-phases', 'drop', '--label', 'frame']
+RECIPE = ['--classifier', 'events_moments', '--regressor', 'moments', '--preset', 'tuned',
+          '--window', '100', '--stride', '4', '--protocol-phases', 'drop', '--label', 'frame']
 CV = 5
 SCORE_ATOL = 1e-6
 MAX_DIFFERENT = 0.01

@@ -6,8 +6,8 @@ Simulated Pupil Invisible data, 5 walk (seed 0) + 5 tabletop (seed 1) recordings
 T = 100, the shipped grid, protocol phases dropped, every 3rd window, frame label. Per
 feature set: a forest of the ``moments`` parameters on the window summary without the named
 features, its frame AUC across scenarios (trained on one, tested on the other, both ways)
-and the share of ``scripts/probe_bundle.py``'s fixation and scan evaluations that read
-"object" at thresholds 0.3 and 0.4 (the shipped bundles' thresholds lie near 0.3).
+and the share of the probe's (``data/simulate/probe.py``) fixation and scan evaluations
+that read "object" at thresholds 0.3 and 0.4 (the shipped bundles' thresholds lie near 0.3).
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ from gaze_object_detector.core.events import event_names, EventConfig
 from gaze_object_detector.core.heatmap import FeatureConfig
 from gaze_object_detector.core.labels import labelled_windows, LabelledWindows
 from gaze_object_detector.core.predict.moments import moment_names
+from gaze_object_detector.data.simulate import probe
 from gaze_object_detector.data.simulate.dataset import simulate_recordings
 from gaze_object_detector.learning.cv import folds
 from gaze_object_detector.learning.estimators import HeatmapMoments
@@ -28,7 +29,6 @@ from gaze_object_detector.learning.methods import make_regressor, regression_row
 from gaze_object_detector.learning.methods.moments import export, PARAMS
 from gaze_object_detector.learning.sparse import to_scipy
 import numpy as np
-from probe_bundle import streams
 from sklearn.ensemble import RandomForestClassifier
 from sklearn.metrics import roc_auc_score
 from sklearn.pipeline import Pipeline
@@ -66,7 +66,8 @@ def main(dims: int) -> None:
     reg = make_regressor('moments', 'tuned', cfg.n_features, shape=cfg.shape)
     rows = regression_rows(win.label, win.box)
     reg.fit(X[rows], win.box[rows])
-    probes = streams(w, h)
+    probes = {kind: probe.stream(kind, np.random.default_rng(probe.SEED), w, h)[1]
+              for kind in probe.KINDS}
     sets = {'all': [], 'no saccade size': SACCADE_SIZE,
             'no saccade size, no mean position': SACCADE_SIZE + ['mean_x', 'mean_y'],
             'events only, no saccade size': moment_names(dims) + SACCADE_SIZE,

@@ -61,7 +61,21 @@ def _paper_grid(tmp_path, datasets):
     assert 'knn' in tables and 'tree' in tables, tables
 
 
-CASES = {'cluster_bench.py': _cluster_bench, 'feature_subsets.py': _feature_subsets,
+def _eval_events(tmp_path, datasets):
+    out = _run([sys.executable, SCRIPTS / 'eval_events.py', '--recordings', '5', '--minutes',
+                '0.5', '--stride', '6', '--cameras', 'neon', '--dims', '2', '--methods',
+                'events', '--folds', '2'])
+    for case in ('within walk', 'within tabletop', 'walk -> tabletop', 'tabletop -> walk'):
+        assert f'| neon | 2D | events | {case} |' in out, out
+
+
+def _probe_feature_sets(tmp_path, datasets):
+    out = _run([sys.executable, SCRIPTS / 'probe_feature_sets.py', '2'])
+    assert '2D | moments only | across-scenario AUC' in out, out
+
+
+CASES = {'eval_events.py': _eval_events, 'probe_feature_sets.py': _probe_feature_sets,
+         'cluster_bench.py': _cluster_bench, 'feature_subsets.py': _feature_subsets,
          'paper_grid.sh': _paper_grid}
 
 
