@@ -154,7 +154,8 @@ def test_refuses_to_overwrite_unless_forced(tmp_path, capsys):
     assert (tmp_path / 'bags' / 'rec_a' / 'rec_a.db3').is_file()
 
 
-def test_interrupted_conversion_leaves_no_complete_looking_bag(tmp_path):
+def test_interrupted_conversion_leaves_nothing_and_reruns_without_force(tmp_path):
+    """All or nothing: rec_a was complete when rec_b failed, and it is not left behind."""
     recs = [make_recording('rec_a'), make_recording('rec_b', n=6000)]
     calls = []
 
@@ -163,19 +164,22 @@ def test_interrupted_conversion_leaves_no_complete_looking_bag(tmp_path):
         if rid == 'rec_b':
             raise KeyboardInterrupt
 
+    out = tmp_path / 'out'
     with pytest.raises(KeyboardInterrupt):
-        bag.convert_recordings(recs, tmp_path, progress=False, on_progress=interrupt)
+        bag.convert_recordings(recs, out, progress=False, on_progress=interrupt)
     assert calls[-1] == ('rec_b', 5000)  # interrupted after 5000 of rec_b's messages
-    assert sorted(p.name for p in tmp_path.iterdir()) == ['rec_a']  # no rec_b, no temp
-    assert_same(bag.read_bag_recording(tmp_path / 'rec_a'), recs[0])
+    assert not out.exists()   # no rec_a, no rec_b, no temporary, no folder made for them
 
     def generator():
         yield make_recording('rec_c')
         raise KeyboardInterrupt
 
+    out.mkdir()
     with pytest.raises(KeyboardInterrupt):
-        bag.convert_recordings(generator(), tmp_path, progress=False)
-    assert sorted(p.name for p in tmp_path.iterdir()) == ['rec_a', 'rec_c']
+        bag.convert_recordings(generator(), out, progress=False)
+    assert list(out.iterdir()) == []
+    assert bag.convert_recordings(recs, out, progress=False) == [out / 'rec_a', out / 'rec_b']
+    assert_same(bag.read_bag_recording(out / 'rec_a'), recs[0])
 
 
 def test_bad_input_is_a_clear_error(tmp_path):

@@ -27,15 +27,14 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Sequence
 from functools import lru_cache
+import os
 from pathlib import Path
-import shutil
 import sqlite3
 import struct
 import sys
-import tempfile
 from typing import Any, Literal
 
-from gaze_object_detector._fs import check_output, replace_folder
+from gaze_object_detector._fs import check_output
 from gaze_object_detector.bags import custom, files
 from gaze_object_detector.bags.custom import CUSTOM_KEY
 from gaze_object_detector.core.errors import BagError, RecordingError
@@ -173,19 +172,21 @@ def write_bag(rec: Recording, out: Path | str, storage: str = 'mcap', force: boo
         BagError: unknown storage, the bag exists (without ``force``), a timestamp that
             cannot be stored, or a write failure.
     """
+    with files.Staging(Path(out)) as staging:
+        return _stage_bag(rec, staging, storage, force, progress)
+
+
+def _stage_bag(rec: Recording, staging: files.Staging, storage: str, force: bool,
+               progress: Callable[[int], None] | None) -> Path:
+    """Write the bag of ``rec`` into ``staging``; it moves into place when staging commits."""
     if storage not in _PLUGINS:
         raise BagError(f'storage {storage!r} is not supported; use one of {list(STORAGES)}')
-    out = Path(out)
+    out = staging.out
     target = out / rec.recording_id
     if target.exists() and not force:
         raise BagError(f'{target}: already exists (use force/--force to replace it)')
     files.remove_stale(out, rec.recording_id)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f'.{rec.recording_id}.', suffix=files.TMP_SUFFIX,
-                                    dir=out))
-    except OSError as err:
-        raise BagError(f'{out}: cannot create the output folder: {err.strerror}') from err
+    tmp = staging.folder(rec.recording_id)
     try:
         writer = Writer(tmp / rec.recording_id, version=BAG_VERSION,
                         storage_plugin=_PLUGINS[storage])
@@ -194,12 +195,10 @@ def write_bag(rec: Recording, out: Path | str, storage: str = 'mcap', force: boo
             rec.boxes))
         with writer:
             _write_messages(writer, rec, progress)
-        replace_folder(tmp / rec.recording_id, target)
     except _WRITE_ERRORS as err:
         raise BagError(f'{target}: cannot write the bag of recording {rec.recording_id!r}: '
                        f'{getattr(err, "strerror", None) or err}') from err
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+    staging.add(tmp / rec.recording_id, target)
     return target
 
 
@@ -209,9 +208,12 @@ def convert_recordings(recordings: Iterable[Recording], out: Path | str, storage
                        total: int | None = None) -> list[Path]:
     """Write one bag per recording into ``out``; see :func:`write_bag`.
 
-    Existing bags are refused before anything is written (unless ``force``) when
-    ``recordings`` is a sequence. ``on_progress(recording_id, n_new_messages)`` is called
-    while writing (an exception raised there aborts the conversion cleanly).
+    All or nothing (:class:`~gaze_object_detector.bags.files.Staging`): the bags are moved
+    into place together once every one is written, so a failed or interrupted run leaves
+    ``out`` as it was and a re-run needs no ``--force``. Existing bags are refused before
+    anything is written (unless ``force``) when ``recordings`` is a sequence.
+    ``on_progress(recording_id, n_new_messages)`` is called while writing (an exception
+    raised there aborts the conversion cleanly).
     """
     out = Path(out)
     if isinstance(recordings, Sequence):
@@ -225,21 +227,17 @@ def convert_recordings(recordings: Iterable[Recording], out: Path | str, storage
     from tqdm import tqdm
 
     paths: list[Path] = []
-    created = [p for p in (out, *out.parents) if not p.exists()]
-    try:
-        with tqdm(total=total, unit='msg', unit_scale=True, disable=not progress,
-                  desc='convert', file=sys.stderr) as bar:
-            for rec in recordings:
-                bar.set_postfix_str(rec.recording_id)
+    with files.Staging(out) as staging, tqdm(total=total, unit='msg', unit_scale=True,
+                                             disable=not progress, desc='convert',
+                                             file=sys.stderr) as bar:
+        for rec in recordings:
+            bar.set_postfix_str(rec.recording_id)
 
-                def hook(n: int, rid: str = rec.recording_id) -> None:
-                    bar.update(n)
-                    if on_progress is not None:
-                        on_progress(rid, n)
-                paths.append(write_bag(rec, out, storage=storage, force=force, progress=hook))
-    except BaseException:
-        files.remove_empty(created)
-        raise
+            def hook(n: int, rid: str = rec.recording_id) -> None:
+                bar.update(n)
+                if on_progress is not None:
+                    on_progress(rid, n)
+            paths.append(_stage_bag(rec, staging, storage, force, hook))
     return paths
 
 
@@ -266,26 +264,59 @@ def find_bags(path: Path | str) -> list[Path]:
         BagError: no bag there.
     """
     path = Path(path)
-    if (path / 'metadata.yaml').is_file():
+    if _lexists(path / 'metadata.yaml'):
         return [path]
     if path.is_dir():
         bags = sorted(p for p in path.iterdir()
-                      if not p.name.startswith('.') and (p / 'metadata.yaml').is_file())
+                      if not p.name.startswith('.') and _lexists(p / 'metadata.yaml'))
         if bags:
             return bags
     raise BagError(f'{path}: not a rosbag2 bag (no metadata.yaml) nor a folder of bags')
 
 
+def _lexists(path: Path) -> bool:
+    return os.path.lexists(path)
+
+
 def open_reader(path: Path) -> Reader:
-    """Open a bag folder with rosbags (the caller closes it); BagError if it is not one."""
-    if not (path / 'metadata.yaml').is_file():
+    """Open a bag folder with rosbags (the caller closes it); BagError if it is not one.
+
+    ``metadata.yaml`` and the data files it lists must be regular files (a FIFO would block
+    for ever); whatever rosbags raises on a damaged file (``struct.error``, ``MemoryError``,
+    ``OverflowError``, ...) becomes one BagError naming the bag.
+    """
+    if not _lexists(path / 'metadata.yaml'):
         raise BagError(f'{path}: not a rosbag2 bag (no metadata.yaml)')
+    files.check_regular(path / 'metadata.yaml', 'bag metadata')
+    data = files.listed_data_files(path)
+    for name in data:
+        files.check_regular(name, 'bag data file')
+    reader = Reader(path)
     try:
-        reader = Reader(path)
         reader.open()
-    except (ReaderError, OSError, KeyError, ValueError) as err:
-        raise BagError(f'{path}: cannot open the bag: {err}') from err
+    except Exception as err:  # noqa: B902 - rosbags raises assorted errors on bad data
+        damaged = ' or '.join(['metadata.yaml', *(p.name for p in data)])
+        raise BagError(f'{path}: cannot open the bag, {damaged} is damaged: '
+                       f'{_error_name(err)}: {str(err)[:200]}') from err
     return reader
+
+
+def _error_name(err: BaseException) -> str:
+    """``struct.error`` rather than ``error``; builtins and rosbags' errors by their name."""
+    cls = type(err)
+    return f'{cls.__module__}.{cls.__name__}' if cls.__name__ == 'error' else cls.__name__
+
+
+def check_counts(path: Path, counts: dict[str, int], connections: Sequence[Any]) -> None:
+    """Raise a BagError when a full read found other message counts than metadata.yaml states.
+
+    A damaged mcap summary can make rosbags skip chunks without an error; this catches it.
+    """
+    for topic, n in counts.items():
+        expected = sum(c.msgcount for c in connections if c.topic == topic)
+        if n != expected:
+            raise BagError(f'{path}: the bag data is damaged: reading it gave {n} {topic} '
+                           f'message(s), its metadata.yaml counts {expected}')
 
 
 def _custom(reader: Reader) -> dict[str, str]:
@@ -384,8 +415,9 @@ def read_bag_recording(path: Path | str) -> Recording:
                 raws[conn.topic].append(bytes(raw))
                 stamps[conn.topic].append(t)
         except Exception as err:  # noqa: B902 - rosbags raises assorted errors on bad data
-            raise BagError(f'{path}: cannot read the bag: {type(err).__name__}: {err}') \
-                from err
+            raise BagError(f'{path}: cannot read the bag: {_error_name(err)}: '
+                           f'{str(err)[:200]}') from err
+        check_counts(path, {c.topic: len(raws[c.topic]) for c in wanted}, wanted)
     finally:
         reader.close()
     gaze_t, gaze_xyz = _decode_gaze(raws[GAZE_TOPIC], path)
@@ -407,25 +439,32 @@ def read_bag_recording(path: Path | str) -> Recording:
 def bags_to_dataset(bags: Path | str, dataset: Path | str, force: bool = False) -> list[Path]:
     """Write the recordings of a bag (or a folder of bags) into a native-layout dataset.
 
+    All or nothing, as :func:`convert_recordings`: a bag that cannot be read or a write
+    failure leaves ``dataset`` as it was.
+
     Raises:
         OutputError: ``dataset`` equals, contains or lies inside ``bags``.
         BagError: a bag cannot be read, or a recording cannot be written (disk full,
-            read-only); the folders this run created are removed again.
+            read-only).
+        RecordingError: a recording exists (without ``force``).
     """
     dataset = Path(dataset)
     check_output(dataset, [bags], force=True, what='dataset')
     paths = find_bags(bags)
-    created = [p for p in (dataset, *dataset.parents) if not p.exists()]
     written: list[Path] = []
-    try:
+    with files.Staging(dataset, kind='rec') as staging:
         for path in paths:
             rec = read_bag_recording(path)
+            target = dataset / rec.recording_id
+            if target.exists() and not force:
+                raise RecordingError(f'{target}: already exists (use overwrite/--force to '
+                                     'replace it)')
+            tmp = staging.folder(rec.recording_id)
             try:
-                written.append(rec_mod.write_recording(rec, dataset, overwrite=force))
+                rec_mod.write_recording(rec, tmp)
             except (OSError, sqlite3.Error) as err:
                 raise BagError(f'{path}: cannot write recording {rec.recording_id!r} into '
                                f'{dataset}: {getattr(err, "strerror", None) or err}') from err
-    except BaseException:
-        files.remove_empty(created)
-        raise
+            staging.add(tmp / rec.recording_id, target)
+            written.append(target)
     return written

@@ -53,6 +53,12 @@ def _add_replay_arguments(p: argparse.ArgumentParser) -> None:
                    help='publisher history depth instead of the recorded one (deeper lets '
                         'slow reliable subscribers keep up; with --rate 0 the default is '
                         'the largest topic of the bag)')
+    p.add_argument('--max-gap', type=_max_gap, default=None, metavar='S',
+                   help='a gap of more than S seconds of bag time between two messages is '
+                        'skipped, with a warning (default 60)')
+    p.add_argument('--ack-timeout', type=_seconds, default=None, metavar='S',
+                   help='longest wait for reliable subscribers to acknowledge (default 10); '
+                        'then replay goes on with a warning')
     p.add_argument('--quiet', action='store_true', help='no progress line')
     p.set_defaults(func=_run_replay)
 
@@ -80,6 +86,13 @@ def _replay_rate(text: str) -> float:
 
 def _start_seconds(text: str) -> float:
     return _number(text, 0.0, float(2**31), '[0, 2^31] seconds')
+
+
+def _max_gap(text: str) -> float:
+    from gaze_object_detector.ros.replay_pacing import MAX_MAX_GAP_S, MIN_MAX_GAP_S
+
+    return _number(text, MIN_MAX_GAP_S, MAX_MAX_GAP_S,
+                   f'[{MIN_MAX_GAP_S:g}, {MAX_MAX_GAP_S:g}] seconds')
 
 
 def _seconds(text: str) -> float:
@@ -179,11 +192,17 @@ def _run_replay(args: argparse.Namespace) -> int:
         print('warning: replay: --delay is deprecated; use --wait-timeout (it waits for '
               'subscribers on the gaze topic only)', file=sys.stderr)
         wait_for, timeout = (wait_for if args.delay > 0 else 0), args.delay
+    pacing = {name: value for name, value in (('max_gap_s', args.max_gap),
+                                              ('ack_timeout_s', args.ack_timeout))
+              if value is not None}
     stats = bag_player.replay(args.bag, rate=args.rate, loop=args.loop, clock=args.clock,
                               start_s=args.start, topics=args.topics, wait_for=wait_for,
                               wait_timeout_s=timeout, progress=not args.quiet,
-                              ros_args=args.ros_args, depth=args.depth)
+                              ros_args=args.ros_args, depth=args.depth, **pacing)
     print(stats.summary())
+    line = stats.pacing_line(args.rate)
+    if line is not None:
+        print(line)
     return 130 if stats.interrupted else 0
 
 
