@@ -164,8 +164,8 @@ def small_bag(tmp_path_factory):
 @settings(max_examples=60, deadline=None,
           suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(back=st.integers(1, 2500), mask=st.integers(1, 255))
-def test_fuzz_a_flipped_summary_byte_reads_back_equal_or_is_a_bag_error(tmp_path_factory,
-                                                                       small_bag, back, mask):
+def test_fuzz_a_flipped_summary_byte_reads_back_equal_or_is_a_bag_error(
+        tmp_path_factory, small_bag, back, mask):
     """Never a foreign exception, never a silently different recording."""
     rec, path, data = small_bag
     folder = tmp_path_factory.mktemp('flip') / 'rec_s'

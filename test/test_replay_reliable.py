@@ -60,8 +60,8 @@ print(' '.join(map(str, got)), flush=True)
 """
 
 
-def test_a_subscriber_that_stalls_for_a_second_still_gets_every_message(tmp_path,
-                                                                       publisher_node):
+def test_a_subscriber_stalled_for_a_second_still_gets_every_message(tmp_path,
+                                                                    publisher_node):
     """The subscriber's process is stopped (SIGSTOP) for 1 s mid-stream, then resumed.
 
     It does not acknowledge while stopped; a history of the recorded 100 messages then
@@ -143,7 +143,7 @@ def test_the_slow_down_is_one_line_saying_by_how_much():
 
 
 def _bag_with_times(folder, times):
-    """A /gaze bag written with rosbags directly, its messages at the given bag times."""
+    """Write a /gaze bag with rosbags directly, its messages at the given bag times."""
     store = bag.typestore()
     types = store.types
     msg = types[bag.POINT_STAMPED](types['std_msgs/msg/Header'](

@@ -15,6 +15,7 @@ conversion of the same recording removes with a warning.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 import errno
 import glob
 import logging
@@ -23,6 +24,7 @@ from pathlib import Path, PurePath
 import stat
 import tempfile
 from types import TracebackType
+from typing import Any
 
 from gaze_object_detector._fs import (make_parents, remove_if_empty, remove_paths,
                                       replace_folder, stale_temporaries,
@@ -57,7 +59,7 @@ class Staging:
     """
 
     def __init__(self, out: Path, kind: str = TMP_KIND) -> None:
-        """Stage outputs for the folder ``out``."""
+        """Prepare to stage outputs for the folder ``out``."""
         self.out = out
         self.kind = kind
         self._created: list[Path] = []
@@ -76,8 +78,8 @@ class Staging:
     def folder(self, name: str) -> Path:
         """Return a new hidden temporary folder for the output ``name``."""
         try:
-            tmp = Path(tempfile.mkdtemp(prefix=f'.{name}.', suffix=f'.{self.kind}{_FS_SUFFIX}',
-                                           dir=self.out))
+            suffix = f'.{self.kind}{_FS_SUFFIX}'
+            tmp = Path(tempfile.mkdtemp(prefix=f'.{name}.', suffix=suffix, dir=self.out))
         except OSError as err:
             raise BagError(f'{self.out}: cannot create a folder there: {err.strerror}') \
                 from err
@@ -130,7 +132,9 @@ def check_regular(path: Path, what: str) -> None:
 
 
 def listed_data_files(bag: Path) -> list[Path]:
-    """The data files the bag's ``metadata.yaml`` lists (as rosbags opens them); [] if unsure.
+    """Return the data files the bag's ``metadata.yaml`` lists (as rosbags opens them).
+
+    [] when unsure.
 
     A ``metadata.yaml`` that does not parse is left to rosbags, which names the problem.
     """
@@ -144,3 +148,21 @@ def listed_data_files(bag: Path) -> list[Path]:
     if not isinstance(names, list):
         return []
     return [bag / PurePath(name).name for name in names if isinstance(name, str)]
+
+
+def error_name(err: BaseException) -> str:
+    """``struct.error`` rather than ``error``; builtins and rosbags' errors by their name."""
+    cls = type(err)
+    return f'{cls.__module__}.{cls.__name__}' if cls.__name__ == 'error' else cls.__name__
+
+
+def check_counts(path: Path, counts: dict[str, int], connections: Sequence[Any]) -> None:
+    """Raise a BagError when a full read found other message counts than metadata.yaml states.
+
+    A damaged mcap summary can make rosbags skip chunks without an error; this catches it.
+    """
+    for topic, n in counts.items():
+        expected = sum(c.msgcount for c in connections if c.topic == topic)
+        if n != expected:
+            raise BagError(f'{path}: the bag data is damaged: reading it gave {n} {topic} '
+                           f'message(s), its metadata.yaml counts {expected}')

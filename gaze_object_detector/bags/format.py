@@ -43,7 +43,7 @@ from gaze_object_detector.data.recording import Recording
 import numpy as np
 from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness, QosReliability,
                                 QosTime)
-from rosbags.rosbag2 import Reader, ReaderError, StoragePlugin, Writer, WriterError
+from rosbags.rosbag2 import Reader, StoragePlugin, Writer, WriterError
 from rosbags.typesys import get_typestore, Stores
 
 GAZE_TOPIC = '/gaze'
@@ -264,18 +264,14 @@ def find_bags(path: Path | str) -> list[Path]:
         BagError: no bag there.
     """
     path = Path(path)
-    if _lexists(path / 'metadata.yaml'):
+    if os.path.lexists(path / 'metadata.yaml'):
         return [path]
     if path.is_dir():
         bags = sorted(p for p in path.iterdir()
-                      if not p.name.startswith('.') and _lexists(p / 'metadata.yaml'))
+                      if not p.name.startswith('.') and os.path.lexists(p / 'metadata.yaml'))
         if bags:
             return bags
     raise BagError(f'{path}: not a rosbag2 bag (no metadata.yaml) nor a folder of bags')
-
-
-def _lexists(path: Path) -> bool:
-    return os.path.lexists(path)
 
 
 def open_reader(path: Path) -> Reader:
@@ -285,7 +281,7 @@ def open_reader(path: Path) -> Reader:
     for ever); whatever rosbags raises on a damaged file (``struct.error``, ``MemoryError``,
     ``OverflowError``, ...) becomes one BagError naming the bag.
     """
-    if not _lexists(path / 'metadata.yaml'):
+    if not os.path.lexists(path / 'metadata.yaml'):
         raise BagError(f'{path}: not a rosbag2 bag (no metadata.yaml)')
     files.check_regular(path / 'metadata.yaml', 'bag metadata')
     data = files.listed_data_files(path)
@@ -297,26 +293,8 @@ def open_reader(path: Path) -> Reader:
     except Exception as err:  # noqa: B902 - rosbags raises assorted errors on bad data
         damaged = ' or '.join(['metadata.yaml', *(p.name for p in data)])
         raise BagError(f'{path}: cannot open the bag, {damaged} is damaged: '
-                       f'{_error_name(err)}: {str(err)[:200]}') from err
+                       f'{files.error_name(err)}: {str(err)[:200]}') from err
     return reader
-
-
-def _error_name(err: BaseException) -> str:
-    """``struct.error`` rather than ``error``; builtins and rosbags' errors by their name."""
-    cls = type(err)
-    return f'{cls.__module__}.{cls.__name__}' if cls.__name__ == 'error' else cls.__name__
-
-
-def check_counts(path: Path, counts: dict[str, int], connections: Sequence[Any]) -> None:
-    """Raise a BagError when a full read found other message counts than metadata.yaml states.
-
-    A damaged mcap summary can make rosbags skip chunks without an error; this catches it.
-    """
-    for topic, n in counts.items():
-        expected = sum(c.msgcount for c in connections if c.topic == topic)
-        if n != expected:
-            raise BagError(f'{path}: the bag data is damaged: reading it gave {n} {topic} '
-                           f'message(s), its metadata.yaml counts {expected}')
 
 
 def _custom(reader: Reader) -> dict[str, str]:
@@ -415,9 +393,9 @@ def read_bag_recording(path: Path | str) -> Recording:
                 raws[conn.topic].append(bytes(raw))
                 stamps[conn.topic].append(t)
         except Exception as err:  # noqa: B902 - rosbags raises assorted errors on bad data
-            raise BagError(f'{path}: cannot read the bag: {_error_name(err)}: '
+            raise BagError(f'{path}: cannot read the bag: {files.error_name(err)}: '
                            f'{str(err)[:200]}') from err
-        check_counts(path, {c.topic: len(raws[c.topic]) for c in wanted}, wanted)
+        files.check_counts(path, {c.topic: len(raws[c.topic]) for c in wanted}, wanted)
     finally:
         reader.close()
     gaze_t, gaze_xyz = _decode_gaze(raws[GAZE_TOPIC], path)

@@ -19,7 +19,7 @@ import sys
 import time
 from typing import Any
 
-from gaze_object_detector.bags import format as bag_format
+from gaze_object_detector.bags import files as bag_files, format as bag_format
 from gaze_object_detector.core.errors import BagError
 from gaze_object_detector.ros import replay_pacing
 from gaze_object_detector.ros.replay_pacing import sleep_until  # noqa: F401 - public here
@@ -318,7 +318,7 @@ class BagPlayer:
                 return True
         schedule.end()
         if self.start_ns == self._reader.start_time:
-            bag_format.check_counts(self.path, counts, self.connections)
+            bag_files.check_counts(self.path, counts, self.connections)
         return True
 
 
@@ -339,8 +339,7 @@ def replay(bag: Path | str, rate: float = 1.0, loop: bool = False, clock: bool =
     Args:
         bag: Bag folder.
         rate: Speed factor; ``math.inf`` (or 0) = as fast as possible.
-        loop: Replay again and again until Ctrl-C.
-        clock: Publish ``/clock``.
+        loop, clock: Replay again and again until Ctrl-C; publish ``/clock``.
         start_s: Skip the first seconds.
         topics: Only these topics.
         wait_for: Wait for this many subscribers on the gaze topic(s) (the bag's
@@ -349,8 +348,7 @@ def replay(bag: Path | str, rate: float = 1.0, loop: bool = False, clock: bool =
         progress: Print a progress line on stderr.
         ros_args: ROS arguments (``--ros-args ...``) for the node.
         depth: Publisher history depth instead of the recorded one.
-        max_gap_s: Longer gaps of bag time are skipped, with a warning.
-        ack_timeout_s: Longest wait for one batch of acknowledgements.
+        max_gap_s, ack_timeout_s: See :class:`BagPlayer`.
 
     Raises:
         BagError: not a bag, unreadable data, a rate or start outside the allowed range.

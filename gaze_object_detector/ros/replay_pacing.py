@@ -164,7 +164,8 @@ class AckGate:
 
     def flush(self, timeout_s: float | None = None) -> bool:
         """Wait for the acknowledgements of everything sent; False if one timed out."""
-        return all([self._wait(topic, timeout_s, count=False) for topic in self.publishers])
+        results = [self._wait(topic, timeout_s, count=False) for topic in self.publishers]
+        return all(results)
 
     def _wait(self, topic: str, timeout_s: float | None = None, count: bool = True) -> bool:
         from rclpy.duration import Duration
