@@ -13,32 +13,11 @@ from gaze_object_detector.ros import bag_player, replay_pacing
 import numpy as np
 import pytest
 from rosbags.rosbag2 import Writer
+import test_bag
 from test_bag import Listener, make_recording, stamp
 
-DOMAIN_ID = 150 + os.getpid() % 50
-
-
-@pytest.fixture
-def publisher_node():
-    import rclpy
-    from rclpy.context import Context
-
-    context = Context()
-    rclpy.init(context=context, domain_id=DOMAIN_ID)
-    node = rclpy.create_node('player', context=context)
-    yield node
-    node.destroy_node()
-    rclpy.shutdown(context=context)
-
-
-def _play(path, node, listener, **kwargs):
-    play_args = {k: kwargs.pop(k) for k in ('loop', 'should_stop') if k in kwargs}
-    with bag_player.BagPlayer(path, node, topics=['/gaze'], **kwargs) as player:
-        assert player.wait_for_subscribers(1, 10.0)
-        assert listener.wait_matched(['/gaze'])
-        stats = player.play(**play_args)
-        acked = player.wait_for_acks(30.0)
-    return stats, acked
+publisher_node = test_bag.publisher_node   # the same fixture, on test_bag's domain id
+DOMAIN_ID = test_bag.DOMAIN_ID
 
 
 _SUBSCRIBER = """
