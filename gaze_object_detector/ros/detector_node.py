@@ -26,8 +26,8 @@ from gaze_object_detector.core.detector import (check_resolution, DEFAULT_RATE_H
                                                 DENSE_MAX_CELLS, Detection, MAX_RATE_HZ,
                                                 MIN_RATE_HZ, NS_PER_S, OnlineDetector,
                                                 OPERATING, schedule_problem)
-from gaze_object_detector.core.strings import frame_id_problem, MAX_FRAME_ID_CHARS
 from gaze_object_detector.core.errors import GazeDetectorError
+from gaze_object_detector.core.strings import frame_id_problem, MAX_FRAME_ID_CHARS
 from gaze_object_detector.resources import bundle_for, DEFAULT_RESOLUTION
 from gaze_object_detector.ros import conversions
 from gaze_object_detector.ros.conversions import LegacyMessages, stamp_ns
