@@ -463,6 +463,15 @@ def test_symlinked_duplicate_recording_is_refused(ds: Path, tmp_path: Path) -> N
     assert not (tmp_path / 'b.npz').exists()
 
 
+def test_a_dataset_given_twice_is_refused(ds: Path, tmp_path: Path) -> None:
+    (tmp_path / 'again').symlink_to(ds)
+    for second in (ds, tmp_path / 'again'):
+        argv = ['train', ds, second, '--window', '40', '--grid', '4', '--dims', '2',
+                '--out', tmp_path / 'b.npz']
+        one_error(argv, f'dataset {second} is given twice', inputs=(ds,))
+    assert not (tmp_path / 'b.npz').exists()
+
+
 def test_gaze_without_z_column_is_refused(ds: Path) -> None:
     gaze = ds / 'rec1' / 'gaze.csv'
     rows = [line.rsplit(',', 1)[0] for line in gaze.read_text().splitlines()]

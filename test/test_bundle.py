@@ -8,6 +8,7 @@ import zipfile
 
 from gaze_object_detector import resources
 from gaze_object_detector.core import bundle as bd
+from gaze_object_detector.core.checksum import sha256_of
 from gaze_object_detector.core.errors import BundleError, FeatureConfigError
 from gaze_object_detector.core.heatmap import FeatureConfig, SlidingHeatmap
 from gaze_object_detector.core.labels import labelled_windows
@@ -84,7 +85,7 @@ def _copy(path: Path, tmp: Path, data: bytes | None = None) -> Path:
 
 
 def _reseal(path: Path) -> None:
-    bd.sidecar_path(path).write_text(f'{bd._sha256(path)}  {path.name}\n')
+    bd.sidecar_path(path).write_text(f'{sha256_of(path)}  {path.name}\n')
 
 
 def test_missing_file_and_missing_checksum(saved, tmp_path) -> None:
@@ -433,3 +434,19 @@ def test_probe_streams() -> None:
     assert np.all((scan[:, 2] >= 2.0) & (scan[:, 2] <= 12.0))
     with pytest.raises(SimulationError, match='unknown stream'):
         probe.stream('saccade', np.random.default_rng(0))
+
+
+def test_unusable_checksum_files_and_links_are_named(saved, tmp_path) -> None:
+    """An empty or malformed sidecar, a broken link and a link loop each say what they are."""
+    copy = _copy(saved[1], tmp_path)
+    for text in ('', '\n', 'not-a-digest  copy.npz\n'):
+        bd.sidecar_path(copy).write_text(text)
+        with pytest.raises(BundleError, match='holds no SHA-256 digest'):
+            bd.load_bundle(copy)
+    broken = tmp_path / 'broken.npz'
+    broken.symlink_to(tmp_path / 'nowhere.npz')
+    loop = tmp_path / 'loop.npz'
+    loop.symlink_to(loop)
+    for link in (broken, loop):
+        with pytest.raises(BundleError, match='a broken or looping symbolic link'):
+            bd.load_bundle(link)

@@ -250,6 +250,11 @@ OPTIONS = (
      lambda v: 0 <= v <= 2**31),
     (['import', 'box-tracks', 'gt', '--gaze', 'G', '--out', 'o', '--margin'],
      lambda v: 0 <= v <= 65536),
+    (['demo', '--domain-id'], lambda v: 0 <= v <= 232),
+    (['demo', '--eval-rate'], lambda v: v == 0 or 0.001 <= v <= 10000),
+    (['bench', 'heatmap', '--seed'], lambda v: 0 <= v < 2**32),
+    (['adapt', 'B', 'DS', '--out', 'n.npz', '--jobs'], lambda v: v == -1 or 1 <= v <= 1024),
+    (['learning-curve', 'B', '--minutes'], lambda v: 0 <= v <= 600),
 )
 VALUES = st.one_of(st.sampled_from(HUGE + ('2', '0.5', '1', '100', '101', '-1', '0x10')),
                    st.integers(-2**80, 2**80).map(str),

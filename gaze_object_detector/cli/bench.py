@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from gaze_object_detector.cli.args import positive_float, positive_int, split_methods
+from gaze_object_detector.core.ranges import DOMAIN_ID, EVAL_RATE_HZ, SEED
 
 
 def _add_bench_models(bench: argparse._SubParsersAction) -> None:
@@ -56,12 +57,12 @@ def _add_bench_node(bench: argparse._SubParsersAction) -> None:
                    help='seconds per rate (default 3)')
     b.add_argument('--reliable', action='store_true',
                    help="reliable QoS (default: best effort, as the node's default)")
-    b.add_argument('--domain-id', type=int, default=None,
+    b.add_argument('--domain-id', type=DOMAIN_ID, default=None,
                    help='ROS domain id (default: derived from the process id)')
     b.add_argument('--depth', type=positive_int, default=10,
                    help='QoS history depth of gaze and answers on both sides (default 10, '
                         "the node's default)")
-    b.add_argument('--eval-rate-hz', type=float, default=30.0,
+    b.add_argument('--eval-rate-hz', type=EVAL_RATE_HZ, default=30.0,
                    help='also measure the detector evaluating at this rate of message time '
                         '(default 30, once per scene frame; 0 to skip)')
     b.add_argument('--plain-rclpy', action='store_true',
@@ -111,7 +112,7 @@ def _add_bench_bridge(bench: argparse._SubParsersAction) -> None:
     b.add_argument('--rates', type=positive_float, nargs='+', default=None, metavar='HZ',
                    help='rates to try (default 200 500 1000 2000 4000, stopping at the first '
                         'with loss)')
-    b.add_argument('--domain-id', type=positive_int, default=None,
+    b.add_argument('--domain-id', type=DOMAIN_ID, default=None,
                    help='ROS domain id (default: derived from the process id)')
     b.set_defaults(func=_run_bench_bridge)
 
@@ -129,7 +130,7 @@ def _add_bench_commands(sub: argparse._SubParsersAction) -> None:
     bench = p.add_subparsers(dest='bench', metavar='WHAT', required=True)
     b = bench.add_parser('heatmap', help='online update cost vs rebuilding; batch speed')
     b.add_argument('--samples', type=positive_int, default=20000)
-    b.add_argument('--seed', type=int, default=0)
+    b.add_argument('--seed', type=SEED, default=0)
     b.set_defaults(func=_run_bench_heatmap)
     _add_bench_node(bench)
     _add_bench_models(bench)

@@ -9,6 +9,7 @@ import sys
 
 from gaze_object_detector.cli.args import positive_float, positive_int
 from gaze_object_detector.cli.run import run_command
+from gaze_object_detector.core.ranges import DOMAIN_ID, EVAL_RATE_HZ
 
 
 def _add_node_commands(sub: argparse._SubParsersAction) -> None:
@@ -158,10 +159,10 @@ def _add_bag_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument('--rate', type=positive_float, default=10.0,
                    help='replay speed factor (default 10; lower it if the latency grows '
                         'because the node cannot keep up)')
-    p.add_argument('--eval-rate', type=float, default=30.0, metavar='HZ',
+    p.add_argument('--eval-rate', type=EVAL_RATE_HZ, default=30.0, metavar='HZ',
                    help="the node's eval_rate_hz (default 30: once per scene frame; "
                         '0 = every gaze sample)')
-    p.add_argument('--domain-id', type=int, default=None,
+    p.add_argument('--domain-id', type=DOMAIN_ID, default=None,
                    help='ROS domain id (default: a free one derived from the process id)')
     p.add_argument('--plot', type=Path, metavar='FILE.png',
                    help='plot detections and box centres against the ground truth')

@@ -9,7 +9,6 @@ loading needs neither scikit-learn nor pickle and gives the same results with Ub
 
 from __future__ import annotations
 
-import hashlib
 import io
 import json
 import os
@@ -18,7 +17,9 @@ import tempfile
 from typing import Any
 import zipfile
 
-from gaze_object_detector._fs import atomic_write_text
+from gaze_object_detector._fs import atomic_write_text, name_target
+from gaze_object_detector.core.checksum import check_file, sha256_of, sidecar_path
+from gaze_object_detector.core.checksum import verify as verify_bundle
 from gaze_object_detector.core.errors import BundleError, FeatureConfigError, GazeDetectorError
 from gaze_object_detector.core.flag_filter import check_filter_spec, check_threshold
 from gaze_object_detector.core.heatmap import FeatureConfig
@@ -31,20 +32,6 @@ import numpy as np
 FORMAT = 'gaze-object-detector-bundle'
 FORMAT_VERSION = 1
 _META_KEY = '__metadata__'
-
-
-def _sha256(path: Path) -> str:
-    digest = hashlib.sha256()
-    with open(path, 'rb') as fh:
-        for block in iter(lambda: fh.read(1 << 20), b''):
-            digest.update(block)
-    return digest.hexdigest()
-
-
-def sidecar_path(path: Path | str) -> Path:
-    """Return the checksum file beside a bundle: ``<bundle>.sha256``."""
-    path = Path(path)
-    return path.with_name(path.name + '.sha256')
 
 
 class Bundle:
@@ -242,13 +229,14 @@ def save_bundle(bundle: Bundle, path: Path | str) -> Path:
             fh.flush()
             os.fsync(fh.fileno())
         apply_default_mode(Path(tmp))
-        digest = _sha256(Path(tmp))
+        digest = sha256_of(Path(tmp))
         side_tmp.write_text(f'{digest}  {path.name}\n')
         os.replace(tmp, path)
         os.replace(side_tmp, side)
-    except BaseException:
+    except BaseException as err:
         for leftover in (Path(tmp), side_tmp):
             leftover.unlink(missing_ok=True)
+        name_target(err, path)   # a full disk's write() names no file
         raise
     bundle.path = path
     bundle.metadata = {k: v for k, v in meta.items() if k != 'models'}
@@ -275,42 +263,6 @@ def _json_default(obj: Any) -> Any:
 #: Default limit of a bundle's arrays once decompressed (``load_bundle(max_bytes=...)``,
 #: ``--max-bundle-mb``): about 20 x the largest shipped bundle (1.4 MB of arrays).
 DEFAULT_MAX_BYTES = 32 * 1024 * 1024
-
-
-def _check_file(path: Path) -> None:
-    if path.is_dir():
-        raise BundleError(f'bundle {path}: is a directory; give the bundle file (.npz)')
-    if not path.exists():
-        raise BundleError(f'bundle not found: {path} (train one with `gaze-object-detector '
-                          'train DATASET ... --out FILE.npz`, or use the shipped models/)')
-    if not path.is_file():
-        raise BundleError(f'bundle {path}: not a regular file')
-
-
-def verify_bundle(path: Path | str) -> str:
-    """Check the file against ``<path>.sha256``; return the digest.
-
-    Raises:
-        BundleError: the file or its checksum is missing, or they do not match.
-    """
-    path = Path(path)
-    _check_file(path)
-    side = sidecar_path(path)
-    if not side.is_file():
-        raise BundleError(f'bundle {path}: checksum file {side.name} is missing; if you trust '
-                          f'the file, create it with `gaze-object-detector bundle '
-                          f'--write-checksum {path}`')
-    try:
-        expected = side.read_text().split()[0].strip().lower()
-        actual = _sha256(path)
-    except (OSError, IndexError, UnicodeDecodeError) as err:
-        raise BundleError(f'bundle {path}: cannot read it or its checksum file {side.name}: '
-                          f'{err}') from err
-    if actual != expected:
-        raise BundleError(f'bundle {path}: SHA-256 mismatch (file {actual[:12]}..., '
-                          f'{side.name} says {expected[:12]}...): the file is truncated or '
-                          'altered; copy it again or retrain')
-    return actual
 
 
 def _read_member(zf: zipfile.ZipFile, info: zipfile.ZipInfo) -> np.ndarray:
@@ -414,7 +366,7 @@ def load_bundle(path: Path | str, config: FeatureConfig | None = None,
     if verify:
         verify_bundle(path)
     else:
-        _check_file(path)
+        check_file(path)
     data = _read_archive(path, max_bytes)
     meta = _metadata(path, data)
     try:
@@ -444,7 +396,7 @@ def write_checksum(path: Path | str, max_bytes: int = DEFAULT_MAX_BYTES) -> Path
     load_bundle(path, verify=False, max_bytes=max_bytes)
     side = sidecar_path(path)
     try:
-        atomic_write_text(side, f'{_sha256(path)}  {path.name}\n')
+        atomic_write_text(side, f'{sha256_of(path)}  {path.name}\n')
     except OSError as err:
         raise BundleError(f'bundle {path}: cannot write {side}: {err}') from err
     return side

@@ -110,3 +110,8 @@ SIDE_PX = NumberRule(1, 65536, integer=True)
 FRAME_BASE = NumberRule(0, 2 ** 31, integer=True)
 #: Fraction of simulated frames with an object.
 SHARE = NumberRule(0, 1, lo_open=True)
+#: ROS 2 domain ids (rmw's range on Linux).
+DOMAIN_ID = NumberRule(0, 232, integer=True)
+#: The detector's ``eval_rate_hz``: 0 (every sample) or 0.001 .. 10,000 Hz
+#: (``core.detector.schedule_problem``'s rule).
+EVAL_RATE_HZ = NumberRule(0.001, 10000, extra=(0,))

@@ -16,7 +16,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from gaze_object_detector.core.errors import ModelError
+from gaze_object_detector.core.errors import ModelError, RecordingError
 from gaze_object_detector.core.heatmap import FeatureConfig
 from gaze_object_detector.core.labels import LabelledWindows
 from gaze_object_detector.learning.methods import make
@@ -82,7 +82,7 @@ class Task:
 def read_recordings(datasets: Path | str | Sequence[Path | str]) -> list[Any]:
     """Every recording of one or more dataset folders, in order.
 
-    With several folders, each recording id is prefixed by its folder's name
+    A folder given twice (or once through a link) is an error. With several folders, each recording id is prefixed by its folder's name
     (``walk.rec00``) so that recordings of different datasets stay apart in grouped folds.
     """
     import re
@@ -91,6 +91,12 @@ def read_recordings(datasets: Path | str | Sequence[Path | str]) -> list[Any]:
 
     paths = [Path(datasets)] if isinstance(datasets, (str, Path)) else \
         [Path(d) for d in datasets]
+    seen: dict[Path, Path] = {}
+    for path in paths:
+        first = seen.setdefault(path.resolve(), path)
+        if first is not path:
+            raise RecordingError(f'dataset {path} is given twice (also as {first}): each '
+                                 'recording may be used once')
     if len(paths) == 1:
         return read_dataset(paths[0])
     labels = [re.sub(r'[^A-Za-z0-9_.-]', '_', p.resolve().name) for p in paths]
