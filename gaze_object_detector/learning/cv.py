@@ -82,8 +82,9 @@ class Task:
 def read_recordings(datasets: Path | str | Sequence[Path | str]) -> list[Any]:
     """Every recording of one or more dataset folders, in order.
 
-    A folder given twice (or once through a link) is an error. With several folders, each recording id is prefixed by its folder's name
-    (``walk.rec00``) so that recordings of different datasets stay apart in grouped folds.
+    A folder given twice (or once through a link) is an error. With several folders, each
+    recording id is prefixed by its folder's name (``walk.rec00``) so that recordings of
+    different datasets stay apart in grouped folds.
     """
     import re
 
