@@ -6,10 +6,9 @@ import argparse
 import json
 from pathlib import Path
 
-from gaze_object_detector.cli.args import (add_feature_args, feature_config, positive_float,
-                                           positive_int)
+from gaze_object_detector.cli.args import add_feature_args, feature_config, positive_int
 from gaze_object_detector.core.errors import GazeDetectorError
-from gaze_object_detector.core.ranges import SEED, SHARE
+from gaze_object_detector.core.ranges import MINUTES, SEED, SHARE
 
 
 def _add_data_commands(sub: argparse._SubParsersAction) -> None:
@@ -87,17 +86,6 @@ def _run_import(args: argparse.Namespace) -> int:
     return 0
 
 
-#: The longest simulated recording, in minutes (10 h: 7.2 million gaze samples at 200 Hz).
-MAX_MINUTES = 600.0
-
-
-def _minutes(text: str) -> float:
-    value = positive_float(text)
-    if not value <= MAX_MINUTES:
-        raise argparse.ArgumentTypeError(f'{text!r} is outside (0, {MAX_MINUTES:g}] minutes')
-    return value
-
-
 def _add_simulate_commands(sub: argparse._SubParsersAction) -> None:
     from gaze_object_detector.data.simulate.camera import CAMERAS, DEFAULT_CAMERA
     from gaze_object_detector.data.simulate.scenarios import SCENARIOS
@@ -113,8 +101,8 @@ def _add_simulate_commands(sub: argparse._SubParsersAction) -> None:
                         f'{DEFAULT_CAMERA})')
     p.add_argument('--recordings', type=positive_int, default=15,
                    help='number of recordings (15, as in the paper)')
-    p.add_argument('--minutes', type=_minutes, default=5.0,
-                   help=f'minutes per recording (5; at most {MAX_MINUTES:g})')
+    p.add_argument('--minutes', type=MINUTES, default=5.0,
+                   help=f'minutes per recording (5; at most {MINUTES.hi:g})')
     p.add_argument('--subjects', type=positive_int, default=5,
                    help='number of subjects, assigned round robin (5)')
     p.add_argument('--seed', type=SEED, default=0, help='random seed, 0 to 2**32-1 (0)')
@@ -135,7 +123,7 @@ def _add_simulate_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument('--seed', type=SEED, default=0, help='seed of the simulated recordings (0)')
     p.add_argument('--recordings', type=positive_int, default=5,
                    help='simulated recordings to compare (5)')
-    p.add_argument('--minutes', type=_minutes, default=5.0,
+    p.add_argument('--minutes', type=MINUTES, default=5.0,
                    help='minutes per simulated recording (5)')
     p.add_argument('--out', type=Path, default=None,
                    help='also write a figure (PNG) here, e.g. docs/figures/simulator_vs_real.png')

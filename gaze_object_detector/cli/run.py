@@ -48,6 +48,10 @@ def run_command(parser: argparse.ArgumentParser, argv: Sequence[str]) -> int:
     try:
         with warnings.catch_warnings():
             warnings.showwarning = _one_line_warning
+            # A library's deprecation is for its developers, not a user's run (Python's own
+            # default outside __main__; test runners turn it on).
+            warnings.simplefilter('ignore', DeprecationWarning)
+            warnings.simplefilter('ignore', PendingDeprecationWarning)
             return int(args.func(args) or 0)
     except GazeDetectorError as err:
         print(f'error: {err}', file=sys.stderr)

@@ -115,3 +115,5 @@ DOMAIN_ID = NumberRule(0, 232, integer=True)
 #: The detector's ``eval_rate_hz``: 0 (every sample) or 0.001 .. 10,000 Hz
 #: (``core.detector.schedule_problem``'s rule).
 EVAL_RATE_HZ = NumberRule(0.001, 10000, extra=(0,))
+#: Minutes of one simulated recording (at most 10 h: 7.2 million gaze samples at 200 Hz).
+MINUTES = NumberRule(0, 600, lo_open=True)

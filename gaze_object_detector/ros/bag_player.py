@@ -339,6 +339,18 @@ def _scene_hook(node: Any, bag: Path | str) -> Callable[[str, int, bytes, int], 
     return SyntheticSceneVideo(node, info['width'], info['height']).on_publish
 
 
+def _wait_for_gaze_subscribers(player: BagPlayer, wait_for: int, wait_timeout_s: float) -> None:
+    gaze = player.gaze_topics
+    print(f'replay: waiting up to {wait_timeout_s:g} s for {wait_for} subscriber(s) on '
+          f'{", ".join(gaze)}', file=sys.stderr, flush=True)
+    if player.wait_for_subscribers(wait_for, wait_timeout_s, topics=gaze):
+        time.sleep(0.1)  # let the subscribers' side of discovery finish too
+    else:
+        print(f'warning: replay: no {wait_for} subscriber(s) on {", ".join(gaze)} after '
+              f'{wait_timeout_s:g} s (--wait-timeout): publishing anyway; a detector that '
+              'starts later misses the first messages', file=sys.stderr, flush=True)
+
+
 def replay(bag: Path | str, rate: float = 1.0, loop: bool = False, clock: bool = False,
            start_s: float = 0.0, topics: Sequence[str] | None = None, wait_for: int = 1,
            wait_timeout_s: float = 10.0, progress: bool = True, ros_args: Sequence[str] = (),
@@ -376,17 +388,8 @@ def replay(bag: Path | str, rate: float = 1.0, loop: bool = False, clock: bool =
         with BagPlayer(bag, node, topics=topics, rate=math.inf if rate == 0 else rate,
                        start_s=start_s, clock=clock, depth=depth, max_gap_s=max_gap_s,
                        ack_timeout_s=ack_timeout_s) as player:
-            gaze = player.gaze_topics
             if wait_for > 0:
-                print(f'replay: waiting up to {wait_timeout_s:g} s for {wait_for} '
-                      f'subscriber(s) on {", ".join(gaze)}', file=sys.stderr, flush=True)
-                if player.wait_for_subscribers(wait_for, wait_timeout_s, topics=gaze):
-                    time.sleep(0.1)  # let the subscribers' side of discovery finish too
-                else:
-                    print(f'warning: replay: no {wait_for} subscriber(s) on {", ".join(gaze)} '
-                          f'after {wait_timeout_s:g} s (--wait-timeout): publishing anyway; '
-                          'a detector that starts later misses the first messages',
-                          file=sys.stderr, flush=True)
+                _wait_for_gaze_subscribers(player, wait_for, wait_timeout_s)
             try:
                 stats = player.play(loop=loop, progress=progress,
                                     on_publish=_scene_hook(node, bag) if scene_video else None)
