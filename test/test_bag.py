@@ -289,8 +289,11 @@ def test_replay_delivers_every_message_in_order_with_clock(tmp_path, publisher_n
             assert player.wait_for_subscribers(1, 10.0)
             assert listener.wait_matched(player.publishers)
             published, walls = [], []
-            stats = player.play(on_publish=lambda topic, t, raw, wall: (published.append(t),
-                                                                      walls.append(wall)))
+
+            def record(topic, t, raw, wall):
+                published.append(t)
+                walls.append(wall)
+            stats = player.play(on_publish=record)
         counts = {'/gaze': 300, '/gaze_object/ground_truth/detected': len(rec.frame_t),
                   '/gaze_object/ground_truth/bbox': 6}
         times = np.sort(np.concatenate([rec.gaze_t, rec.frame_t, rec.box_t]))
