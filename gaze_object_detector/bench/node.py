@@ -111,32 +111,24 @@ def fixation_stream(bundle: Any, n: int = 4096, seed: int = 0
     Raises:
         GazeDetectorError: No candidate passes the screening.
     """
-    from gaze_object_detector.core.heatmap import featurize_arrays, SlidingHeatmap
+    from gaze_object_detector.core.heatmap import featurize_arrays
 
     cfg = bundle.config
     rng = np.random.default_rng(seed)
     noise = rng.normal(0.0, 1.0, (n, 3)) * np.array([6.0, 6.0, 0.03])
+    t = np.arange(2 * n, dtype=np.int64) * _STEP_NS
     # Off the cell borders of common grids (0.5 is a border of every even grid).
     for z in (1.55, 3.05, 0.85):
         for fy in (0.47, 0.27, 0.67, 0.13, 0.83):
             for fx in (0.47, 0.27, 0.67, 0.13, 0.83):
                 centre = (fx * cfg.width, fy * cfg.height, z)
                 xyz = noise + np.array(centre)
-                hm = SlidingHeatmap(cfg)
-                ok = True
-                for i in range(n + 2 * cfg.window):
-                    x, y, zz = xyz[i % n]
-                    hm.push(i * _STEP_NS, x, y, zz)
-                    if hm.full and i % 97 == 0:
-                        if not bundle.predict_one(hm.features())[1]:
-                            ok = False
-                            break
-                if ok:
-                    # Windows ending at samples n .. 2n-1 of the loop, i.e. residues 0 .. n-1.
-                    looped = np.concatenate([xyz, xyz])
-                    t = np.arange(2 * n, dtype=np.int64) * _STEP_NS
-                    X = featurize_arrays(t, looped, t[n:], cfg)[0]
-                    return xyz, centre, np.asarray(bundle.predict(X)[1], bool)
+                # Windows ending at samples n .. 2n-1 of the loop, i.e. residues 0 .. n-1
+                # (the offline features, heatmap and events, equal the node's online ones).
+                X = featurize_arrays(t, np.concatenate([xyz, xyz]), t[n:], cfg)[0]
+                detected = np.asarray(bundle.predict(X)[1], bool)
+                if detected[::97].all():
+                    return xyz, centre, detected
     raise GazeDetectorError('bench node: the bundle detects no fixation on a 5x5 grid of '
                             'image points at 0.85/1.55/3.05 m; cannot measure detections')
 
