@@ -4,7 +4,6 @@ from gaze_object_detector.bench.node import fixation_stream
 from gaze_object_detector.core.bundle import load_bundle
 from gaze_object_detector.core.detector import OnlineDetector
 from gaze_object_detector.resources import default_bundle_path
-import numpy as np
 import pytest
 
 
