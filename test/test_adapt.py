@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 from sklearn.metrics import roc_auc_score
 
-TRAIN = ['--classifier', 'moments', '--regressor', 'moments', '--preset', 'tuned',
+TRAIN = ['--classifier', 'events_moments', '--regressor', 'moments', '--preset', 'tuned',
          '--window', '100', '--grid', '8', '--dims', '3', '--stride', '2']
 
 
@@ -57,7 +57,7 @@ def test_prior_re_simulated_equals_the_training_datasets_and_the_cache(data, tmp
     bundle = load_bundle(data / 'walk.npz')
     recipe = adapt.Recipe.of(bundle.metadata, 'walk.npz')
     assert (recipe.classifier, recipe.regressor, recipe.preset, recipe.label,
-            recipe.stride) == ('moments', 'moments', 'tuned', 'frame', 2)
+            recipe.stride) == ('events_moments', 'moments', 'tuned', 'frame', 2)
     sim = adapt.prior_windows(bundle.metadata, bundle.config, recipe, 'w',
                               cache=tmp_path / 'cache')
     read = adapt.prior_windows(bundle.metadata, bundle.config, recipe, 'w',

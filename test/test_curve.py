@@ -8,7 +8,7 @@ from gaze_object_detector.data.simulate.dataset import simulate_dataset
 from gaze_object_detector.learning import curve
 import pytest
 
-TRAIN = ['--classifier', 'moments', '--regressor', 'moments', '--preset', 'tuned',
+TRAIN = ['--classifier', 'events_moments', '--regressor', 'moments', '--preset', 'tuned',
          '--window', '100', '--grid', '6', '--dims', '3', '--stride', '3']
 TINY = ['--source-recordings', '3', '--source-minutes', '0.4', '--test-recordings', '1',
         '--test-minutes', '0.5', '--repeats', '1', '--folds', '2', '--no-progress']

@@ -194,14 +194,14 @@ class Bundle:
 
 def _flat_arrays(bundle: Bundle) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     arrays: dict[str, np.ndarray] = {}
-    models, n_cells = {}, bundle.config.n_cells
+    models, n_features = {}, bundle.config.n_features
     for role, model in (('classifier', bundle.classifier_model),
                         ('regressor', bundle.regressor_model)):
         for name, arr in model['arrays'].items():
             arrays[f'{role}__{name}'] = np.ascontiguousarray(arr)
         models[role] = {'kind': model['kind'], 'classifier': bool(model['classifier']),
                         'params': model.get('params', {}), 'arrays': sorted(model['arrays']),
-                        'n_features': n_cells}
+                        'n_features': n_features}
     return arrays, models
 
 

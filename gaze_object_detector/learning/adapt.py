@@ -164,7 +164,7 @@ def combine(prior: LabelledWindows, user: LabelledWindows, rows: np.ndarray,
 def fit_classifier(win: LabelledWindows, recipe: Recipe, config: FeatureConfig,
                    n_jobs: int | None = None) -> Any:
     """Fit the recipe's classifier (as ``training.fit_bundle`` does) on ``win``."""
-    clf = make_classifier(recipe.classifier, recipe.preset, config.n_cells,
+    clf = make_classifier(recipe.classifier, recipe.preset, config.n_features,
                           recipe.random_state, n_jobs, config.shape)
     clf.fit(to_scipy(win.X), win.target(recipe.label))
     return clf

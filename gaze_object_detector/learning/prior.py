@@ -138,4 +138,4 @@ def simulated_windows(entries: Sequence[dict[str, Any]], config: Any, protocol_p
         parts.append(part)
         if tick:
             tick()
-    return LabelledWindows.concat(parts, config.n_cells)
+    return LabelledWindows.concat(parts, config.n_features)
