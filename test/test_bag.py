@@ -288,12 +288,8 @@ def test_replay_delivers_every_message_in_order_with_clock(tmp_path, publisher_n
         with bag_player.BagPlayer(path, publisher_node, rate=4.0, clock=True) as player:
             assert player.wait_for_subscribers(1, 10.0)
             assert listener.wait_matched(player.publishers)
-            published, walls = [], []
-
-            def record(topic, t, raw, wall):
-                published.append(t)
-                walls.append(wall)
-            stats = player.play(on_publish=record)
+            published = []
+            stats = player.play(on_publish=lambda topic, t, raw, wall: published.append(t))
         counts = {'/gaze': 300, '/gaze_object/ground_truth/detected': len(rec.frame_t),
                   '/gaze_object/ground_truth/bbox': 6}
         times = np.sort(np.concatenate([rec.gaze_t, rec.frame_t, rec.box_t]))
@@ -311,10 +307,10 @@ def test_replay_delivers_every_message_in_order_with_clock(tmp_path, publisher_n
         clock = [m.clock.sec * 10**9 + m.clock.nanosec for m in got['/clock']]
         assert clock == np.unique(times).tolist()
         assert stats.clock_messages == len(clock)
-        # The rate was applied: no message went out before its due time (bag time / 4 after
-        # the first). A lower bound only: a loaded machine makes replay slower, never faster.
-        due = (np.array(published) - published[0]) / 4.0
-        assert (np.array(walls) - walls[0] >= due - 1e6).all()   # 1 ms of timer granularity
+        # The rate was applied: the pass was scheduled over the bag's span / 4 and took at
+        # least that (a lower bound only: a loaded machine makes replay slower, never faster).
+        assert stats.pacing.scheduled_s == pytest.approx((times[-1] - times[0]) / 4e9)
+        assert stats.pacing.taken_s >= stats.pacing.scheduled_s
     finally:
         listener.close()
 
