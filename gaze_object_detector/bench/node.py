@@ -33,7 +33,6 @@ many times (a change of load hits all alike); the summary takes medians.
 from __future__ import annotations
 
 from collections.abc import Sequence
-import dataclasses
 import math
 import os
 from pathlib import Path
@@ -45,6 +44,7 @@ from typing import Any
 
 from gaze_object_detector.bags.format import header_stamp_ns
 from gaze_object_detector.bench.node_summary import PLAIN, summary
+from gaze_object_detector.bench.rates import RateResult
 from gaze_object_detector.core.errors import GazeDetectorError
 from gaze_object_detector.ros.drain import FAST_PATHS_ENV
 from gaze_object_detector.ros.harness import BackgroundNode, localhost_by_default
@@ -56,40 +56,6 @@ SUSTAINED_SHARE = 0.99
 SUSTAINED_P99_S = 0.020
 _T0_NS = 1000 * 1_000_000_000
 _STEP_NS = 5_000_000
-
-
-@dataclasses.dataclass
-class RateResult:
-    """One node under test at one gaze rate."""
-
-    target: str
-    rate: float
-    sent: int
-    expected: float
-    answered: int
-    received: int | None
-    p50_ms: float
-    p99_ms: float
-    cpu_share: float
-    pass_: int = 0
-
-    @property
-    def share(self) -> float:
-        """Answered share of the expected answers (one per sample, or per evaluation)."""
-        return min(self.answered / self.expected, 1.0) if self.expected else 0.0
-
-    @property
-    def input_share(self) -> float:
-        """Share of the sent samples the node counted (its diagnostics); echo: answered."""
-        if self.received is None:
-            return self.share
-        return self.received / self.sent if self.sent else 0.0
-
-    @property
-    def sustained(self) -> bool:
-        """At least 99% of the input taken and answered, and p99 under 20 ms."""
-        return (self.input_share >= SUSTAINED_SHARE and self.share >= SUSTAINED_SHARE - 0.02
-                and self.p99_ms < 1e3 * SUSTAINED_P99_S)
 
 
 def _cpu_seconds(pid: int) -> float:
@@ -279,8 +245,9 @@ def _measure(driver: _Driver, child: subprocess.Popen, target: str,
         expected = n * float(detects.mean()) / _samples_per_answer(eval_rate)
     else:   # exactly the windows of this phase that the bundle detects offline
         expected = float(detects[np.arange(first, last) % len(detects)].sum())
-    return RateResult(target, rate, n, expected, len(lat), None, float(p50), float(p99),
-                      (cpu1 - cpu0) / max(wall1 - wall0, 1e-9))
+    return RateResult(target, rate, n, len(lat), float(p50), float(p99), expected=expected,
+                      cpu_share=(cpu1 - cpu0) / max(wall1 - wall0, 1e-9),
+                      min_share=SUSTAINED_SHARE, max_p99_ms=1e3 * SUSTAINED_P99_S)
 
 
 def _stop(child: subprocess.Popen) -> None:

@@ -35,6 +35,7 @@ class RateResult:
         cpu_share: CPU share of one core of the target's process (NaN: not measured).
         min_share: Sustained if at least this share of the input was taken ...
         max_p99_ms: ... and p99 stays under this.
+        pass_: The round (interleaved passes of `bench node --rounds`) it was measured in.
     """
 
     target: str
@@ -48,6 +49,7 @@ class RateResult:
     cpu_share: float = math.nan
     min_share: float = 1.0
     max_p99_ms: float = math.inf
+    pass_: int = 0
 
     @property
     def share(self) -> float:
