@@ -8,7 +8,7 @@ from gaze_object_detector.bags import format as bag
 from gaze_object_detector.cli.main import main
 from gaze_object_detector.data.simulate.scene import OBJECT_FILL
 from gaze_object_detector.data.simulate.simulation import simulate_recording
-from gaze_object_detector.render.overlay import BOX, GAZE
+from gaze_object_detector.render.overlay import BOX, GAZE, TRAIL
 from gaze_object_detector.ros import demo
 from gaze_object_detector.ros.demo_overlay import overlay_frames, write_overlay
 import numpy as np
@@ -72,6 +72,15 @@ def test_demo_overlay_frames_follow_the_published_detections(bags, tmp_path) -> 
         else:
             assert not _near(rgb, BOX, 0).any(), t
     assert boxes, 'no frame with a detection to check'
+    # The PNG still is the first frame showing every element, each checked by its pixels.
+    png = write_overlay(result, tmp_path / 'still.png', scale=1.0)
+    with PIL.open(png) as img:
+        still = np.asarray(img.convert('RGB'))
+    assert still.shape == (rec.height, rec.width, 3)
+    for colour, tol in ((BOX, 0), (GAZE, 40), (TRAIL, 40), (OBJECT_FILL, 20)):
+        assert _near(still, colour, tol).sum() > 10, colour
+    t_still = next(t for t, rgb in frames if np.array_equal(rgb, still))
+    assert t_still == overlay_frames(result, scale=1.0, complete_only=True)[0][0]
     mp4 = write_overlay(result, tmp_path / 'overlay.mp4', seconds=2.0)
     av = pytest.importorskip('av')
     with av.open(str(mp4)) as container:
@@ -83,5 +92,5 @@ def test_demo_overlay_bad_name_fails_before_the_run(tmp_path, capsys) -> None:
     code = main(['demo', '--bag', str(tmp_path / 'missing'), '--overlay',
                  str(tmp_path / 'x.avi')])
     err = capsys.readouterr().err
-    assert code == 1 and 'must end in .gif or .mp4' in err and 'Traceback' not in err
+    assert code == 1 and 'must end in .gif, .mp4 or .png' in err and 'Traceback' not in err
     assert not (tmp_path / 'x.avi').exists()

@@ -168,9 +168,10 @@ def _add_bag_commands(sub: argparse._SubParsersAction) -> None:
                    help='plot detections and box centres against the ground truth')
     p.add_argument('--json', type=Path, metavar='FILE.json',
                    help='also write the summary and per-frame lists as JSON')
-    p.add_argument('--overlay', type=Path, metavar='FILE.gif|FILE.mp4',
+    p.add_argument('--overlay', type=Path, metavar='FILE.gif|FILE.mp4|FILE.png',
                    help='draw the first 10 s of the first bag: gaze, the published box, flag '
-                        'and score on a synthetic scene (the ground-truth box on grey)')
+                        'and score on a synthetic scene (the ground-truth box on grey); '
+                        '.png: the first frame showing all of them')
     p.add_argument('--quiet', action='store_true', help='no progress line')
     p.set_defaults(func=_run_demo)
 

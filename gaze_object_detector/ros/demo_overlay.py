@@ -1,4 +1,4 @@
-"""``demo --overlay FILE.gif|.mp4``: the demo's published detections drawn on a synthetic scene.
+"""``demo --overlay FILE.gif|.mp4|.png``: the demo's published detections on a synthetic scene.
 
 What is drawn is what the demo received from the node over DDS (:class:`DemoResult`: the
 stamped evaluations, flags, boxes and scores) with the gaze of the replayed bag, paired by
@@ -6,7 +6,9 @@ stamp with :class:`~..render.pairing.OverlayPairing` and drawn by
 :func:`~..render.overlay.draw_overlay`, the code of the ``scene_overlay`` node. The
 background is :func:`~..data.simulate.scene.render_scene` of each frame's ground-truth box
 (the sample bags hold simulated recordings: there is no camera image). GIF is written with
-Pillow; MP4 with PyAV (``av``, pinned in requirements-neon.txt).
+Pillow; MP4 with PyAV (``av``, pinned in requirements-neon.txt). A PNG is one still: the
+first frame of the span that shows all four elements (the gaze trail, the gaze point, a
+published box and the ground-truth object), the figure docs/overlay.md shows.
 """
 
 from __future__ import annotations
@@ -23,12 +25,16 @@ from gaze_object_detector.render.pairing import OverlayPairing
 from gaze_object_detector.ros.demo_result import DemoResult
 import numpy as np
 
-SUFFIXES = ('.gif', '.mp4')
+SUFFIXES = ('.gif', '.mp4', '.png')
 
 
 def overlay_frames(result: DemoResult, bag_index: int = 0, seconds: float = 10.0,
-                   fps: float = 10.0, scale: float = 0.5) -> list[tuple[int, np.ndarray]]:
+                   fps: float = 10.0, scale: float = 0.5,
+                   complete_only: bool = False) -> list[tuple[int, np.ndarray]]:
     """Draw ``seconds`` of bag ``bag_index`` from its first evaluation, ``fps`` frames a second.
+
+    ``complete_only`` keeps only the frames that show the gaze trail, the gaze point, a
+    published box and the ground-truth object.
 
     Returns:
         ``(frame stamp ns, RGB array scaled by scale)`` per frame.
@@ -60,9 +66,13 @@ def overlay_frames(result: DemoResult, bag_index: int = 0, seconds: float = 10.0
             continue
         next_t = t + int(1e9 / fps)
         gt = result.gt_box[j]
-        scene = render_scene(rec.width, rec.height, tuple(gt.tolist())
-                             if np.isfinite(gt).all() else None)
-        drawn = draw_overlay(scene, pairing.content_at(t))
+        has_object = bool(np.isfinite(gt).all())
+        content = pairing.content_at(t)
+        if complete_only and not (has_object and content.box is not None
+                                  and content.gaze is not None and len(content.trail) > 1):
+            continue
+        scene = render_scene(rec.width, rec.height, tuple(gt.tolist()) if has_object else None)
+        drawn = draw_overlay(scene, content)
         frames.append((t, np.asarray(pil.fromarray(drawn).resize(size))))   # type: ignore
     return frames
 
@@ -71,14 +81,14 @@ def check_overlay_path(path: Path | str) -> object | None:
     """Check the file name before the demo runs; return PyAV for an MP4, else None.
 
     Raises:
-        OutputError: A suffix other than .gif / .mp4, MP4 without PyAV, or no Pillow.
+        OutputError: A suffix other than .gif / .mp4 / .png, MP4 without PyAV, or no Pillow.
     """
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix not in SUFFIXES:
-        raise OutputError(f'demo --overlay {path}: the file must end in .gif or .mp4')
+        raise OutputError(f'demo --overlay {path}: the file must end in .gif, .mp4 or .png')
     codec.require_pillow()
-    if suffix == '.gif':
+    if suffix in ('.gif', '.png'):
         return None
     try:
         import av
@@ -90,16 +100,25 @@ def check_overlay_path(path: Path | str) -> object | None:
 
 def write_overlay(result: DemoResult, path: Path | str, seconds: float = 10.0,
                   fps: float = 10.0, scale: float = 0.5) -> Path:
-    """Write the overlay of the demo's first bag as an animated GIF or an MP4; return the path.
+    """Write the overlay of the demo's first bag as a GIF, an MP4 or a PNG still; return the path.
 
     Raises:
         OutputError: Another suffix, nothing to draw, or MP4 without PyAV.
     """
     path = Path(path)
     av = check_overlay_path(path)
-    frames = [rgb for _, rgb in overlay_frames(result, 0, seconds, fps, scale)]
+    still = path.suffix.lower() == '.png'
+    frames = [rgb for _, rgb in overlay_frames(result, 0, seconds, fps, scale,
+                                                complete_only=still)]
     if not frames:
-        raise OutputError(f'demo --overlay {path}: no scene frame to draw')
+        what = ' with the gaze, a published box and the object in view' if still else ''
+        raise OutputError(f'demo --overlay {path}: no scene frame{what} to draw in the '
+                          f'first {seconds:g} s of {result.bags[0]}')
+    if still:
+        pil = codec.require_pillow()
+        with atomic_file(path, 'wb') as fh:
+            pil.fromarray(frames[0]).save(fh, format='PNG')   # type: ignore[attr-defined]
+        return path
     if av is None:
         pil = codec.require_pillow()
         images = [pil.fromarray(f) for f in frames]   # type: ignore[attr-defined]
