@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 
 from gaze_object_detector.bags import format as bag
@@ -79,8 +80,13 @@ def test_demo_overlay_frames_follow_the_published_detections(bags, tmp_path) -> 
     assert still.shape == (rec.height, rec.width, 3)
     for colour, tol in ((BOX, 0), (GAZE, 40), (TRAIL, 40), (OBJECT_FILL, 20)):
         assert _near(still, colour, tol).sum() > 10, colour
-    t_still = next(t for t, rgb in frames if np.array_equal(rgb, still))
-    assert t_still == overlay_frames(result, scale=1.0, complete_only=True)[0][0]
+    (t_still, first), = overlay_frames(result, seconds=math.inf, scale=1.0, first_complete=True)
+    assert np.array_equal(first, still)
+    # Every frame before it lacks one of the four elements: none shows the published box
+    # over the object with the gaze on the image.
+    earlier = [rgb for t, rgb in overlay_frames(result, seconds=math.inf, scale=1.0) if t < t_still]
+    assert not any(_near(f, BOX, 0).sum() > 10 and _near(f, OBJECT_FILL, 20).sum() > 10
+                   and _near(f, GAZE, 40).sum() > 10 for f in earlier)
     mp4 = write_overlay(result, tmp_path / 'overlay.mp4', seconds=2.0)
     av = pytest.importorskip('av')
     with av.open(str(mp4)) as container:

@@ -30,11 +30,11 @@ SUFFIXES = ('.gif', '.mp4', '.png')
 
 def overlay_frames(result: DemoResult, bag_index: int = 0, seconds: float = 10.0,
                    fps: float = 10.0, scale: float = 0.5,
-                   complete_only: bool = False) -> list[tuple[int, np.ndarray]]:
+                   first_complete: bool = False) -> list[tuple[int, np.ndarray]]:
     """Draw ``seconds`` of bag ``bag_index`` from its first evaluation, ``fps`` frames a second.
 
-    ``complete_only`` keeps only the frames that show the gaze trail, the gaze point, a
-    published box and the ground-truth object.
+    ``first_complete`` returns only the first frame that shows the gaze trail, the gaze
+    point, a published box and the ground-truth object (none if there is no such frame).
 
     Returns:
         ``(frame stamp ns, RGB array scaled by scale)`` per frame.
@@ -56,7 +56,9 @@ def overlay_frames(result: DemoResult, bag_index: int = 0, seconds: float = 10.0
         pairing.add_gaze(t, x, y)
     fr = np.flatnonzero(result.gt_recording == bag_index)
     t0 = int(result.eval_stamp[ev[0]])
-    fr = fr[(result.gt_t[fr] >= t0) & (result.gt_t[fr] <= t0 + int(seconds * 1e9))]
+    fr = fr[result.gt_t[fr] >= t0]
+    if math.isfinite(seconds):
+        fr = fr[result.gt_t[fr] <= t0 + int(seconds * 1e9)]
     frames, next_t = [], t0
     size = (max(int(rec.width * scale), 1), max(int(rec.height * scale), 1))
     pil = codec.require_pillow()
@@ -68,12 +70,14 @@ def overlay_frames(result: DemoResult, bag_index: int = 0, seconds: float = 10.0
         gt = result.gt_box[j]
         has_object = bool(np.isfinite(gt).all())
         content = pairing.content_at(t)
-        if complete_only and not (has_object and content.box is not None
-                                  and content.gaze is not None and len(content.trail) > 1):
+        if first_complete and not (has_object and content.box is not None
+                                   and content.gaze is not None and len(content.trail) > 1):
             continue
         scene = render_scene(rec.width, rec.height, tuple(gt.tolist()) if has_object else None)
         drawn = draw_overlay(scene, content)
         frames.append((t, np.asarray(pil.fromarray(drawn).resize(size))))   # type: ignore
+        if first_complete:
+            break
     return frames
 
 
@@ -102,18 +106,21 @@ def write_overlay(result: DemoResult, path: Path | str, seconds: float = 10.0,
                   fps: float = 10.0, scale: float = 0.5) -> Path:
     """Write the overlay of the demo's first bag as a GIF, an MP4 or a PNG still; return the path.
 
+    The still is the first complete frame of the whole bag (``seconds`` is for GIF and MP4).
+
     Raises:
         OutputError: Another suffix, nothing to draw, or MP4 without PyAV.
     """
     path = Path(path)
     av = check_overlay_path(path)
     still = path.suffix.lower() == '.png'
-    frames = [rgb for _, rgb in overlay_frames(result, 0, seconds, fps, scale,
-                                                complete_only=still)]
+    frames = [rgb for _, rgb in overlay_frames(result, 0, math.inf if still else seconds,
+                                                fps, scale, first_complete=still)]
     if not frames:
-        what = ' with the gaze, a published box and the object in view' if still else ''
-        raise OutputError(f'demo --overlay {path}: no scene frame{what} to draw in the '
-                          f'first {seconds:g} s of {result.bags[0]}')
+        what = (' with the gaze, a published box and the object in view' if still
+                else f' in the first {seconds:g} s')
+        raise OutputError(f'demo --overlay {path}: no scene frame{what} to draw in '
+                          f'{result.bags[0]}')
     if still:
         pil = codec.require_pillow()
         with atomic_file(path, 'wb') as fh:
