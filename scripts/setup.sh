@@ -13,6 +13,7 @@ esac
 if [[ ! -x .venv/bin/python ]]; then
   "$PYTHON" -m venv .venv
 fi
-.venv/bin/python -m pip install --quiet --disable-pip-version-check -r "$REQ"
+# The pins of $REQ, their dependencies held by the lock (constraints.txt).
+.venv/bin/python -m pip install --quiet --disable-pip-version-check -r "$REQ" -c constraints.txt
 .venv/bin/python -m pip install --quiet --disable-pip-version-check --no-deps -e .
 echo "setup: .venv ready ($(.venv/bin/python --version), requirements from $REQ)"
