@@ -84,7 +84,8 @@ def test_demo_overlay_frames_follow_the_published_detections(bags, tmp_path) -> 
     assert np.array_equal(first, still)
     # Every frame before it lacks one of the four elements: none shows the published box
     # over the object with the gaze on the image.
-    earlier = [rgb for t, rgb in overlay_frames(result, seconds=math.inf, scale=1.0) if t < t_still]
+    earlier = [rgb for t, rgb in overlay_frames(result, seconds=math.inf, scale=1.0)
+               if t < t_still]
     assert not any(_near(f, BOX, 0).sum() > 10 and _near(f, OBJECT_FILL, 20).sum() > 10
                    and _near(f, GAZE, 40).sum() > 10 for f in earlier)
     mp4 = write_overlay(result, tmp_path / 'overlay.mp4', seconds=2.0)

@@ -114,8 +114,9 @@ def write_overlay(result: DemoResult, path: Path | str, seconds: float = 10.0,
     path = Path(path)
     av = check_overlay_path(path)
     still = path.suffix.lower() == '.png'
-    frames = [rgb for _, rgb in overlay_frames(result, 0, math.inf if still else seconds,
-                                                fps, scale, first_complete=still)]
+    span = math.inf if still else seconds
+    frames = [rgb for _, rgb in overlay_frames(result, 0, span, fps, scale,
+                                                first_complete=still)]
     if not frames:
         what = (' with the gaze, a published box and the object in view' if still
                 else f' in the first {seconds:g} s')
