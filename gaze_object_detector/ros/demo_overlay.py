@@ -116,7 +116,7 @@ def write_overlay(result: DemoResult, path: Path | str, seconds: float = 10.0,
     still = path.suffix.lower() == '.png'
     span = math.inf if still else seconds
     frames = [rgb for _, rgb in overlay_frames(result, 0, span, fps, scale,
-                                                first_complete=still)]
+                                               first_complete=still)]
     if not frames:
         what = (' with the gaze, a published box and the object in view' if still
                 else f' in the first {seconds:g} s')
