@@ -14,7 +14,7 @@ import json
 import os
 from pathlib import Path
 import tempfile
-from typing import Any
+from typing import Any, cast
 import zipfile
 
 from gaze_object_detector._fs import atomic_write_text, name_target
@@ -23,10 +23,13 @@ from gaze_object_detector.core.checksum import verify as verify_bundle
 from gaze_object_detector.core.errors import BundleError, FeatureConfigError, GazeDetectorError
 from gaze_object_detector.core.flag_filter import check_filter_spec, check_threshold
 from gaze_object_detector.core.heatmap import FeatureConfig
-from gaze_object_detector.core.predict import lean_model
-from gaze_object_detector.core.predict.base import as_rows
+from gaze_object_detector.core.predict import ExportedModel, lean_model
+from gaze_object_detector.core.predict.base import (as_rows, FloatArray, Matrix, OneOut,
+                                                    RowsIn)
+from gaze_object_detector.core.predict.forest import LeanForest
 from gaze_object_detector.core.sparse import Csr
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 
 FORMAT = 'gaze-object-detector-bundle'
@@ -44,14 +47,14 @@ class Bundle:
         estimators: The scikit-learn pipelines when freshly trained (never saved).
     """
 
-    def __init__(self, config: FeatureConfig, classifier: dict[str, Any],
-                 regressor: dict[str, Any], metadata: dict[str, Any] | None = None,
+    def __init__(self, config: FeatureConfig, classifier: ExportedModel,
+                 regressor: ExportedModel, metadata: dict[str, Any] | None = None,
                  path: Path | None = None) -> None:
         """Build from exported models (``models.export_model`` output)."""
         self.config = config
         self.metadata = dict(metadata or {})
         self.path = path
-        self.estimators: tuple[Any, Any] | None = None
+        self.estimators: tuple[object, object] | None = None
         self.classifier_model = classifier
         self.regressor_model = regressor
         n = config.n_features
@@ -61,7 +64,9 @@ class Bundle:
         except Exception as err:  # any inconsistency of stored arrays is a bad bundle
             raise BundleError(f'bundle {path or "(in memory)"}: model arrays do not fit the '
                               f'feature config ({config.describe()}, {n} cells): {err}') from err
-        self._shared_moments = all(getattr(m, 'moments', False) for m in (self._clf, self._reg))
+        clf, reg = self._clf, self._reg   # moments forests share the window summary
+        self._moments = (clf, reg) if (isinstance(clf, LeanForest) and clf.moments
+                                       and isinstance(reg, LeanForest) and reg.moments) else None
         if not self._clf.classifier or self._reg.classifier or self._reg.n_out != 4:
             raise BundleError(f'bundle {path or "(in memory)"}: needs a classifier and a '
                               'regressor of 4 box targets')
@@ -87,14 +92,17 @@ class Bundle:
         return {'min_on_s': float(spec.get('min_on_s', 0.0)),
                 'min_off_s': float(spec.get('min_off_s', 0.0))}
 
-    def _detect(self, score: Any, detected: Any, threshold: float | None) -> Any:
+    def _detect(self, score: float, detected: bool, threshold: float | None) -> bool:
         t = self._threshold if threshold is None else check_threshold(threshold, self.path)
-        if t is None:
-            return detected
-        return np.asarray(score) > t if np.ndim(score) else bool(float(score) > t)
+        return detected if t is None else bool(float(score) > t)
 
-    def predict(self, X: Any,
-                threshold: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _detect_many(self, score: FloatArray, detected: NDArray[np.bool_],
+                     threshold: float | None) -> NDArray[np.bool_]:
+        t = self._threshold if threshold is None else check_threshold(threshold, self.path)
+        return detected if t is None else np.asarray(score) > t
+
+    def predict(self, X: RowsIn, threshold: float | None = None
+                ) -> tuple[FloatArray, NDArray[np.bool_], FloatArray]:
         """Score, detection and normalised ``(cx, cy, w, h)`` of many windows.
 
         Args:
@@ -102,13 +110,15 @@ class Bundle:
                 or a SciPy CSR matrix.
             threshold: Overrides :attr:`threshold` for this call.
         """
-        X = self._rows(X)
-        score, detected = self._clf.predict_batch(X)
-        box = self._reg.predict_batch(X)
-        return score, self._detect(score, detected, threshold), box
+        rows = self._rows(X)
+        scored, box = self._clf.predict_batch(rows), self._reg.predict_batch(rows)
+        if not isinstance(scored, tuple) or isinstance(box, tuple):   # checked in __init__
+            raise BundleError(f'bundle {self.path or "(in memory)"}: models swapped')
+        score, detected = scored
+        return score, self._detect_many(score, detected, threshold), box
 
-    def predict_one(self, features: np.ndarray,
-                    threshold: float | None = None) -> tuple[float, bool, np.ndarray]:
+    def predict_one(self, features: ArrayLike,
+                    threshold: float | None = None) -> tuple[float, bool, FloatArray]:
         """Score, detection and normalised box of one dense feature vector."""
         features = np.asarray(features).ravel()
         if features.shape[0] != self.config.n_features:
@@ -117,9 +127,9 @@ class Bundle:
         idx = np.flatnonzero(features)
         return self.predict_sparse_one(idx, features[idx], threshold)
 
-    def predict_sparse_one(self, idx: np.ndarray, val: np.ndarray,
+    def predict_sparse_one(self, idx: ArrayLike, val: ArrayLike,
                            threshold: float | None = None,
-                           box_if_negative: bool = True) -> tuple[float, bool, np.ndarray]:
+                           box_if_negative: bool = True) -> tuple[float, bool, FloatArray]:
         """Score, detection and normalised box of one window given by its non-zero cells.
 
         Args:
@@ -128,26 +138,34 @@ class Bundle:
             threshold: Overrides :attr:`threshold` for this call.
             box_if_negative: False: skip the regressor (box NaN) when nothing is detected.
         """
-        idx = np.asarray(idx, dtype=np.intp)
-        val = np.asarray(val, dtype=np.float64)
-        clf: Any = self._clf
-        reg: Any = self._reg
-        x = clf.moment_features(idx, val) if self._shared_moments else None  # computed once
-        score, detected = clf.predict_sparse(idx, val) if x is None else clf.predict_features(x)
+        cells = np.asarray(idx, dtype=np.intp)
+        values = np.asarray(val, dtype=np.float64)
+        box: OneOut
+        if self._moments is None:
+            scored = self._clf.predict_sparse(cells, values)
+        else:   # the moments computed once for both
+            x = self._moments[0].moment_features(cells, values)
+            scored = self._moments[0].predict_features(x)
+        if not isinstance(scored, tuple):   # checked in __init__
+            raise BundleError(f'bundle {self.path or "(in memory)"}: models swapped')
+        score, detected = scored
         detected = self._detect(score, detected, threshold)
         if not detected and not box_if_negative:
             return score, detected, np.full(4, np.nan)
-        return score, detected, reg.predict_sparse(idx, val) if x is None else \
-            reg.predict_features(x)
+        box = self._reg.predict_sparse(cells, values) if self._moments is None else \
+            self._moments[1].predict_features(x)
+        if isinstance(box, tuple):
+            raise BundleError(f'bundle {self.path or "(in memory)"}: models swapped')
+        return score, detected, box
 
-    def _rows(self, X: Any) -> Any:
-        X = as_rows(X, np.float64)
-        if not isinstance(X, Csr) and X.ndim != 2:
-            raise FeatureConfigError(f'features must be 2D rows, got shape {X.shape}')
-        if X.shape[1] != self.config.n_features:
-            raise FeatureConfigError(f'features have {X.shape[1]} cells; the bundle expects '
+    def _rows(self, X: RowsIn) -> Matrix:
+        rows = as_rows(X, np.float64)
+        if not isinstance(rows, Csr) and rows.ndim != 2:
+            raise FeatureConfigError(f'features must be 2D rows, got shape {rows.shape}')
+        if rows.shape[1] != self.config.n_features:
+            raise FeatureConfigError(f'features have {rows.shape[1]} cells; the bundle expects '
                                      f'{self.config.n_features} ({self.config.describe()})')
-        return X
+        return rows
 
     @property
     def memory_bytes(self) -> int:
@@ -250,7 +268,7 @@ def apply_default_mode(path: Path) -> None:
     os.chmod(path, 0o666 & ~umask)
 
 
-def _json_default(obj: Any) -> Any:
+def _json_default(obj: object) -> object:
     if isinstance(obj, np.generic):
         return obj.item()
     if isinstance(obj, np.ndarray):
@@ -330,9 +348,9 @@ def _metadata(path: Path, data: dict[str, np.ndarray]) -> dict[str, Any]:
 
 
 def _models(path: Path, meta: dict[str, Any],
-            data: dict[str, np.ndarray]) -> dict[str, dict[str, Any]]:
+            data: dict[str, np.ndarray]) -> dict[str, ExportedModel]:
     specs = meta.pop('models', None)
-    models = {}
+    models: dict[str, ExportedModel] = {}
     for role in ('classifier', 'regressor'):
         spec = specs.get(role) if isinstance(specs, dict) else None
         names = spec.get('arrays') if isinstance(spec, dict) else None
@@ -343,8 +361,9 @@ def _models(path: Path, meta: dict[str, Any],
         missing = [n for n in names if f'{role}__{n}' not in data]
         if missing:
             raise BundleError(f'bundle {path}: {role} arrays missing: {missing}')
-        models[role] = {**spec, 'params': spec.get('params', {}),  # kind, classifier, n_features
-                        'arrays': {n: data[f'{role}__{n}'] for n in names}}
+        # kind, classifier, n_features as stored; lean_model checks them
+        models[role] = cast(ExportedModel, {**spec, 'params': spec.get('params', {}),
+                                            'arrays': {n: data[f'{role}__{n}'] for n in names}})
     return models
 
 

@@ -12,9 +12,39 @@ the same bits as with SciPy.
 from __future__ import annotations
 
 import dataclasses
-from typing import Any
+from typing import Protocol, runtime_checkable
 
 import numpy as np
+from numpy.typing import ArrayLike, DTypeLike, NDArray
+
+#: Row selection: an index array, a boolean mask or a slice.
+RowSelection = ArrayLike | slice
+
+
+@runtime_checkable
+class SparseLike(Protocol):
+    """A SciPy sparse matrix, as :meth:`Csr.of` recognises it (without importing SciPy)."""
+
+    indptr: NDArray[np.integer]
+    indices: NDArray[np.integer]
+
+    def tocsr(self) -> ScipyCsr:
+        """Return the matrix in CSR form."""
+
+
+class ScipyCsr(SparseLike, Protocol):
+    """The members of SciPy's CSR matrix that :meth:`Csr.of` reads."""
+
+    data: NDArray[np.generic]
+    shape: tuple[int, int]
+    has_sorted_indices: bool
+    has_canonical_format: bool
+
+    def copy(self) -> ScipyCsr:
+        """Return a copy."""
+
+    def sum_duplicates(self) -> None:
+        """Sort the indices and sum duplicate entries, in place."""
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -34,22 +64,22 @@ class Csr:
     shape: tuple[int, int]
 
     @classmethod
-    def of(cls, X: Any, dtype: Any = None) -> Csr:
+    def of(cls, X: Csr | SparseLike | ArrayLike, dtype: DTypeLike | None = None) -> Csr:
         """Return ``X`` (a Csr, a SciPy CSR matrix or a 2D dense array) as a Csr."""
         if isinstance(X, Csr):
             return X if dtype is None or X.data.dtype == dtype else X.astype(dtype)
-        if hasattr(X, 'indptr') and hasattr(X, 'indices') and hasattr(X, 'tocsr'):
-            X = X.tocsr()
-            if not X.has_sorted_indices or not X.has_canonical_format:
-                X = X.copy()
-                X.sum_duplicates()
-            data = X.data if dtype is None else X.data.astype(dtype)
-            return cls(np.asarray(X.indptr, np.int64), np.asarray(X.indices), data,
-                       (int(X.shape[0]), int(X.shape[1])))
+        if isinstance(X, SparseLike):   # indptr, indices and tocsr, as SciPy's matrices
+            mat = X.tocsr()
+            if not mat.has_sorted_indices or not mat.has_canonical_format:
+                mat = mat.copy()
+                mat.sum_duplicates()
+            data = mat.data if dtype is None else mat.data.astype(dtype)
+            return cls(np.asarray(mat.indptr, np.int64), np.asarray(mat.indices), data,
+                       (int(mat.shape[0]), int(mat.shape[1])))
         return cls.from_dense(np.asarray(X), dtype)
 
     @classmethod
-    def from_dense(cls, X: np.ndarray, dtype: Any = None) -> Csr:
+    def from_dense(cls, X: ArrayLike, dtype: DTypeLike | None = None) -> Csr:
         """Non-zero entries of a 2D array (row-major order)."""
         X = np.atleast_2d(np.asarray(X))
         rows, cols = np.nonzero(X)
@@ -60,14 +90,14 @@ class Csr:
                    (int(X.shape[0]), int(X.shape[1])))
 
     @classmethod
-    def empty(cls, n_cols: int, dtype: Any = np.float32) -> Csr:
+    def empty(cls, n_cols: int, dtype: DTypeLike = np.float32) -> Csr:
         """Return a matrix with no rows."""
         return cls(np.zeros(1, np.int64), np.zeros(0, np.int32), np.zeros(0, dtype),
                    (0, int(n_cols)))
 
     @classmethod
     def from_arrays(cls, indptr: np.ndarray, indices: np.ndarray, data: np.ndarray,
-                    shape: Any) -> Csr:
+                    shape: ArrayLike) -> Csr:
         """Build from stored arrays and check them (raises ``ValueError``)."""
         shape = tuple(int(v) for v in np.asarray(shape).ravel())
         if len(shape) != 2 or min(shape) < 0:
@@ -108,7 +138,7 @@ class Csr:
         """Return the dtype of the values."""
         return self.data.dtype
 
-    def astype(self, dtype: Any) -> Csr:
+    def astype(self, dtype: DTypeLike) -> Csr:
         """Return same entries with values cast to ``dtype``."""
         return Csr(self.indptr, self.indices, self.data.astype(dtype), self.shape)
 
@@ -117,7 +147,7 @@ class Csr:
         a, b = int(self.indptr[i]), int(self.indptr[i + 1])
         return self.indices[a:b], self.data[a:b]
 
-    def take(self, rows: Any) -> Csr:
+    def take(self, rows: RowSelection) -> Csr:
         """Rows selected by an index array, a boolean mask or a slice."""
         if isinstance(rows, slice):
             rows = np.arange(self.shape[0])[rows]
@@ -132,7 +162,7 @@ class Csr:
         pos = np.repeat(starts - indptr[:-1], lens) + np.arange(int(indptr[-1]))
         return Csr(indptr, self.indices[pos], self.data[pos], (len(rows), self.shape[1]))
 
-    def __getitem__(self, rows: Any) -> Csr:
+    def __getitem__(self, rows: int | np.integer | RowSelection) -> Csr:
         """Row selection (``X[i]`` is a one-row matrix, as with SciPy)."""
         if isinstance(rows, (int, np.integer)):
             i = int(rows) + (self.shape[0] if rows < 0 else 0)

@@ -8,9 +8,7 @@ one line here. See :mod:`.base` for the interface every predictor offers.
 
 from __future__ import annotations
 
-from typing import Any
-
-from gaze_object_detector.core.predict.base import LeanModel
+from gaze_object_detector.core.predict.base import ExportedModel, LeanModel
 from gaze_object_detector.core.predict.forest import LeanForest
 from gaze_object_detector.core.predict.kernel import LeanKernel
 from gaze_object_detector.core.predict.knn import LeanKNN
@@ -19,11 +17,11 @@ from gaze_object_detector.core.predict.moments import heatmap_moments, moment_na
 KINDS: dict[str, type[LeanModel]] = {cls.KIND: cls for cls in (LeanKNN, LeanForest,
                                                                LeanKernel)}
 
-__all__ = ['heatmap_moments', 'KINDS', 'lean_model', 'LeanModel', 'moment_names',
+__all__ = ['ExportedModel', 'heatmap_moments', 'KINDS', 'lean_model', 'LeanModel', 'moment_names',
            'moments_of']
 
 
-def lean_model(model: dict[str, Any], n_features: int) -> LeanModel:
+def lean_model(model: ExportedModel, n_features: int) -> LeanModel:
     """Build the lean predictor of an exported model (kind, classifier, params, arrays).
 
     Raises:

@@ -11,10 +11,33 @@ detected)``, a regressor the output vector(s). NumPy only.
 from __future__ import annotations
 
 from collections.abc import Iterator
-from typing import Any
+from typing import Any, NotRequired, TypedDict
 
-from gaze_object_detector.core.sparse import Csr
+from gaze_object_detector.core.sparse import Csr, SparseLike
 import numpy as np
+from numpy.typing import ArrayLike, DTypeLike, NDArray
+
+#: Windows as callers give them: a Csr, a SciPy CSR matrix or dense rows.
+RowsIn = Csr | SparseLike | ArrayLike
+#: Windows as the predictors work on them: a Csr or a 2D dense array.
+Matrix = Csr | NDArray[np.floating]
+FloatArray = NDArray[np.float64]
+#: A classifier's output for many windows: ``(score, detected)``.
+Scored = tuple[FloatArray, NDArray[np.bool_]]
+#: ``predict_batch``: a classifier's :data:`Scored`, or a regressor's output rows.
+BatchOut = Scored | FloatArray
+#: ``predict_sparse``: a classifier's ``(score, detected)``, or a regressor's output vector.
+OneOut = tuple[float, bool] | FloatArray
+
+
+class ExportedModel(TypedDict):
+    """A model in lean form: what a method's ``export`` returns and a bundle stores."""
+
+    kind: str                             #: a key of :data:`..KINDS`
+    classifier: bool
+    params: dict[str, Any]                #: JSON values of the family (``k``, ``shape``, ...)
+    arrays: dict[str, NDArray[Any]]
+    n_features: NotRequired[int]          #: stored by bundles, checked when loading
 
 
 class LeanModel:
@@ -42,11 +65,11 @@ class LeanModel:
         """Return the arrays a bundle stores for this model."""
         return dict(self.arrays)
 
-    def predict_sparse(self, idx: np.ndarray, val: np.ndarray) -> Any:
+    def predict_sparse(self, idx: NDArray[np.intp], val: FloatArray) -> OneOut:
         """One window given by its non-zero cells."""
         raise NotImplementedError
 
-    def predict_batch(self, X: Any) -> Any:
+    def predict_batch(self, X: RowsIn) -> BatchOut:
         """Many windows (dense or CSR)."""
         raise NotImplementedError
 
@@ -55,12 +78,12 @@ class LeanModel:
         return self.KIND
 
 
-def as_rows(X: Any, dtype: Any = None) -> Any:
+def as_rows(X: RowsIn, dtype: DTypeLike | None = None) -> Matrix:
     """Return a Csr (from a Csr or anything CSR-like) or a 2D dense array, as given otherwise."""
     if isinstance(X, Csr) or hasattr(X, 'indptr'):
         return Csr.of(X, dtype)
-    X = np.atleast_2d(np.asarray(X))
-    return X if dtype is None else X.astype(dtype)
+    dense = np.atleast_2d(np.asarray(X))
+    return dense if dtype is None else dense.astype(dtype)
 
 
 def stored_rows(arrays: dict[str, np.ndarray], prefix: str, n_features: int) -> Csr:
@@ -83,17 +106,19 @@ def gather(indptr: np.ndarray, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     return offsets + np.arange(total), lens
 
 
-def batch_rows(X: Any, chunk: int) -> Iterator[tuple[int, Any]]:
+def batch_rows(X: Matrix, chunk: int) -> Iterator[tuple[int, Matrix]]:
     """Consecutive blocks of at most ``chunk`` rows."""
     for start in range(0, X.shape[0], chunk):
         yield start, X[start:start + chunk]
 
 
-def join_batches(parts: list[Any], classifier: bool, n_out: int) -> Any:
-    """Concatenate per-batch outputs: (labels, scores) pairs, or regression rows."""
+def join_batches(parts: list[BatchOut], classifier: bool, n_out: int) -> BatchOut:
+    """Concatenate per-batch outputs: (scores, labels) pairs, or regression rows."""
     if classifier:
-        return (np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts]))
-    return np.concatenate(parts).reshape(-1, n_out)
+        pairs = [p for p in parts if isinstance(p, tuple)]
+        return (np.concatenate([p[0] for p in pairs]), np.concatenate([p[1] for p in pairs]))
+    rows = [p for p in parts if not isinstance(p, tuple)]
+    return np.concatenate(rows).reshape(-1, n_out)
 
 
 class Rows:
@@ -133,7 +158,7 @@ class Rows:
             start = stop
         return out
 
-    def sqdist_sparse(self, idx: np.ndarray, val: np.ndarray) -> np.ndarray:
+    def sqdist_sparse(self, idx: NDArray[np.intp], val: FloatArray) -> FloatArray:
         """Squared distances of one window (its non-zero cells) to every row."""
         pos, lens = gather(self.c_ptr, idx)
         dot: np.ndarray
@@ -142,10 +167,11 @@ class Rows:
                               minlength=self.n)
         else:
             dot = np.zeros(self.n)
-        d2 = self.sqnorm + float(val @ val) - 2.0 * dot
-        return np.maximum(d2, 0.0, out=d2)
+        d2: FloatArray = self.sqnorm + float(val @ val) - 2.0 * dot
+        np.maximum(d2, 0.0, out=d2)
+        return d2
 
-    def sqdist_batch(self, X: Any) -> np.ndarray:
+    def sqdist_batch(self, X: Matrix) -> FloatArray:
         """Squared distances of many windows (dense or Csr) to every row."""
         xx: np.ndarray
         if isinstance(X, Csr):
@@ -154,5 +180,6 @@ class Rows:
         else:
             dot = self.dots(Csr.from_dense(X, np.float64))
             xx = np.einsum('ij,ij->i', X, X)
-        d2 = xx[:, None] + self.sqnorm[None, :] - 2.0 * dot
-        return np.maximum(d2, 0.0, out=d2)
+        d2: FloatArray = xx[:, None] + self.sqnorm[None, :] - 2.0 * dot
+        np.maximum(d2, 0.0, out=d2)
+        return d2

@@ -15,11 +15,13 @@ from __future__ import annotations
 from bisect import bisect_left
 from typing import Any
 
-from gaze_object_detector.core.predict.base import (as_rows, batch_rows, gather, join_batches,
-                                                    LeanModel)
+from gaze_object_detector.core.predict.base import (as_rows, batch_rows, BatchOut, FloatArray,
+                                                    gather, join_batches, LeanModel, Matrix,
+                                                    OneOut, RowsIn)
 from gaze_object_detector.core.predict.moments import moment_names, moments_of, window_summary
 from gaze_object_detector.core.sparse import Csr
 import numpy as np
+from numpy.typing import NDArray
 
 
 class LeanForest(LeanModel):
@@ -83,7 +85,7 @@ class LeanForest(LeanModel):
         self.nbytes = int(sum(x.nbytes for x in (self.left, self.right, self.feature,
                                                  self.threshold, self.value)))
 
-    def _leaves_sparse(self, idx: np.ndarray, val: np.ndarray) -> list[int]:
+    def _leaves_sparse(self, idx: NDArray[np.intp], val: NDArray[np.floating]) -> list[int]:
         pos, lens = gather(self.f_ptr, idx)
         turns = np.sort(self.f_nodes[pos][np.repeat(val, lens) > self.f_thr[pos]])
         if self.neg is not None:
@@ -104,11 +106,12 @@ class LeanForest(LeanModel):
                     break
         return leaves
 
-    def _finish(self, total: np.ndarray) -> Any:
+    def _finish(self, total: FloatArray) -> BatchOut:
         if self.classifier:
             p = total / self.n_trees
             return p[..., 1], p[..., 1] > p[..., 0]
-        return total / self.counts
+        out: FloatArray = total / self.counts
+        return out
 
     def _leaves_dense(self, x: list[float]) -> list[int]:
         right, feat, thr = self._right, self._feature, self._threshold
@@ -121,14 +124,16 @@ class LeanForest(LeanModel):
             leaves.append(node)
         return leaves
 
-    def moment_features(self, idx: np.ndarray, val: np.ndarray) -> list[float]:
+    def moment_features(self, idx: NDArray[np.intp], val: FloatArray) -> list[float]:
         """Return the float32-rounded moments of one window (for :meth:`predict_features`)."""
         keep = val != 0
         if not keep.all():
             idx, val = idx[keep], val[keep]
-        return window_summary(idx, val, self.shape, self.n_events).astype(np.float32).tolist()
+        summary: list[float] = window_summary(idx, val, self.shape,
+                                              self.n_events).astype(np.float32).tolist()
+        return summary
 
-    def predict_features(self, x: list[float]) -> Any:
+    def predict_features(self, x: list[float]) -> OneOut:
         """One window given by its moment features (a moments forest only)."""
         values = self._values
         total = [0.0] * self.n_out
@@ -139,23 +144,24 @@ class LeanForest(LeanModel):
         if self.classifier:
             p0, p1 = total[0] / self.n_trees, total[1] / self.n_trees
             return p1, p1 > p0
-        return np.array(total) / self.counts
+        out: FloatArray = np.array(total) / self.counts
+        return out
 
-    def predict_sparse(self, idx: np.ndarray, val: np.ndarray) -> Any:
+    def predict_sparse(self, idx: NDArray[np.intp], val: FloatArray) -> OneOut:
         """One window given by its non-zero cells (sorted indices)."""
         if self.moments:
             return self.predict_features(self.moment_features(idx, val))
         leaves = self._leaves_sparse(idx, val.astype(np.float32))
         total = np.cumsum(self.value[leaves], axis=0)[-1]  # tree order, as scikit-learn
         out = self._finish(total)
-        return (float(out[0]), bool(out[1])) if self.classifier else out
+        return (float(out[0]), bool(out[1])) if isinstance(out, tuple) else out
 
-    def _leaves_batch(self, X: Any) -> np.ndarray:
+    def _leaves_batch(self, X: Matrix) -> NDArray[np.intp]:
         m = X.shape[0]
         sample = np.repeat(np.arange(m), self.n_trees)
         node = np.tile(self.roots, m)
-        sparse = isinstance(X, Csr)
-        if sparse:
+        dense = None if isinstance(X, Csr) else X
+        if isinstance(X, Csr):
             n_feat = X.shape[1]
             keys = np.repeat(np.arange(m, dtype=np.int64), np.diff(X.indptr)) * n_feat \
                 + X.indices
@@ -164,27 +170,28 @@ class LeanForest(LeanModel):
         while active.size:
             nodes = node[active]
             feat = self.feature[nodes]
-            if sparse:
+            if dense is None:
                 q = sample[active].astype(np.int64) * n_feat + feat
                 pos = np.minimum(np.searchsorted(keys, q), max(len(keys) - 1, 0))
                 xv = np.where(keys[pos] == q, data[pos], 0.0) if len(keys) else np.zeros(len(q))
             else:
-                xv = X[sample[active], feat]
+                xv = dense[sample[active], feat]
             node[active] = np.where(xv > self.threshold[nodes], self.right[nodes],
                                     self.left[nodes])
             active = active[self.internal[node[active]]]
         return node.reshape(m, self.n_trees)
 
-    def predict_batch(self, X: Any) -> Any:
+    def predict_batch(self, X: RowsIn) -> BatchOut:
         """Many windows (dense or CSR)."""
         # scikit-learn's trees compare float32 features with float64 thresholds.
+        rows: Matrix
         if self.moments:
-            X = moments_of(X, self.shape, self.n_events).astype(np.float32)
+            rows = moments_of(X, self.shape, self.n_events).astype(np.float32)
         else:
-            X = as_rows(X, np.float32)
+            rows = as_rows(X, np.float32)
         parts = []
-        for _start, rows in batch_rows(X, 2048):
-            leaves = self._leaves_batch(rows)
+        for _start, block in batch_rows(rows, 2048):
+            leaves = self._leaves_batch(block)
             parts.append(self._finish(np.cumsum(self.value[leaves], axis=1)[:, -1]))
         return join_batches(parts, self.classifier, self.n_out)
 

@@ -10,10 +10,12 @@ from __future__ import annotations
 
 from typing import Any
 
-from gaze_object_detector.core.predict.base import (as_rows, batch_rows, join_batches,
-                                                    LeanModel, Rows, stored_rows)
+from gaze_object_detector.core.predict.base import (as_rows, batch_rows, BatchOut, FloatArray,
+                                                    join_batches, LeanModel, OneOut, Rows,
+                                                    RowsIn, stored_rows)
 from gaze_object_detector.core.sparse import Csr
 import numpy as np
+from numpy.typing import NDArray
 
 
 class LeanKernel(LeanModel):
@@ -40,35 +42,37 @@ class LeanKernel(LeanModel):
         self.nbytes = self.rows.nbytes + self.coef.nbytes + (
             self.scale.nbytes if self.scale is not None else 0)
 
-    def _expand(self, d2: np.ndarray) -> np.ndarray:
+    def _expand(self, d2: FloatArray) -> FloatArray:
+        s: FloatArray
         if self.one_gamma:
             s = np.exp(-self.gamma[0] * d2) @ self.coef
         else:
             s = np.stack([np.exp(-g * d2) @ self.coef[:, j] for j, g in enumerate(self.gamma)],
                          axis=-1)
-        return self.y_scale * (self.constant * s + self.intercept) + self.y_offset
+        out: FloatArray = self.y_scale * (self.constant * s + self.intercept) + self.y_offset
+        return out
 
-    def _finish(self, out: np.ndarray) -> Any:
+    def _finish(self, out: FloatArray) -> BatchOut:
         if self.classifier:
             dec = out[..., 0]
             return 1.0 / (1.0 + np.exp(-dec)), dec > 0
         return out
 
-    def predict_sparse(self, idx: np.ndarray, val: np.ndarray) -> Any:
+    def predict_sparse(self, idx: NDArray[np.intp], val: FloatArray) -> OneOut:
         """One window given by its non-zero cells."""
         if self.scale is not None:
             val = val * self.scale[idx]
         out = self._finish(self._expand(self.rows.sqdist_sparse(idx, val)))
-        return (float(out[0]), bool(out[1])) if self.classifier else out
+        return (float(out[0]), bool(out[1])) if isinstance(out, tuple) else out
 
-    def predict_batch(self, X: Any) -> Any:
+    def predict_batch(self, X: RowsIn) -> BatchOut:
         """Many windows (dense or CSR)."""
-        X = as_rows(X)
+        rows = as_rows(X)
         if self.scale is not None:
-            X = X.scale_columns(self.scale) if isinstance(X, Csr) else X * self.scale
+            rows = rows.scale_columns(self.scale) if isinstance(rows, Csr) else rows * self.scale
         chunk = max(1, 4_000_000 // max(self.rows.n, 1))
-        parts = [self._finish(self._expand(self.rows.sqdist_batch(rows)))
-                 for _s, rows in batch_rows(X, chunk)]
+        parts = [self._finish(self._expand(self.rows.sqdist_batch(block)))
+                 for _s, block in batch_rows(rows, chunk)]
         return join_batches(parts, self.classifier, self.n_out)
 
     def summary(self) -> str:

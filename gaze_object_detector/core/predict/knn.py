@@ -8,12 +8,14 @@ from __future__ import annotations
 
 from typing import Any
 
-from gaze_object_detector.core.predict.base import (as_rows, batch_rows, join_batches,
-                                                    LeanModel, Rows, stored_rows)
+from gaze_object_detector.core.predict.base import (as_rows, batch_rows, BatchOut, FloatArray,
+                                                    join_batches, LeanModel, OneOut, Rows,
+                                                    RowsIn, stored_rows)
 import numpy as np
+from numpy.typing import NDArray
 
 
-def _nearest(d2: np.ndarray, k: int) -> np.ndarray:
+def _nearest(d2: FloatArray, k: int) -> NDArray[np.intp]:
     """Return the k smallest values' indices, ties to the lower index, nearest first."""
     if k == 1:
         return np.array([int(np.argmin(d2))])
@@ -22,9 +24,10 @@ def _nearest(d2: np.ndarray, k: int) -> np.ndarray:
     return cand[np.lexsort((cand, d2[cand]))[:k]]
 
 
-def _nearest_batch(d2: np.ndarray, k: int) -> np.ndarray:
+def _nearest_batch(d2: FloatArray, k: int) -> NDArray[np.intp]:
     if k == 1:
-        return np.argmin(d2, axis=1)[:, None]
+        nearest: NDArray[np.intp] = np.argmin(d2, axis=1)[:, None]
+        return nearest
     part = np.argpartition(d2, k - 1, axis=1)[:, :k]
     part.sort(axis=1)
     kth = np.take_along_axis(d2, part, axis=1).max(axis=1)
@@ -65,12 +68,12 @@ class LeanKNN(LeanModel):
             raise ValueError(f'{len(self.y)} labels for {self.rows.n} training rows')
         self.nbytes = self.rows.nbytes + self.y.nbytes
 
-    def _weights(self, d2: np.ndarray) -> np.ndarray:
+    def _weights(self, d2: FloatArray) -> FloatArray:
         if self.weights == 'uniform':
             return np.ones_like(d2)
         dist = np.sqrt(d2)
         with np.errstate(divide='ignore'):
-            w = 1.0 / dist
+            w: FloatArray = 1.0 / dist
         inf = np.isinf(w)
         if inf.ndim == 1 and inf.any():
             return inf.astype(np.float64)
@@ -79,28 +82,30 @@ class LeanKNN(LeanModel):
             w[rows] = inf[rows]
         return w
 
-    def _combine(self, y: np.ndarray, w: np.ndarray) -> Any:
+    def _combine(self, y: FloatArray, w: FloatArray) -> BatchOut:
         if self.classifier:
-            p1 = (y * w).sum(axis=-1) / w.sum(axis=-1)
+            p1: FloatArray = (y * w).sum(axis=-1) / w.sum(axis=-1)
             p0 = ((1.0 - y) * w).sum(axis=-1) / w.sum(axis=-1)
             return p1, p1 > p0
+        out: FloatArray
         if self.weights == 'uniform':
-            return y.mean(axis=-2)
-        return (y * w[..., None]).sum(axis=-2) / w.sum(axis=-1)[..., None]
+            out = y.mean(axis=-2)
+        else:
+            out = (y * w[..., None]).sum(axis=-2) / w.sum(axis=-1)[..., None]
+        return out
 
-    def predict_sparse(self, idx: np.ndarray, val: np.ndarray) -> Any:
+    def predict_sparse(self, idx: NDArray[np.intp], val: FloatArray) -> OneOut:
         """One window given by its non-zero cells."""
         d2 = self.rows.sqdist_sparse(idx, val)
         nb = _nearest(d2, self.k)
         out = self._combine(self.y[nb], self._weights(d2[nb]))
-        return (float(out[0]), bool(out[1])) if self.classifier else out
+        return (float(out[0]), bool(out[1])) if isinstance(out, tuple) else out
 
-    def predict_batch(self, X: Any) -> Any:
+    def predict_batch(self, X: RowsIn) -> BatchOut:
         """Many windows (dense or CSR)."""
-        X = as_rows(X)
         chunk = max(1, 4_000_000 // max(self.rows.n, 1))
         parts = []
-        for _start, rows in batch_rows(X, chunk):
+        for _start, rows in batch_rows(as_rows(X), chunk):
             d2 = self.rows.sqdist_batch(rows)
             nb = _nearest_batch(d2, self.k)
             parts.append(self._combine(self.y[nb], self._weights(

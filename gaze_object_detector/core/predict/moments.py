@@ -10,9 +10,7 @@ the same bits. NumPy only.
 
 from __future__ import annotations
 
-from typing import Any
-
-from gaze_object_detector.core.predict.base import as_rows
+from gaze_object_detector.core.predict.base import as_rows, FloatArray, RowsIn
 from gaze_object_detector.core.sparse import Csr
 import numpy as np
 
@@ -75,7 +73,7 @@ def window_summary(idx: np.ndarray, val: np.ndarray, shape: tuple[int, ...],
     return np.concatenate([heatmap_moments(idx[:split], val[:split], shape), events])
 
 
-def moments_of(X: Any, shape: tuple[int, ...], n_events: int = 0) -> np.ndarray:
+def moments_of(X: RowsIn, shape: tuple[int, ...], n_events: int = 0) -> FloatArray:
     """:func:`window_summary` of every row of a dense array, a Csr or a SciPy CSR matrix."""
     rows = as_rows(X, np.float64)
     if not isinstance(rows, Csr):

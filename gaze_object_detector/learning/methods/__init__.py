@@ -14,10 +14,13 @@ from __future__ import annotations
 from typing import Any
 
 from gaze_object_detector.core.errors import ModelError
+from gaze_object_detector.core.heatmap import FeatureConfig
+from gaze_object_detector.core.predict.base import ExportedModel
 from gaze_object_detector.learning.methods.common import describe_estimator, preset_params
-from gaze_object_detector.learning.registry import (check, CLASSIFIERS, EVENT_METHODS,
+from gaze_object_detector.learning.registry import (check, CLASSIFIERS, Estimator, EVENT_METHODS,
                                                     method_module, PRESETS, REGRESSORS)
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 TARGETS = ('cx', 'cy', 'w', 'h')
 
@@ -35,7 +38,8 @@ def method_params(method: str, role: str, preset: str = 'paper',
 
 def make(method: str, role: str, preset: str = 'paper', n_features: int = 1000,
          random_state: int = 0, n_jobs: int | None = None,
-         shape: tuple[int, ...] | None = None, params: dict[str, Any] | None = None) -> Any:
+         shape: tuple[int, ...] | None = None,
+         params: dict[str, Any] | None = None) -> Estimator:
     """Build the scikit-learn pipeline of ``method`` in ``role`` (``classifier``/``regressor``).
 
     Args:
@@ -51,14 +55,14 @@ def make(method: str, role: str, preset: str = 'paper', n_features: int = 1000,
     values = method_params(method, role, preset, params)
     pipeline = method_module(method).make(role, values, n_features, random_state, n_jobs,
                                           shape)
-    pipeline.gaze_method = method  # what export_model dispatches on (not a parameter)
+    setattr(pipeline, 'gaze_method', method)  # what export_model dispatches on (not a param)
     return pipeline
 
 
 def make_classifier(method: str, preset: str = 'paper', n_features: int = 1000,
                     random_state: int = 0, n_jobs: int | None = None,
                     shape: tuple[int, ...] | None = None,
-                    params: dict[str, Any] | None = None) -> Any:
+                    params: dict[str, Any] | None = None) -> Estimator:
     """:func:`make` of a classifier."""
     return make(method, 'classifier', preset, n_features, random_state, n_jobs, shape, params)
 
@@ -66,12 +70,13 @@ def make_classifier(method: str, preset: str = 'paper', n_features: int = 1000,
 def make_regressor(method: str, preset: str = 'paper', n_features: int = 1000,
                    random_state: int = 0, n_jobs: int | None = None,
                    shape: tuple[int, ...] | None = None,
-                   params: dict[str, Any] | None = None) -> Any:
+                   params: dict[str, Any] | None = None) -> Estimator:
     """:func:`make` of the regressor of the four box targets."""
     return make(method, 'regressor', preset, n_features, random_state, n_jobs, shape, params)
 
 
-def export_model(pipeline: Any, n_features: int, method: str | None = None) -> dict[str, Any]:
+def export_model(pipeline: Estimator, n_features: int,
+                 method: str | None = None) -> ExportedModel:
     """Export a fitted pipeline of :func:`make` to the lean form (``core.predict``).
 
     Returns:
@@ -85,12 +90,12 @@ def export_model(pipeline: Any, n_features: int, method: str | None = None) -> d
     return method_module(method).export(pipeline, n_features)
 
 
-def regression_rows(label: np.ndarray, box: np.ndarray) -> np.ndarray:
+def regression_rows(label: ArrayLike, box: NDArray[np.float64]) -> NDArray[np.intp]:
     """Windows the regressor is trained on: class 1 with a finite box."""
     return np.flatnonzero((np.asarray(label) == 1) & np.isfinite(box).all(axis=1))
 
 
-def with_events(config: Any, *methods: str) -> Any:
+def with_events(config: FeatureConfig, *methods: str) -> FeatureConfig:
     """Return ``config`` with the camera's default events config if a method needs events.
 
     A config that has events, or methods that need none, come back unchanged.

@@ -10,7 +10,11 @@ from __future__ import annotations
 from typing import Any
 
 from gaze_object_detector.core.errors import ModelError
+from gaze_object_detector.core.predict.base import ExportedModel
+from gaze_object_detector.core.sparse import SparseLike
+from gaze_object_detector.learning.registry import Estimator
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 import scipy.sparse as sp
 
 
@@ -26,7 +30,7 @@ def preset_params(table: dict[str, dict[str, dict[str, Any]]], role: str, preset
     return out
 
 
-def step(pipeline: Any, name: str) -> Any:
+def step(pipeline: Estimator, name: str) -> Any:
     """Return the named step of a pipeline (ModelError if it has none of that name)."""
     named = getattr(pipeline, 'named_steps', {})
     if name not in named:
@@ -35,7 +39,7 @@ def step(pipeline: Any, name: str) -> Any:
     return named[name]
 
 
-def describe_estimator(est: Any) -> str:
+def describe_estimator(est: object) -> str:
     """One-line description of a fitted or unfitted pipeline."""
     steps = getattr(est, 'steps', None)
     if steps is None:
@@ -49,13 +53,13 @@ def check_binary(est: Any) -> None:
         raise ModelError(f'classifier classes must be [0, 1], got {list(est.classes_)}')
 
 
-def csr_arrays(prefix: str, X: Any) -> dict[str, np.ndarray]:
+def csr_arrays(prefix: str, X: SparseLike | ArrayLike) -> dict[str, NDArray[np.generic]]:
     """Rows as ``<prefix>data/indices/indptr/shape`` arrays (sorted indices)."""
-    X = sp.csr_matrix(X, dtype=np.float64)
-    X.sort_indices()
-    return {f'{prefix}data': X.data, f'{prefix}indices': X.indices.astype(np.int32),
-            f'{prefix}indptr': X.indptr.astype(np.int64),
-            f'{prefix}shape': np.asarray(X.shape, np.int64)}
+    mat = sp.csr_matrix(X, dtype=np.float64)
+    mat.sort_indices()
+    return {f'{prefix}data': mat.data, f'{prefix}indices': mat.indices.astype(np.int32),
+            f'{prefix}indptr': mat.indptr.astype(np.int64),
+            f'{prefix}shape': np.asarray(mat.shape, np.int64)}
 
 
 def _tree_values(tree: Any, cols: list[int], n_out: int, classifier: bool) -> np.ndarray:
@@ -71,7 +75,7 @@ def _tree_values(tree: Any, cols: list[int], n_out: int, classifier: bool) -> np
 
 
 def export_forests(forests: list[Any], outputs: list[list[int]], n_out: int,
-                   classifier: bool, params: dict[str, Any] | None = None) -> dict[str, Any]:
+                   classifier: bool, params: dict[str, Any] | None = None) -> ExportedModel:
     """Concatenate scikit-learn trees into one pre-order node numbering (leaves: feature -1)."""
     left, right, feature, threshold, value, roots, tree_out = [], [], [], [], [], [], []
     offset = 0
@@ -100,8 +104,9 @@ def export_forests(forests: list[Any], outputs: list[list[int]], n_out: int,
                 'tree_outputs': np.asarray(tree_out, bool)}}
 
 
-def kernel_model(prototypes: Any, coef: np.ndarray, terms: dict[str, list[float]],
-                 scale: np.ndarray | None, classifier: bool, flavour: str) -> dict[str, Any]:
+def kernel_model(prototypes: SparseLike | ArrayLike, coef: NDArray[np.float64],
+                 terms: dict[str, list[float]], scale: NDArray[np.float64] | None,
+                 classifier: bool, flavour: str) -> ExportedModel:
     """Return an RBF expansion; ``terms`` holds gamma, constant, intercept, y_scale, y_offset."""
     arrays = csr_arrays('P_', prototypes)
     arrays['coef'] = np.asarray(coef, np.float64)

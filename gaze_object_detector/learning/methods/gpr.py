@@ -8,7 +8,9 @@ from __future__ import annotations
 
 from typing import Any
 
+from gaze_object_detector.core.predict.base import ExportedModel
 from gaze_object_detector.learning.methods.common import kernel_model, step
+from gaze_object_detector.learning.registry import Estimator
 import numpy as np
 
 ROLES = ('regressor',)
@@ -19,7 +21,7 @@ PARAMS: dict[str, dict[str, dict[str, Any]]] = {
 
 
 def make(role: str, params: dict[str, Any], n_features: int, random_state: int = 0,
-         n_jobs: int | None = None, shape: tuple[int, ...] | None = None) -> Any:
+         n_jobs: int | None = None, shape: tuple[int, ...] | None = None) -> Estimator:
     """Return the pipeline of one SubsetGPR (all four outputs share one kernel)."""
     from sklearn.pipeline import Pipeline
 
@@ -29,7 +31,7 @@ def make(role: str, params: dict[str, Any], n_features: int, random_state: int =
                                        random_state=random_state))])
 
 
-def export(fitted: Any, n_features: int) -> dict[str, Any]:
+def export(fitted: Estimator, n_features: int) -> ExportedModel:
     """Return the active set, ``alpha_`` and the kernel's terms (lean kind ``kernel``)."""
     est = step(fitted, 'gpr')
     gpr = est.gpr_

@@ -7,7 +7,9 @@ from __future__ import annotations
 
 from typing import Any
 
+from gaze_object_detector.core.predict.base import ExportedModel
 from gaze_object_detector.learning.methods.common import check_binary, csr_arrays, step
+from gaze_object_detector.learning.registry import Estimator
 import numpy as np
 
 ROLES = ('classifier', 'regressor')
@@ -21,7 +23,7 @@ PARAMS: dict[str, dict[str, dict[str, Any]]] = {
 
 
 def make(role: str, params: dict[str, Any], n_features: int, random_state: int = 0,
-         n_jobs: int | None = None, shape: tuple[int, ...] | None = None) -> Any:
+         n_jobs: int | None = None, shape: tuple[int, ...] | None = None) -> Estimator:
     """Return the scikit-learn pipeline (brute-force Euclidean neighbours)."""
     from sklearn.neighbors import KNeighborsClassifier, KNeighborsRegressor
     from sklearn.pipeline import Pipeline
@@ -31,7 +33,7 @@ def make(role: str, params: dict[str, Any], n_features: int, random_state: int =
                                  metric='euclidean', algorithm='brute', n_jobs=n_jobs))])
 
 
-def export(fitted: Any, n_features: int) -> dict[str, Any]:
+def export(fitted: Estimator, n_features: int) -> ExportedModel:
     """Return the training rows and labels/targets (lean kind ``knn``)."""
     est = step(fitted, 'knn')
     classifier = hasattr(est, 'classes_')

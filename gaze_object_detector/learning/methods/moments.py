@@ -14,8 +14,10 @@ from typing import Any
 
 from gaze_object_detector.core.errors import ModelError
 from gaze_object_detector.core.events import event_names
+from gaze_object_detector.core.predict.base import ExportedModel
 from gaze_object_detector.core.predict.moments import moment_names
 from gaze_object_detector.learning.methods.common import check_binary, export_forests, step
+from gaze_object_detector.learning.registry import Estimator
 import numpy as np
 
 ROLES = ('classifier', 'regressor')
@@ -79,12 +81,12 @@ def summary_forest(role: str, params: dict[str, Any], n_features: int, random_st
 
 
 def make(role: str, params: dict[str, Any], n_features: int, random_state: int = 0,
-         n_jobs: int | None = None, shape: tuple[int, ...] | None = None) -> Any:
+         n_jobs: int | None = None, shape: tuple[int, ...] | None = None) -> Estimator:
     """Return the pipeline: HeatmapMoments, then a random forest."""
     return summary_forest(role, params, n_features, random_state, n_jobs, shape, 'moments')
 
 
-def export(fitted: Any, n_features: int) -> dict[str, Any]:
+def export(fitted: Estimator, n_features: int) -> ExportedModel:
     """Return the forest with the grid shape its moments need (lean kind ``forest``).
 
     The trees' features are renumbered into the whole window summary (moments, then event

@@ -10,7 +10,9 @@ from __future__ import annotations
 
 from typing import Any
 
+from gaze_object_detector.core.predict.base import ExportedModel
 from gaze_object_detector.learning.methods.common import check_binary, kernel_model, step
+from gaze_object_detector.learning.registry import Estimator
 import numpy as np
 import scipy.sparse as sp
 
@@ -24,7 +26,7 @@ PARAMS: dict[str, dict[str, dict[str, Any]]] = {
 
 
 def make(role: str, params: dict[str, Any], n_features: int, random_state: int = 0,
-         n_jobs: int | None = None, shape: tuple[int, ...] | None = None) -> Any:
+         n_jobs: int | None = None, shape: tuple[int, ...] | None = None) -> Estimator:
     """Return the pipeline: StandardScaler, then SVC or one MatlabSVR per output."""
     from sklearn.multioutput import MultiOutputRegressor
     from sklearn.pipeline import Pipeline
@@ -41,7 +43,7 @@ def make(role: str, params: dict[str, Any], n_features: int, random_state: int =
     return Pipeline([('scale', StandardScaler(with_mean=False)), ('svm', model)])
 
 
-def export(fitted: Any, n_features: int) -> dict[str, Any]:
+def export(fitted: Estimator, n_features: int) -> ExportedModel:
     """Support vectors, dual coefficients and the per-cell scale (lean kind ``kernel``)."""
     scale = 1.0 / np.asarray(step(fitted, 'scale').scale_, np.float64)
     est = step(fitted, 'svm')

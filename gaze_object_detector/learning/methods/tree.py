@@ -9,7 +9,9 @@ from __future__ import annotations
 
 from typing import Any
 
+from gaze_object_detector.core.predict.base import ExportedModel
 from gaze_object_detector.learning.methods.common import check_binary, export_forests, step
+from gaze_object_detector.learning.registry import Estimator
 
 ROLES = ('classifier', 'regressor')
 PARAMS: dict[str, dict[str, dict[str, Any]]] = {
@@ -24,7 +26,7 @@ PARAMS: dict[str, dict[str, dict[str, Any]]] = {
 
 
 def make(role: str, params: dict[str, Any], n_features: int, random_state: int = 0,
-         n_jobs: int | None = None, shape: tuple[int, ...] | None = None) -> Any:
+         n_jobs: int | None = None, shape: tuple[int, ...] | None = None) -> Estimator:
     """Return the scikit-learn pipeline (a random forest with bootstrap samples)."""
     from sklearn.ensemble import RandomForestClassifier, RandomForestRegressor
     from sklearn.multioutput import MultiOutputRegressor
@@ -39,7 +41,7 @@ def make(role: str, params: dict[str, Any], n_features: int, random_state: int =
     return Pipeline([('tree', MultiOutputRegressor(forest))])
 
 
-def export(fitted: Any, n_features: int) -> dict[str, Any]:
+def export(fitted: Estimator, n_features: int) -> ExportedModel:
     """All trees in one node numbering (lean kind ``forest``)."""
     est = step(fitted, 'tree')
     if hasattr(est, 'classes_'):
