@@ -1,29 +1,27 @@
 """Importers of real recording formats into the native layout: one module per format.
 
-:data:`IMPORTERS` maps each ``FORMAT`` name to its module (see :mod:`.base` for what a module
-provides). ``gaze-object-detector import FORMAT`` and ``convert --from FORMAT`` both read this
-table, so a format added here is available to both.
+:data:`IMPORTERS` maps each ``FORMAT`` name to its module (:class:`.base.Importer` is what a
+module provides). ``gaze-object-detector import FORMAT`` and ``convert --from FORMAT`` both
+read this table, so a format added here is available to both.
 """
 
 from __future__ import annotations
 
 import argparse
-from types import ModuleType
 from typing import Any
 
 from gaze_object_detector.core.errors import RecordingError
 from gaze_object_detector.data.importers import (box_tracks, pupil_cloud, pupil_cloud_face_mapper,
                                                  pupil_cloud_marker_mapper, pupil_core,
                                                  pupil_player_surface)
+from gaze_object_detector.data.importers.base import Importer
 
-IMPORTERS: dict[str, ModuleType] = {
-    module.FORMAT: module for module in (pupil_cloud, pupil_core, pupil_player_surface,
-                                         pupil_cloud_marker_mapper, pupil_cloud_face_mapper,
-                                         box_tracks)
-}
+_MODULES: tuple[Importer, ...] = (pupil_cloud, pupil_core, pupil_player_surface,
+                                  pupil_cloud_marker_mapper, pupil_cloud_face_mapper, box_tracks)
+IMPORTERS: dict[str, Importer] = {module.FORMAT: module for module in _MODULES}
 
 
-def option_defaults(module: ModuleType) -> dict[str, Any]:
+def option_defaults(module: Importer) -> dict[str, Any]:
     """Return the options of an importer as its ``add_arguments`` defaults them.
 
     ``convert --from FORMAT`` reads a source with these.

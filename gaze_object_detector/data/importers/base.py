@@ -15,12 +15,16 @@ An importer is one module in ``data/importers/`` with:
     into native :class:`~gaze_object_detector.data.recording.Recording` objects.
 
 and one line in the table of ``data/importers/__init__.py``. Adding a format is that file plus
-that line.
+that line. :class:`Importer` is that contract as a ``Protocol`` (after rosbags'
+``ReaderProtocol``): the table is typed with it, so mypy checks every module against it.
 """
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
+from pathlib import Path
+from typing import Any, Protocol, runtime_checkable
 
 from gaze_object_detector.data.recording import Recording
 
@@ -38,3 +42,17 @@ class ImportResult:
 
     recordings: list[Recording]
     dropped: list[str] = dataclasses.field(default_factory=list)
+
+
+@runtime_checkable
+class Importer(Protocol):
+    """What an importer module provides (see the module docstring)."""
+
+    FORMAT: str
+    SUMMARY: str
+
+    def add_arguments(self, parser: argparse.ArgumentParser) -> None:
+        """Add the format's own options to ``parser``."""
+
+    def load(self, source: Path, options: dict[str, Any]) -> ImportResult:
+        """Read ``source`` with the parsed ``options`` into native recordings."""
