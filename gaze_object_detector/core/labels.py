@@ -18,7 +18,7 @@ from typing import Any, Protocol
 from gaze_object_detector._fs import atomic_file
 from gaze_object_detector.core.errors import FeatureConfigError
 from gaze_object_detector.core.heatmap import FeatureConfig, featurize_arrays
-from gaze_object_detector.core.sparse import Csr
+from gaze_object_detector.core.sparse import Csr, RowSelection
 import numpy as np
 
 
@@ -174,7 +174,7 @@ class LabelledWindows:
             raise ValueError(f'unknown classifier label {kind!r}; use one of {TARGET_LABELS}')
         return self.label if kind == 'window' else self.frame_label
 
-    def take(self, rows: Any) -> LabelledWindows:
+    def take(self, rows: RowSelection) -> LabelledWindows:
         """Return the windows at ``rows`` (index array, boolean mask or slice)."""
         if isinstance(rows, slice):
             rows = np.arange(len(self))[rows]

@@ -11,15 +11,15 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 import math
-from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 #: Names of :func:`binary_metrics`, in order.
 METRICS = ('accuracy', 'majority', 'balanced_accuracy', 'roc_auc', 'precision', 'recall')
 
 
-def _binary(values: Any, what: str) -> np.ndarray:
+def _binary(values: ArrayLike, what: str) -> NDArray[np.bool_]:
     arr = np.asarray(values).ravel()
     if arr.dtype == bool:
         return arr
@@ -28,7 +28,7 @@ def _binary(values: Any, what: str) -> np.ndarray:
     return arr.astype(bool)
 
 
-def roc_auc(truth: Any, score: Any) -> float:
+def roc_auc(truth: ArrayLike, score: ArrayLike) -> float:
     """Area under the ROC curve: P(score of a positive > score of a negative), ties 1/2.
 
     Computed with the rank (Mann-Whitney) formula on mid-ranks. NaN when one class is absent.
@@ -56,7 +56,8 @@ def _ratio(num: float, den: float) -> float:
     return num / den if den else math.nan
 
 
-def binary_metrics(truth: Any, detected: Any, score: Any | None = None) -> dict[str, float]:
+def binary_metrics(truth: ArrayLike, detected: ArrayLike,
+                   score: ArrayLike | None = None) -> dict[str, float]:
     """Accuracy, majority baseline, balanced accuracy, ROC AUC, precision and recall.
 
     Args:
@@ -89,7 +90,7 @@ def binary_metrics(truth: Any, detected: Any, score: Any | None = None) -> dict[
     }
 
 
-def flips_per_minute(t_ns: Any, flag: Any) -> float:
+def flips_per_minute(t_ns: ArrayLike, flag: ArrayLike) -> float:
     """Return changes of a flag per minute (times in ns, sorted; NaN for < 2 samples)."""
     t = np.asarray(t_ns, dtype=np.int64).ravel()
     f = _binary(flag, 'flag')
@@ -99,7 +100,7 @@ def flips_per_minute(t_ns: Any, flag: Any) -> float:
     return flips / ((int(t[-1]) - int(t[0])) / 60e9)
 
 
-def pooled_flips_per_minute(segments: Sequence[tuple[Any, Any]]) -> float:
+def pooled_flips_per_minute(segments: Sequence[tuple[ArrayLike, ArrayLike]]) -> float:
     """Return flips per minute over several sequences (e.g. one per recording), pooled."""
     flips, minutes = 0, 0.0
     for t_ns, flag in segments:
@@ -112,7 +113,7 @@ def pooled_flips_per_minute(segments: Sequence[tuple[Any, Any]]) -> float:
     return flips / minutes if minutes > 0 else math.nan
 
 
-def best_threshold(truth: Any, score: Any, default: float = 0.5) -> float:
+def best_threshold(truth: ArrayLike, score: ArrayLike, default: float = 0.5) -> float:
     """Return the threshold ``t`` maximising balanced accuracy of ``score > t``.
 
     Candidates are midpoints between neighbouring distinct scores (and below/above all);

@@ -13,9 +13,11 @@ import argparse
 import dataclasses
 import math
 import numbers
-from typing import Any
+from typing import cast, TypeVar
 
 from gaze_object_detector.core.errors import GazeDetectorError
+
+_V = TypeVar('_V')
 
 #: Largest magnitude of an integer option or import number (int64 sums stay exact).
 MAX_INT = 2 ** 62
@@ -47,13 +49,13 @@ class NumberRule:
         text = f'{kind} in {left}{_text(self.lo)}, {_text(self.hi)}]'
         return text + ''.join(f' or {v}' for v in self.extra)
 
-    def allows(self, value: Any) -> bool:
+    def allows(self, value: object) -> bool:
         """Whether ``value`` (already a number) follows the rule."""
         if isinstance(value, bool) or not isinstance(value, numbers.Real):
             return False
         if self.integer and not isinstance(value, numbers.Integral):
             return False
-        number: Any = value   # int or float (NumPy's too); compared exactly
+        number = cast(float, value)   # any Real (NumPy's too), compared as is: no float()
         if number in self.extra:
             return True
         if not math.isfinite(number):
@@ -61,7 +63,7 @@ class NumberRule:
         above = number > self.lo if self.lo_open else number >= self.lo
         return bool(above and number <= self.hi)
 
-    def check(self, value: Any, what: str) -> Any:
+    def check(self, value: _V, what: str) -> _V:
         """Return ``value`` if allowed; else raise GazeDetectorError naming ``what``."""
         if not self.allows(value):
             raise GazeDetectorError(f'{what}: {str(value)[:40]!s} is not {self.describe()}')
