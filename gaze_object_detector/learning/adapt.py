@@ -18,7 +18,7 @@ import hashlib
 import json
 import math
 from pathlib import Path
-from typing import Any
+from typing import Any, TYPE_CHECKING
 
 from gaze_object_detector.core.errors import BundleError, ModelError, RecordingError
 from gaze_object_detector.core.heatmap import FeatureConfig
@@ -29,6 +29,10 @@ from gaze_object_detector.learning.operating import choose_operating, classifier
 from gaze_object_detector.learning.prior import check_prior, simulated_windows
 from gaze_object_detector.learning.sparse import to_scipy
 import numpy as np
+
+if TYPE_CHECKING:
+    from gaze_object_detector.core.bundle import Bundle
+    from gaze_object_detector.learning.registry import Estimator
 
 #: Default ``--weight``: each user window counts this many times a prior window. Chosen by
 #: the weight sweep of docs/learning_curve.md: highest frame AUC on held-out target
@@ -162,7 +166,7 @@ def combine(prior: LabelledWindows, user: LabelledWindows, rows: np.ndarray,
 
 
 def fit_classifier(win: LabelledWindows, recipe: Recipe, config: FeatureConfig,
-                   n_jobs: int | None = None) -> Any:
+                   n_jobs: int | None = None) -> Estimator:
     """Fit the recipe's classifier (as ``training.fit_bundle`` does) on ``win``."""
     clf = make_classifier(recipe.classifier, recipe.preset, config.n_features,
                           recipe.random_state, n_jobs, config.shape)
@@ -210,13 +214,13 @@ def summary(report: dict[str, Any]) -> str:
 
 
 def _operating(user: LabelledWindows, oof: np.ndarray, label: str,
-               bundle: Any, n_folds: int) -> tuple[dict[str, Any], bool, str]:
+               bundle: Bundle, n_folds: int) -> tuple[dict[str, Any], bool, str]:
     """Return the operating point from the user's out-of-fold scores (or the bundle's), why."""
     pos, neg = class_seconds(user)
     if n_folds >= 2 and min(pos, neg) >= MIN_CLASS_SECONDS and np.isfinite(oof).all():
         return choose_operating(user, oof, label), True, ''
-    kept = {k: bundle.metadata[k] for k in ('threshold', 'flag_filter')
-            if k in bundle.metadata}
+    kept: dict[str, Any] = {k: bundle.metadata[k] for k in ('threshold', 'flag_filter')
+                            if k in bundle.metadata}
     note = (f'too little data to choose a threshold: {pos:.1f} s of your frames with an '
             f'object and {neg:.1f} s without, over {n_folds} fold(s) (need '
             f'{MIN_CLASS_SECONDS:g} s of each over 2 or more folds); the adapted bundle keeps '
@@ -225,10 +229,10 @@ def _operating(user: LabelledWindows, oof: np.ndarray, label: str,
     return kept, False, note
 
 
-def adapt_windows(bundle: Any, prior: LabelledWindows, user: LabelledWindows,
+def adapt_windows(bundle: Bundle, prior: LabelledWindows, user: LabelledWindows,
                   weight: int = DEFAULT_WEIGHT, k: int = DEFAULT_FOLDS,
                   tick: Callable[[], None] | None = None, where: str = 'bundle',
-                  n_jobs: int | None = None) -> tuple[Any, dict[str, Any]]:
+                  n_jobs: int | None = None) -> tuple[Bundle, dict[str, Any]]:
     """Fit the bundle's recipe on prior + weighted user windows; return (bundle, report).
 
     The report holds the scheme, the pooled figures of the adapted recipe (out of fold,

@@ -17,7 +17,7 @@ from collections.abc import Callable, Sequence
 import dataclasses
 import math
 from pathlib import Path
-from typing import Any
+from typing import Any, TYPE_CHECKING
 
 from gaze_object_detector.core.errors import ModelError
 from gaze_object_detector.core.metrics import binary_metrics
@@ -26,6 +26,11 @@ from gaze_object_detector.learning.operating import choose_operating, classifier
 from gaze_object_detector.learning.prior import PRIOR_FORMAT, simulated_windows
 from gaze_object_detector.learning.sparse import to_scipy
 import numpy as np
+
+if TYPE_CHECKING:
+    from gaze_object_detector.core.bundle import Bundle
+    from gaze_object_detector.core.heatmap import FeatureConfig
+    from gaze_object_detector.core.labels import LabelledWindows
 
 #: Goal of the frame AUC after adapting with 2 minutes of the target scenario.
 GOAL_AUC = 0.80
@@ -62,7 +67,7 @@ def source_entries(scenario: str, camera: str, sizes: CurveSizes,
             for k in range(sizes.source_recordings)]
 
 
-def camera_of(bundle: Any) -> str:
+def camera_of(bundle: Bundle) -> str:
     """Return a bundle's simulated camera: its prior's, else the one at its resolution."""
     from gaze_object_detector.data.simulate.camera import CAMERAS
 
@@ -77,7 +82,8 @@ def camera_of(bundle: Any) -> str:
                      f'(cameras: {", ".join(sorted(CAMERAS))})')
 
 
-def _operating_point(win: Any, recipe: Recipe, config: Any, jobs: int) -> dict[str, Any]:
+def _operating_point(win: LabelledWindows, recipe: Recipe, config: FeatureConfig,
+                     jobs: int) -> dict[str, Any]:
     from gaze_object_detector.learning.cv import folds
 
     oof = np.full(len(win), math.nan)
@@ -87,8 +93,8 @@ def _operating_point(win: Any, recipe: Recipe, config: Any, jobs: int) -> dict[s
     return choose_operating(win, oof, recipe.label)
 
 
-def source_bundle(bundle: Any, scenario: str, sizes: CurveSizes, jobs: int = 1,
-                  tick: Callable[[], None] | None = None) -> tuple[Any, Any]:
+def source_bundle(bundle: Bundle, scenario: str, sizes: CurveSizes, jobs: int = 1,
+                  tick: Callable[[], None] | None = None) -> tuple[Bundle, LabelledWindows]:
     """Train the bundle's recipe on one scenario; return (bundle, its prior windows)."""
     from gaze_object_detector.data.simulate.simulation import SIMULATOR_VERSION
     from gaze_object_detector.learning.training import fit_bundle
@@ -107,7 +113,7 @@ def source_bundle(bundle: Any, scenario: str, sizes: CurveSizes, jobs: int = 1,
     return one, win
 
 
-def _score(bundle: Any, test: Any) -> dict[str, float]:
+def _score(bundle: Bundle, test: LabelledWindows) -> dict[str, float]:
     score, detected, _ = bundle.predict(test.X)
     return binary_metrics(test.frame_label, detected, score)
 

@@ -14,13 +14,16 @@ import dataclasses
 import hashlib
 import json
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 from gaze_object_detector.core.errors import ModelError, RecordingError
 from gaze_object_detector.core.heatmap import FeatureConfig
 from gaze_object_detector.core.labels import LabelledWindows
 from gaze_object_detector.learning.methods import make
 import numpy as np
+
+if TYPE_CHECKING:
+    from gaze_object_detector.data.recording import Recording
 
 SCHEMES = ('none', 'recording', 'subject')
 
@@ -79,7 +82,7 @@ class Task:
                 f"{self.scheme.replace('->', '_to_')}")
 
 
-def read_recordings(datasets: Path | str | Sequence[Path | str]) -> list[Any]:
+def read_recordings(datasets: Path | str | Sequence[Path | str]) -> list[Recording]:
     """Every recording of one or more dataset folders, in order.
 
     A folder given twice (or once through a link) is an error. With several folders, each

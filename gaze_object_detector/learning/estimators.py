@@ -7,10 +7,11 @@ and the :class:`RowSpaceEmbedding` it uses for wide inputs. No ROS.
 
 from __future__ import annotations
 
-from typing import Any
-
+from gaze_object_detector.core.predict.base import RowsIn
 from gaze_object_detector.core.predict.moments import moments_of
+from gaze_object_detector.core.sparse import SparseLike
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 import scipy.sparse as sp
 from sklearn.base import BaseEstimator, RegressorMixin, TransformerMixin
 
@@ -35,11 +36,11 @@ class HeatmapMoments(TransformerMixin, BaseEstimator):
         self.n_events = n_events
         self.columns = columns
 
-    def fit(self, X: Any, y: Any = None) -> HeatmapMoments:
+    def fit(self, X: RowsIn, y: ArrayLike | None = None) -> HeatmapMoments:
         """Nothing to learn."""
         return self
 
-    def transform(self, X: Any) -> np.ndarray:
+    def transform(self, X: RowsIn) -> NDArray[np.float64]:
         """Summary features, ``(n, 2 * dims + 4 + n_events)`` or the chosen columns."""
         out = moments_of(X, tuple(self.shape), self.n_events)
         return out if self.columns is None else out[:, list(self.columns)]
@@ -58,7 +59,7 @@ class MatlabSVR(RegressorMixin, BaseEstimator):
         self.C_scale = C_scale
         self.random_state = random_state
 
-    def fit(self, X: Any, y: np.ndarray) -> MatlabSVR:
+    def fit(self, X: SparseLike | ArrayLike, y: ArrayLike) -> MatlabSVR:
         """Fit SVR with MATLAB's box constraint and epsilon rule."""
         from sklearn.svm import SVR
 
@@ -69,7 +70,7 @@ class MatlabSVR(RegressorMixin, BaseEstimator):
         self.svr_.fit(X, y)
         return self
 
-    def predict(self, X: Any) -> np.ndarray:
+    def predict(self, X: SparseLike | ArrayLike) -> NDArray[np.float64]:
         """Predicted values."""
         return self.svr_.predict(X)
 
@@ -83,22 +84,22 @@ class RowSpaceEmbedding:
     This lets a Gaussian process on 2,000 rows of 125,000 cells run on <= 2,001 columns.
     """
 
-    def fit(self, A: Any) -> RowSpaceEmbedding:
+    def fit(self, A: SparseLike | ArrayLike) -> RowSpaceEmbedding:
         """Fit on the rows of ``A``."""
-        A = sp.csr_matrix(A, dtype=np.float64)
-        gram = (A @ A.T).toarray()
+        rows = sp.csr_matrix(A, dtype=np.float64)
+        gram = (rows @ rows.T).toarray()
         evals, evecs = np.linalg.eigh(gram)
         keep = evals > evals.max() * 1e-10 if evals.size else np.zeros(0, bool)
-        self.A_ = A
+        self.A_ = rows
         self.proj_ = evecs[:, keep] / np.sqrt(evals[keep])
         return self
 
-    def transform(self, X: Any) -> np.ndarray:
+    def transform(self, X: SparseLike | ArrayLike) -> NDArray[np.float64]:
         """Embedded rows (dense float64)."""
-        X = sp.csr_matrix(X, dtype=np.float64)
-        inner = (X @ self.A_.T).toarray()
+        mat = sp.csr_matrix(X, dtype=np.float64)
+        inner = (mat @ self.A_.T).toarray()
         z = inner @ self.proj_
-        sq = np.asarray(X.multiply(X).sum(axis=1)).ravel()
+        sq = np.asarray(mat.multiply(mat).sum(axis=1)).ravel()
         rest = np.sqrt(np.maximum(sq - (z * z).sum(axis=1), 0.0))
         return np.hstack([z, rest[:, None]])
 
@@ -121,18 +122,18 @@ class SubsetGPR(RegressorMixin, BaseEstimator):
         self.random_state = random_state
         self.optimize = optimize
 
-    def fit(self, X: Any, y: np.ndarray) -> SubsetGPR:
+    def fit(self, X: SparseLike | ArrayLike, y: ArrayLike) -> SubsetGPR:
         """Fit on a random active set of the rows."""
         from sklearn.gaussian_process import GaussianProcessRegressor
         from sklearn.gaussian_process.kernels import ConstantKernel, PairwiseKernel, WhiteKernel
 
-        X = sp.csr_matrix(X, dtype=np.float64)
-        y = np.asarray(y, dtype=np.float64)
-        n = X.shape[0]
+        mat = sp.csr_matrix(X, dtype=np.float64)
+        target = np.asarray(y, dtype=np.float64)
+        n = mat.shape[0]
         rng = np.random.default_rng(self.random_state)
         rows = np.sort(rng.choice(n, self.active_set_size, replace=False)) \
             if n > self.active_set_size else np.arange(n)
-        Xa, ya = X[rows], y[rows]
+        Xa, ya = mat[rows], target[rows]
         mean = np.asarray(Xa.mean(axis=0)).ravel()
         var = np.asarray(Xa.multiply(Xa).mean(axis=0)).ravel() - mean ** 2
         sigma_l = float(np.mean(np.sqrt(np.maximum(var, 0.0)))) or 1.0
@@ -150,7 +151,7 @@ class SubsetGPR(RegressorMixin, BaseEstimator):
         self.X_active_ = Xa
         return self
 
-    def predict(self, X: Any) -> np.ndarray:
+    def predict(self, X: SparseLike | ArrayLike) -> NDArray[np.float64]:
         """Posterior mean."""
         if self.embed_ is not None:
             return self.gpr_.predict(self.embed_.transform(X))

@@ -12,7 +12,7 @@ from __future__ import annotations
 import dataclasses
 import json
 from pathlib import Path
-from typing import Any
+from typing import Any, TYPE_CHECKING
 import warnings
 
 from gaze_object_detector._fs import atomic_file, check_output
@@ -26,6 +26,9 @@ from gaze_object_detector.learning.operating import CLASSIFIER_METRICS
 from gaze_object_detector.learning.reports import write_reports
 from gaze_object_detector.learning.training import fold_scores
 import numpy as np
+
+if TYPE_CHECKING:
+    from gaze_object_detector.learning.runner import Grid
 
 PAPER_WINDOWS = (100, 200, 300, 400, 500)
 PAPER_GRIDS = (5, 10, 15, 20, 25, 30, 35, 40, 45, 50)
@@ -143,7 +146,7 @@ def evaluate(dataset: Path | str | list[Path], out: Path | str, classifiers: lis
 class TaskSettings:
     """What every task of one ``evaluate`` run shares (picklable, for Dask workers)."""
 
-    dataset: Any
+    dataset: Path | list[Path]
     out: Path
     cv: int
     preset: str
@@ -168,7 +171,7 @@ def _signature(task: Task, settings: TaskSettings) -> str:
                           settings.options)
 
 
-def task_grid(todo: list[Task], settings: TaskSettings) -> Any:
+def task_grid(todo: list[Task], settings: TaskSettings) -> Grid[Task]:
     """Return the :class:`runner.Grid` of ``todo`` (picklable callables for Dask workers)."""
     from functools import partial
 

@@ -10,9 +10,14 @@ and cuts them into windows (:func:`simulated_windows`, in parallel processes). N
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import Any, TYPE_CHECKING
 
 from gaze_object_detector.core.errors import BundleError
+
+if TYPE_CHECKING:
+    from gaze_object_detector.core.heatmap import FeatureConfig
+    from gaze_object_detector.core.labels import LabelledWindows
+    from gaze_object_detector.data.recording import Recording
 
 #: Version of the ``prior`` metadata layout.
 PRIOR_FORMAT = 1
@@ -25,7 +30,7 @@ _SIM_KEYS = ('seed', 'population_seed', 'minutes', 'object_share', 'scenario', '
 DOCUMENTED_SEEDS = {'walk': 0, 'tabletop': 1}
 
 
-def prior_recipe(recordings: Sequence[Any]) -> dict[str, Any] | None:
+def prior_recipe(recordings: Sequence[Recording]) -> dict[str, Any] | None:
     """Return what re-simulates the recordings (``None`` unless every one was simulated)."""
     entries = []
     versions = set()
@@ -105,7 +110,7 @@ def check_prior(metadata: dict[str, Any], where: str) -> dict[str, Any]:
     return prior
 
 
-def simulate_entry(entry: dict[str, Any]) -> Any:
+def simulate_entry(entry: dict[str, Any]) -> Recording:
     """Simulate the recording of one ``prior`` entry (id, subject, seed, minutes, ...)."""
     from gaze_object_detector.data.simulate.simulation import simulate_recording
 
@@ -116,14 +121,16 @@ def simulate_entry(entry: dict[str, Any]) -> Any:
         camera=str(entry['camera']), protocol=bool(entry.get('protocol', True)))
 
 
-def _entry_windows(entry: dict[str, Any], config: Any, protocol_phases: str) -> Any:
+def _entry_windows(entry: dict[str, Any], config: FeatureConfig,
+                   protocol_phases: str) -> LabelledWindows:
     from gaze_object_detector.core.labels import labelled_windows
 
     return labelled_windows([simulate_entry(entry)], config, protocol_phases)
 
 
-def simulated_windows(entries: Sequence[dict[str, Any]], config: Any, protocol_phases: str,
-                      jobs: int = 1, tick: Callable[[], None] | None = None) -> Any:
+def simulated_windows(entries: Sequence[dict[str, Any]], config: FeatureConfig,
+                      protocol_phases: str, jobs: int = 1,
+                      tick: Callable[[], None] | None = None) -> LabelledWindows:
     """Windows of the simulated recordings ``entries``, in order (``jobs`` processes).
 
     ``tick`` is called as each recording is done.

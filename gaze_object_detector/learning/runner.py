@@ -25,18 +25,50 @@ import json
 from pathlib import Path
 import time
 import traceback
-from typing import Any, NamedTuple
+from typing import Any, Generic, NamedTuple, Protocol, TypeVar
 import uuid
 
 from gaze_object_detector._fs import atomic_write_text
 from gaze_object_detector.core.errors import ModelError
 
 
+class GridTask(Protocol):
+    """What the runners read of a task (``evaluation.Task`` is one)."""
+
+    @property
+    def name(self) -> str:
+        """File-name stem of the task's result."""
+
+    @property
+    def role(self) -> str:
+        """``classifier`` or ``regressor``."""
+
+    @property
+    def method(self) -> str:
+        """A method of ``learning.registry``."""
+
+    @property
+    def dims(self) -> int:
+        """2 or 3 (the feature configuration, with grid and window)."""
+
+    @property
+    def grid(self) -> int:
+        """Cells per axis."""
+
+    @property
+    def window(self) -> int:
+        """Samples per window."""
+
+
+T = TypeVar('T', bound=GridTask)
+
+
 @dataclasses.dataclass(frozen=True)
-class Grid:
+class Grid(Generic[T]):
     """The tasks still to do and how to run one.
 
-    Tasks need ``name``, ``role``, ``method``, ``dims``, ``grid`` and ``window``. On Dask
+    Tasks need ``name``, ``role``, ``method``, ``dims``, ``grid`` and ``window``
+    (:class:`GridTask`). On Dask
     the callables are pickled to the workers, so they must be module-level functions (or
     ``functools.partial`` of them) importable there.
 
@@ -50,17 +82,17 @@ class Grid:
         out: the output folder (``results/``, ``errors/``, ``cache/``).
     """
 
-    todo: Sequence[Any]
-    prepare: Callable[[Any], Any]
-    run: Callable[[Any], dict[str, Any]]
-    signature: Callable[[Any], str]
+    todo: Sequence[T]
+    prepare: Callable[[T], object]
+    run: Callable[[T], dict[str, Any]]
+    signature: Callable[[T], str]
     out: Path
 
 
-class Outcome(NamedTuple):
+class Outcome(NamedTuple, Generic[T]):
     """One finished Dask task: its result, or its error and traceback; tasks running now."""
 
-    task: Any
+    task: T
     result: dict[str, Any] | None
     error: str
     traceback: str
@@ -75,12 +107,12 @@ class Tally:
     errors: dict[str, str] = dataclasses.field(default_factory=dict)
 
 
-def result_path(out: Path, task: Any) -> Path:
+def result_path(out: Path, task: GridTask) -> Path:
     """``out/results/<task>.json``."""
     return out / 'results' / f'{task.name}.json'
 
 
-def error_path(out: Path, task: Any) -> Path:
+def error_path(out: Path, task: GridTask) -> Path:
     """``out/errors/<task>.json``: why the last attempt at a task failed."""
     return out / 'errors' / f'{task.name}.json'
 
@@ -91,7 +123,7 @@ RESULT_FIELDS: dict[str, type | tuple[type, ...]] = {
     'n_folds': int, 'seconds': (int, float), 'fit_seconds': (int, float), 'preset': str}
 
 
-def _figures(values: Any) -> bool:
+def _figures(values: object) -> bool:
     return isinstance(values, list) and all(
         v is None or (isinstance(v, (int, float)) and not isinstance(v, bool)) for v in values)
 
@@ -121,15 +153,15 @@ def valid_result(path: Path, signature: str,
     return result
 
 
-def by_config(todo: Sequence[Any]) -> dict[tuple[int, int, int], list[Any]]:
+def by_config(todo: Sequence[T]) -> dict[tuple[int, int, int], list[T]]:
     """Tasks grouped by feature configuration (dims, grid, window), in plan order."""
-    groups: dict[tuple[int, int, int], list[Any]] = {}
+    groups: dict[tuple[int, int, int], list[T]] = {}
     for t in todo:
         groups.setdefault((t.dims, t.grid, t.window), []).append(t)
     return groups
 
 
-def run_grid(grid: Grid, jobs: int = 1, scheduler: str | None = None,
+def run_grid(grid: Grid[T], jobs: int = 1, scheduler: str | None = None,
              progress: bool = True) -> Tally:
     """Run every task of ``grid``: joblib (``jobs``) or on the Dask ``scheduler``.
 
@@ -160,7 +192,7 @@ def run_grid(grid: Grid, jobs: int = 1, scheduler: str | None = None,
         bar.close()
 
 
-def joblib_results(grid: Grid, jobs: int) -> Iterator[dict[str, Any]]:
+def joblib_results(grid: Grid[T], jobs: int) -> Iterator[dict[str, Any]]:
     """Results on this machine: a configuration's cache first, then its tasks in parallel."""
     from joblib import delayed, Parallel
 
@@ -170,7 +202,7 @@ def joblib_results(grid: Grid, jobs: int) -> Iterator[dict[str, Any]]:
         yield from runner(delayed(grid.run)(t) for t in group)
 
 
-def record(grid: Grid, outcome: Outcome, tally: Tally) -> None:
+def record(grid: Grid[T], outcome: Outcome[T], tally: Tally) -> None:
     """Keep one Dask outcome: the result file (if the worker's is not visible here) or error.
 
     With a shared ``out`` the worker has written the result already; without one this
@@ -220,20 +252,20 @@ def connect(scheduler: str) -> Iterator[Any]:
         yield client
 
 
-def build_features(prepare: Callable[[Any], Any], task: Any) -> str:
+def build_features(prepare: Callable[[T], object], task: T) -> str:
     """Worker side: build one configuration's cache; return a token (nothing big)."""
     prepare(task)
     return f'{task.dims}/{task.grid}/{task.window}'
 
 
-def run_once(run: Callable[[Any], dict[str, Any]], signature: Callable[[Any], str],
-             out: Path, task: Any, _features: str) -> dict[str, Any]:
+def run_once(run: Callable[[T], dict[str, Any]], signature: Callable[[T], str],
+             out: Path, task: T, _features: str) -> dict[str, Any]:
     """Worker side: a valid result found in ``out`` (any machine's), else ``run(task)``."""
     done = valid_result(result_path(out, task), signature(task))
     return done if done is not None else run(task)
 
 
-def submit(client: Any, grid: Grid) -> dict[Any, Any]:
+def submit(client: Any, grid: Grid[T]) -> dict[Any, T]:
     """Submit the grid: one features task per configuration, the fits depending on it."""
     token = uuid.uuid4().hex
     futures = {}
@@ -257,8 +289,8 @@ def running_count(client: Any) -> int:
         return -1
 
 
-def dask_outcomes(grid: Grid, scheduler: str,
-                  say: Callable[[str], Any] = print) -> Generator[Outcome, None, None]:
+def dask_outcomes(grid: Grid[T], scheduler: str,
+                  say: Callable[[str], object] = print) -> Generator[Outcome[T], None, None]:
     """Yield the outcome of every task of ``grid`` on Dask, in order of completion.
 
     Closing the generator early (Ctrl-C) cancels what is left; a ``local:N`` cluster is

@@ -10,7 +10,7 @@ import csv
 import dataclasses
 from pathlib import Path
 import time
-from typing import Any
+from typing import Any, TYPE_CHECKING
 import warnings
 
 from gaze_object_detector._fs import atomic_file
@@ -27,8 +27,12 @@ from gaze_object_detector.learning.prior import prior_recipe
 from gaze_object_detector.learning.sparse import to_scipy
 import numpy as np
 
+if TYPE_CHECKING:
+    from gaze_object_detector.core.bundle import Bundle
+    from gaze_object_detector.data.recording import Recording
 
-def _training_meta(recordings: list[Any], win: LabelledWindows, n_reg: int,
+
+def _training_meta(recordings: list[Recording], win: LabelledWindows, n_reg: int,
                    random_state: int, label: str) -> dict[str, Any]:
     return {'recordings': [r.recording_id for r in recordings],
             'subjects': sorted({r.subject for r in recordings}),
@@ -40,10 +44,10 @@ def _training_meta(recordings: list[Any], win: LabelledWindows, n_reg: int,
             'random_state': random_state}
 
 
-def fit_bundle(recordings: list[Any], config: FeatureConfig, classifier: str = 'knn',
+def fit_bundle(recordings: list[Recording], config: FeatureConfig, classifier: str = 'knn',
                regressor: str = 'tree', preset: str = 'paper', random_state: int = 0,
                n_jobs: int | None = None, metadata: dict[str, Any] | None = None,
-               windows: LabelledWindows | None = None, label: str = 'window') -> Any:
+               windows: LabelledWindows | None = None, label: str = 'window') -> Bundle:
     """Train a classifier and a regressor on the recordings' windows; return a Bundle.
 
     Args:
@@ -170,7 +174,7 @@ def cv_summary(win: LabelledWindows, classifier: str, regressor: str, preset: st
     return out
 
 
-def dataset_windows(recs: list[Any], config: FeatureConfig,
+def dataset_windows(recs: list[Recording], config: FeatureConfig,
                     protocol_phases: str = 'drop') -> LabelledWindows:
     """Windows of every recording; one error naming every recording of another resolution.
 
@@ -190,10 +194,11 @@ def dataset_windows(recs: list[Any], config: FeatureConfig,
     return labelled_windows(recs, config, protocol_phases)
 
 
-def train_bundle(dataset: Path | str | list[Path], make_config: Any, classifier: str,
+def train_bundle(dataset: Path | str | list[Path],
+                 make_config: Callable[[int, int], FeatureConfig], classifier: str,
                  regressor: str, preset: str, out: Path | str, cv: int = 0, seed: int = 0,
                  command: str = '', stride: int = 1, protocol_phases: str = 'drop',
-                 force: bool = False, label: str = 'frame') -> Any:
+                 force: bool = False, label: str = 'frame') -> Bundle:
     """Train on every recording of a dataset (or several) and save the bundle (``train``).
 
     ``label`` is the classifier's target (:func:`fit_bundle`); ``frame`` by default, the
@@ -238,7 +243,8 @@ def train_bundle(dataset: Path | str | list[Path], make_config: Any, classifier:
     return bundle
 
 
-def _prediction_rows(rec: Any, bundle: Any, threshold: float | None) -> list[list[Any]]:
+def _prediction_rows(rec: Recording, bundle: Bundle,
+                     threshold: float | None) -> list[list[object]]:
     # At the recording's own size: the same as the bundle's, or an allowed mismatch.
     config = dataclasses.replace(bundle.config, width=rec.width, height=rec.height)
     win = labelled_windows([rec], config)
