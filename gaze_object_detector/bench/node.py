@@ -40,15 +40,18 @@ import subprocess
 import sys
 import tempfile
 import time
-from typing import Any
+from typing import Any, TYPE_CHECKING
 
 from gaze_object_detector.bags.format import header_stamp_ns
 from gaze_object_detector.bench.node_summary import PLAIN, summary
-from gaze_object_detector.bench.rates import RateResult
+from gaze_object_detector.bench.rates import RateResult, stop
 from gaze_object_detector.core.errors import GazeDetectorError
 from gaze_object_detector.ros.drain import FAST_PATHS_ENV
 from gaze_object_detector.ros.harness import BackgroundNode, localhost_by_default
 import numpy as np
+
+if TYPE_CHECKING:
+    from gaze_object_detector.core.bundle import Bundle
 
 DEFAULT_RATES = (200.0, 500.0, 1000.0, 1500.0, 2000.0, 2500.0, 3000.0, 4000.0, 6000.0,
                  8000.0)
@@ -65,7 +68,7 @@ def _cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
-def fixation_stream(bundle: Any, n: int = 4096, seed: int = 0
+def fixation_stream(bundle: Bundle, n: int = 4096, seed: int = 0
                     ) -> tuple[np.ndarray, tuple[float, float, float], np.ndarray]:
     """Make a jittered fixation (n, 3) that ``bundle`` detects, looped every n samples.
 
@@ -250,15 +253,6 @@ def _measure(driver: _Driver, child: subprocess.Popen, target: str,
                       min_share=SUSTAINED_SHARE, max_p99_ms=1e3 * SUSTAINED_P99_S)
 
 
-def _stop(child: subprocess.Popen) -> None:
-    child.terminate()
-    try:
-        child.wait(timeout=10)
-    except subprocess.TimeoutExpired:
-        child.kill()
-        child.wait()
-
-
 def _rates(driver: _Driver, child: subprocess.Popen, target: str, eval_rate: float | None,
            xyz: np.ndarray, detects: np.ndarray, rates: Sequence[float],
            seconds: float) -> list[RateResult]:
@@ -356,11 +350,11 @@ def _run_targets(driver: _Driver, targets: list[tuple[str, float | None, bool]],
                     result.pass_ = k
                     results.append(result)
             finally:
-                _stop(child)
+                stop(child)
     return results
 
 
-def _report(results: list[RateResult], bundle: Any, path: str,
+def _report(results: list[RateResult], bundle: Bundle, path: str,
             centre: tuple[float, float, float], detected: float, reliable: bool, depth: int,
             seconds: float, domain: int) -> str:
     _, topic, stamped = answer_kind()

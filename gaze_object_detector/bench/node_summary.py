@@ -4,9 +4,12 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 import math
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from gaze_object_detector.bench.rates import RateResult
 
 #: The detector without its fast path, in the tables.
 PLAIN = 'detector(plain)'
@@ -16,19 +19,19 @@ def _median(values: list[float]) -> float:
     return float(np.median(values)) if values else math.nan
 
 
-def summary(results: Sequence[Any]) -> list[str]:
+def summary(results: Sequence[RateResult]) -> list[str]:
     """Compare the targets of ``bench node`` (a list of ``RateResult``).
 
     The detector with the echo floor, and with itself without its fast path (medians over
     the rounds of the p50 at 200 Hz and of the highest sustained rate); then the highest
     sustained rate of every target.
     """
-    def at(target: str, rate: float) -> Any:
+    def at(target: str, rate: float) -> RateResult | None:
         rows = sorted((r for r in results if r.target == target and r.rate == rate),
                       key=lambda r: r.p50_ms)
         return rows[(len(rows) - 1) // 2] if rows else None
 
-    def best(target: str) -> Any:
+    def best(target: str) -> RateResult | None:
         tops = []
         for k in sorted({r.pass_ for r in results}):
             ok = [r for r in results if r.target == target and r.pass_ == k and r.sustained]

@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import argparse
-from typing import Any, NoReturn
+from typing import NoReturn, TYPE_CHECKING
 
 from gaze_object_detector.core.errors import GazeDetectorError
 from gaze_object_detector.core.ranges import POSITIVE, POSITIVE_INT
+
+if TYPE_CHECKING:
+    from gaze_object_detector.core.heatmap import FeatureConfig
 
 
 class Parser(argparse.ArgumentParser):
@@ -46,7 +49,7 @@ def add_feature_args(parser: argparse.ArgumentParser, window_default: int | None
                         help="equal-width cells ('floor', default) or the paper's rounding")
 
 
-def feature_config(args: argparse.Namespace, width: int, height: int) -> Any:
+def feature_config(args: argparse.Namespace, width: int, height: int) -> FeatureConfig:
     """Build the :class:`FeatureConfig` of the parsed feature options at a resolution."""
     from gaze_object_detector.core.heatmap import FeatureConfig
 

@@ -17,13 +17,16 @@ import math
 from pathlib import Path
 import sys
 import time
-from typing import Any
+from typing import Any, TYPE_CHECKING
 
 from gaze_object_detector.bags import files as bag_files, format as bag_format
 from gaze_object_detector.core.errors import BagError
 from gaze_object_detector.ros import replay_pacing
 from gaze_object_detector.ros.replay_pacing import sleep_until  # noqa: F401 - public here
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosReliability
+
+if TYPE_CHECKING:
+    from rclpy.node import Node
 
 #: Replay speed factors: ``math.inf`` (as fast as possible) or a finite one in this range.
 MIN_RATE, MAX_RATE = 1e-3, 1e6
@@ -116,7 +119,7 @@ class BagPlayer:
         BagError: not a bag, unknown topics, message types rclpy cannot import.
     """
 
-    def __init__(self, bag: Path | str, node: Any, topics: Sequence[str] | None = None,
+    def __init__(self, bag: Path | str, node: Node, topics: Sequence[str] | None = None,
                  rate: float = 1.0, start_s: float = 0.0, clock: bool = False,
                  qos: Any = None, depth: int | None = None,
                  max_gap_s: float = replay_pacing.DEFAULT_MAX_GAP_S,
@@ -329,7 +332,7 @@ def _warn_line(progress: bool) -> Callable[[str], None]:
     return warn
 
 
-def _scene_hook(node: Any, bag: Path | str) -> Callable[[str, int, bytes, int], None]:
+def _scene_hook(node: Node, bag: Path | str) -> Callable[[str, int, bytes, int], None]:
     from gaze_object_detector.ros.scene_video import SyntheticSceneVideo
 
     info = bag_format.bag_recording_info(bag)

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 import math
-from typing import Any
+from typing import Any, Protocol, TypeVar
 
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: F401 - the node's publisher type
 from gaze_object_detector.core.detector import Detection, NS_PER_S
@@ -27,11 +27,21 @@ try:
 except ImportError:  # not installed: the node publishes the legacy topics only
     VISION_MSGS = False
 
+
+class Time(Protocol):
+    """A ``builtin_interfaces/Time`` (a header's stamp), as read and written here."""
+
+    sec: int
+    nanosec: int
+
+
+_Stamp = TypeVar('_Stamp', bound=Time)
+
 #: ``results[0].hypothesis.class_id`` of a detection.
 CLASS_ID = 'object'
 
 
-def stamp_ns(stamp: Any) -> int | None:
+def stamp_ns(stamp: Time) -> int | None:
     """Convert a ``builtin_interfaces/Time`` to ns; None when ``nanosec`` is out of range."""
     nanosec = stamp.nanosec
     if nanosec >= NS_PER_S:
@@ -39,14 +49,14 @@ def stamp_ns(stamp: Any) -> int | None:
     return stamp.sec * NS_PER_S + nanosec
 
 
-def ns_to_stamp(t_ns: int, stamp: Any) -> Any:
+def ns_to_stamp(t_ns: int, stamp: _Stamp) -> _Stamp:
     """Write ``t_ns`` into a ``builtin_interfaces/Time`` (in place); return it."""
     stamp.sec, stamp.nanosec = divmod(int(t_ns), NS_PER_S)
     return stamp
 
 
-def detection_from_array(msg: Any) -> tuple[int, str, bool, float,
-                                            tuple[float, float, float, float] | None]:
+def detection_from_array(msg: Detection2DArray) -> tuple[
+        int, str, bool, float, tuple[float, float, float, float] | None]:
     """Read a ``Detection2DArray``: ``(stamp ns, frame_id, detected, score, x1 y1 x2 y2)``."""
     t = msg.header.stamp.sec * NS_PER_S + msg.header.stamp.nanosec
     if not msg.detections:
@@ -78,9 +88,9 @@ class DetectionMessages:
         self._det, self._hyp = det, hyp.hypothesis
         self._bbox = det.bbox
         self._one = [det]
-        self._none: list[Any] = []
+        self._none: list[Detection2D] = []
 
-    def fill(self, detection: Detection, stamp: Any, frame_id: str) -> Any:
+    def fill(self, detection: Detection, stamp: Time, frame_id: str) -> Detection2DArray:
         """Fill the array for ``detection`` with the input's stamp and frame; return it."""
         array = self.array
         header = array.header
@@ -119,8 +129,8 @@ class LegacyMessages:
         self.image.height = self.image.width = self.image.step = grid
         self.image.encoding = 'mono8'
 
-    def fill_box(self, box: tuple[float, float, float, float], stamp: Any,
-                 frame_id: str) -> tuple[Any, Any]:
+    def fill_box(self, box: tuple[float, float, float, float], stamp: Time,
+                 frame_id: str) -> tuple[RegionOfInterest, PolygonStamped]:
         """Fill the ROI (rounded pixels) and the stamped polygon (corners); return both."""
         x1, y1, x2, y2 = box
         roi = self.roi
@@ -137,7 +147,7 @@ class LegacyMessages:
             point.y = y
         return roi, polygon
 
-    def fill_image(self, data: bytes, stamp: Any, frame_id: str) -> Any:
+    def fill_image(self, data: bytes, stamp: Time, frame_id: str) -> Image:
         """Fill the mono8 heatmap image; return it."""
         image = self.image
         image.header.stamp = stamp
@@ -156,7 +166,7 @@ class LegacyOutputs:
             (Bool, 'object_detected'), (Float32, 'object_score'),
             (RegionOfInterest, 'object_bbox'), (PolygonStamped, 'object_bbox_stamped'))]
 
-    def publish(self, detection: Detection, stamp: Any, frame_id: str) -> None:
+    def publish(self, detection: Detection, stamp: Time, frame_id: str) -> None:
         """Publish the flag, the score (if finite) and, when there is one, the box."""
         detected, score, roi, polygon = self.publishers
         messages = self._messages

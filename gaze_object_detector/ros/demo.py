@@ -35,7 +35,7 @@ from pathlib import Path
 import sys
 import threading
 import time
-from typing import Any
+from typing import Any, TYPE_CHECKING
 
 from gaze_object_detector.bags import format as bag
 from gaze_object_detector.core.errors import GazeDetectorError
@@ -44,6 +44,9 @@ from gaze_object_detector.ros import bag_player, conversions
 from gaze_object_detector.ros.demo_result import DemoResult, match_frames, plot_result, write_json
 from gaze_object_detector.ros.harness import default_domain_id, localhost_by_default, wait_until
 import numpy as np
+
+if TYPE_CHECKING:
+    from rclpy.node import Node
 
 __all__ = ['DemoResult', 'default_domain_id', 'match_frames', 'pair_scores', 'plot_result',
            'run_demo', 'write_json']
@@ -60,7 +63,7 @@ class _Listener:
     and ``object_bbox_stamped``.
     """
 
-    def __init__(self, node: Any) -> None:
+    def __init__(self, node: Node) -> None:
         from geometry_msgs.msg import PolygonStamped
         from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
         from sensor_msgs.msg import Image
@@ -101,7 +104,7 @@ class _Listener:
         self.boxes.append((t, (p[0].x, p[0].y, p[2].x, p[2].y)))
 
 
-def _drain(node: Any, listener: _Listener, published: int, stall_s: float = 5.0) -> None:
+def _drain(node: Node, listener: _Listener, published: int, stall_s: float = 5.0) -> None:
     """Wait until the node got every gaze sample and its outputs all arrived (or stall)."""
     last, last_change = None, time.monotonic()
     while True:

@@ -11,13 +11,16 @@ bridge's scene parameters. The conversions from messages to RGB arrays serve the
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING
 
 from gaze_object_detector.render import codec
 from gaze_object_detector.ros.conversions import ns_to_stamp
 import numpy as np
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import CompressedImage, Image
+
+if TYPE_CHECKING:
+    from rclpy.node import Node
 
 RAW_TOPIC = 'scene_image'
 COMPRESSED_TOPIC = 'scene_image/compressed'
@@ -62,7 +65,7 @@ class ScenePublisher:
         quality: JPEG quality where a frame must be encoded (1..100).
     """
 
-    def __init__(self, node: Any, frame_id: str, raw: bool = False, quality: int = 85) -> None:
+    def __init__(self, node: Node, frame_id: str, raw: bool = False, quality: int = 85) -> None:
         """Create the publishers."""
         self.frame_id = frame_id
         self.quality = int(quality)
@@ -95,7 +98,7 @@ class ScenePublisher:
         self.published += 1
 
 
-def declare_scene_video(node: Any, frame_id: str) -> ScenePublisher | None:
+def declare_scene_video(node: Node, frame_id: str) -> ScenePublisher | None:
     """Declare ``publish_scene_video``, ``scene_video_raw``, ``jpeg_quality`` on a bridge.
 
     ``node.declare(name, default, description, low, high)`` is the bridge's declaring
@@ -125,7 +128,7 @@ class SyntheticSceneVideo:
     next message, same time) when the frame has one.
     """
 
-    def __init__(self, node: Any, width: int, height: int, frame_id: str = 'scene_camera',
+    def __init__(self, node: Node, width: int, height: int, frame_id: str = 'scene_camera',
                  raw: bool = False) -> None:
         """Create the scene publisher (Pillow is needed: ImageError)."""
         from gaze_object_detector.bags import format as bag_format
