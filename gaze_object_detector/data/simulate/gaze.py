@@ -62,6 +62,25 @@ def lognormal(rng: np.random.Generator, median: float, sigma: float, lo: float,
     return float(np.clip(median * math.exp(sigma * rng.normal()), lo, hi))
 
 
+def split_seconds(total: float,
+                  draw: Callable[[], tuple[str, float]]) -> list[tuple[str, float]]:
+    """Fill ``total`` seconds with ``draw()``'s ``(kind, seconds)`` parts, the last cut short.
+
+    A part shorter than 0.3 s is added to the one before it.
+    """
+    parts: list[tuple[str, float]] = []
+    left = float(total)
+    while left > 1e-9:
+        kind, drawn = draw()
+        duration = min(drawn, left)
+        if duration < 0.3 and parts:
+            parts[-1] = (parts[-1][0], parts[-1][1] + duration)
+        else:
+            parts.append((kind, duration))
+        left -= duration
+    return parts
+
+
 def on_grid(values: np.ndarray, t: np.ndarray | float) -> np.ndarray:
     """Rows of ``values`` (sampled on a 1 kHz grid from 0 s) at times ``t``, interpolated.
 

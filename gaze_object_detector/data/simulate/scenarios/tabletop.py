@@ -25,7 +25,8 @@ import math
 from typing import Any
 
 from gaze_object_detector.data.simulate.camera import Camera
-from gaze_object_detector.data.simulate.gaze import lognormal, lowpass, min_jerk, on_grid
+from gaze_object_detector.data.simulate.gaze import (lognormal, lowpass, min_jerk, on_grid,
+                                                     split_seconds)
 from gaze_object_detector.data.simulate.scenarios.walk import (annotate, annotate_episodes,
                                                                protocol_seconds)
 from gaze_object_detector.data.simulate.subjects import SubjectProfile
@@ -125,18 +126,13 @@ def _place(rng: np.random.Generator, ep: Episode, cam: Camera) -> None:
 def _split(rng: np.random.Generator, total: float, pick: dict[str, float],
            median: dict[str, float], lo: float, hi: float) -> list[tuple[str, float]]:
     """Fill ``total`` seconds with episodes of kinds drawn from ``pick``."""
-    parts: list[tuple[str, float]] = []
-    left = float(total)
     kinds = list(pick)
-    while left > 1e-9:
+
+    def draw() -> tuple[str, float]:
         kind = kinds[rng.choice(len(kinds), p=list(pick.values()))]
-        duration = min(lognormal(rng, median[kind], 0.5, lo, hi), left)
-        if duration < 0.3 and parts:
-            parts[-1] = (parts[-1][0], parts[-1][1] + duration)
-        else:
-            parts.append((kind, duration))
-        left -= duration
-    return parts
+        return kind, lognormal(rng, median[kind], 0.5, lo, hi)
+
+    return split_seconds(total, draw)
 
 
 def plan(rng: np.random.Generator, profile: SubjectProfile, seconds: float, share: float,

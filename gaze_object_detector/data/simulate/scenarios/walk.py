@@ -29,7 +29,8 @@ import math
 from typing import Any
 
 from gaze_object_detector.data.simulate.camera import Camera
-from gaze_object_detector.data.simulate.gaze import lognormal, lowpass, min_jerk, on_grid
+from gaze_object_detector.data.simulate.gaze import (lognormal, lowpass, min_jerk, on_grid,
+                                                     split_seconds)
 from gaze_object_detector.data.simulate.subjects import SubjectProfile
 import numpy as np
 
@@ -118,18 +119,12 @@ def _dwells(rng: np.random.Generator, profile: SubjectProfile, t_obj: float) -> 
 def _gap_parts(rng: np.random.Generator, profile: SubjectProfile,
                gap: float) -> list[tuple[str, float]]:
     """Split one gap between objects into no-object episodes (walk, scan, unlabelled)."""
-    parts: list[tuple[str, float]] = []
-    left = float(gap)
-    while left > 1e-9:
+    def draw() -> tuple[str, float]:
         kind = str(rng.choice(['walk', 'scan', 'unlabelled'], p=[0.4, 0.3, 0.3]))
         median = profile.dwell_median_s if kind == 'unlabelled' else 2.0
-        duration = min(lognormal(rng, median, 0.6, 0.3, 8.0), left)
-        if duration < 0.3 and parts:
-            parts[-1] = (parts[-1][0], parts[-1][1] + duration)
-        else:
-            parts.append((kind, duration))
-        left -= duration
-    return parts
+        return kind, lognormal(rng, median, 0.6, 0.3, 8.0)
+
+    return split_seconds(gap, draw)
 
 
 def protocol_seconds(seconds: float) -> float:
