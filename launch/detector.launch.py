@@ -12,17 +12,16 @@ Usage::
 import os
 
 from ament_index_python.packages import get_package_share_directory
+from gaze_object_detector.ros.launch_parts import overlay, PACKAGE, sim_time
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
-from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
-from launch_ros.parameter_descriptions import ParameterValue
 
 
 def generate_launch_description():
     """Launch the detector with params_file, namespace, gaze_topic and use_sim_time."""
-    default_params = os.path.join(get_package_share_directory('gaze_object_detector'),
+    default_params = os.path.join(get_package_share_directory(PACKAGE),
                                   'config', 'detector.yaml')
     return LaunchDescription([
         DeclareLaunchArgument('params_file', default_value=default_params,
@@ -37,25 +36,14 @@ def generate_launch_description():
                               description='also start scene_overlay: gaze and detections drawn on '
                                           'scene_image (e.g. from replay --scene-video)'),
         Node(
-            package='gaze_object_detector',
+            package=PACKAGE,
             executable='detector',
             name='gaze_object_detector',
             namespace=LaunchConfiguration('namespace'),
-            parameters=[LaunchConfiguration('params_file'), {
-                'use_sim_time': ParameterValue(LaunchConfiguration('use_sim_time'),
-                                               value_type=bool),
-            }],
+            parameters=[LaunchConfiguration('params_file'), {'use_sim_time': sim_time()}],
             remappings=[('gaze', LaunchConfiguration('gaze_topic'))],
             output='screen',
             emulate_tty=True,
         ),
-        Node(
-            package='gaze_object_detector', executable='scene_overlay', name='scene_overlay',
-            namespace=LaunchConfiguration('namespace'),
-            parameters=[{'use_sim_time': ParameterValue(LaunchConfiguration('use_sim_time'),
-                                                        value_type=bool)}],
-            remappings=[('gaze', LaunchConfiguration('gaze_topic'))],
-            condition=IfCondition(LaunchConfiguration('overlay')),
-            output='screen', emulate_tty=True,
-        ),
+        overlay(),
     ])

@@ -11,9 +11,10 @@ logs which one it found (and reports it in /diagnostics): give the detector that
 bundle trained at another resolution: see docs/bridges.md.
 """
 
+from gaze_object_detector.ros.launch_parts import (bridge_arguments, bridge_detector, overlay,
+                                                   PACKAGE, sim_time, typed)
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
-from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration, PythonExpression
 from launch_ros.actions import Node
 from launch_ros.parameter_descriptions import ParameterValue
@@ -34,32 +35,18 @@ def generate_launch_description():
                               description='detector image width: 1600 Neon, 1088 Invisible'),
         DeclareLaunchArgument('image_height', default_value='1200',
                               description='detector image height: 1200 Neon, 1080 Invisible'),
-        DeclareLaunchArgument('frame_id', default_value='scene_camera',
-                              description='header.frame_id of gaze (the scene camera)'),
-        DeclareLaunchArgument('model_path', default_value='',
-                              description="detector bundle ('' = the shipped one of the "
-                                          'camera and model_dims)'),
-        DeclareLaunchArgument('model_dims', default_value='2',
-                              description='2: heatmaps without depth (the Real-Time API '
-                                          'gives none); 3 only with depth from elsewhere'),
-        DeclareLaunchArgument('namespace', default_value='',
-                              description='namespace of both nodes and their topics'),
-        DeclareLaunchArgument('gaze_topic', default_value='gaze',
-                              description='gaze topic between bridge and detector'),
-        DeclareLaunchArgument('use_sim_time', default_value='false',
-                              description='use /clock as ROS time (both nodes)'),
-        DeclareLaunchArgument('overlay', default_value='false',
-                              description='also start scene_overlay (and publish_scene_video: '
-                                          'gaze and detections drawn on the scene video)'),
+        *bridge_arguments('2', '2: heatmaps without depth (the Real-Time API gives none); '
+                               '3 only with depth from elsewhere',
+                          'also start scene_overlay (and publish_scene_video: gaze and '
+                          'detections drawn on the scene video)'),
         Node(
-            package='gaze_object_detector', executable='neon_bridge', name='neon_bridge',
+            package=PACKAGE, executable='neon_bridge', name='neon_bridge',
             namespace=LaunchConfiguration('namespace'),
             parameters=[{
-                'use_sim_time': ParameterValue(LaunchConfiguration('use_sim_time'),
-                                               value_type=bool),
+                'use_sim_time': sim_time(),
                 'address': LaunchConfiguration('address'),
-                'port': ParameterValue(LaunchConfiguration('port'), value_type=int),
-                'discover': ParameterValue(LaunchConfiguration('discover'), value_type=bool),
+                'port': typed('port', int),
+                'discover': typed('discover', bool),
                 'publish_scene_video': ParameterValue(PythonExpression([
                     "'", LaunchConfiguration('publish_scene_video'), "'.lower() == 'true' or '",
                     LaunchConfiguration('overlay'), "'.lower() == 'true'"]), value_type=bool),
@@ -68,29 +55,6 @@ def generate_launch_description():
             remappings=[('gaze', LaunchConfiguration('gaze_topic'))],
             output='screen', emulate_tty=True,
         ),
-        Node(
-            package='gaze_object_detector', executable='detector',
-            name='gaze_object_detector', namespace=LaunchConfiguration('namespace'),
-            parameters=[{
-                'use_sim_time': ParameterValue(LaunchConfiguration('use_sim_time'),
-                                               value_type=bool),
-                'model_path': LaunchConfiguration('model_path'),
-                'model_dims': ParameterValue(LaunchConfiguration('model_dims'), value_type=int),
-                'image_width': ParameterValue(LaunchConfiguration('image_width'),
-                                              value_type=int),
-                'image_height': ParameterValue(LaunchConfiguration('image_height'),
-                                               value_type=int),
-            }],
-            remappings=[('gaze', LaunchConfiguration('gaze_topic'))],
-            output='screen', emulate_tty=True,
-        ),
-        Node(
-            package='gaze_object_detector', executable='scene_overlay', name='scene_overlay',
-            namespace=LaunchConfiguration('namespace'),
-            parameters=[{'use_sim_time': ParameterValue(LaunchConfiguration('use_sim_time'),
-                                                        value_type=bool)}],
-            remappings=[('gaze', LaunchConfiguration('gaze_topic'))],
-            condition=IfCondition(LaunchConfiguration('overlay')),
-            output='screen', emulate_tty=True,
-        ),
+        bridge_detector(),
+        overlay(),
     ])

@@ -1,16 +1,23 @@
-"""The bridge launch files, read with ``ast`` (``launch`` is not installed here).
+"""The launch files, run against recording stand-ins of ``launch`` (not installed here).
 
-Each ``Node(...)`` must name an executable that setup.py installs, and every parameter it
-sets must be one that the node's module declares; both launch files must give the bridge
-(where it has them) and the detector the same image size arguments. Every launch file
-declares ``use_sim_time`` and passes it to every node it starts (issue 10 item 13).
+``launch`` and ``launch_ros`` come with ``ros2 launch`` on a robot, not as wheels. Each file
+(and :mod:`gaze_object_detector.ros.launch_parts`, which they share) is run with stand-ins
+that record every constructor call (class name, positional and keyword arguments), so the
+tests read the description ``ros2 launch`` would build. Each ``Node(...)`` must name an
+executable that setup.py installs, and every parameter it sets must be one that the node's
+module declares; both bridge launch files must give the bridge (where it has them) and the
+detector the same image size arguments. Every launch file declares ``use_sim_time`` and
+passes it to every node it starts.
 """
 
 from __future__ import annotations
 
 import ast
+import importlib.util
 from pathlib import Path
 import py_compile
+import sys
+import types
 
 import pytest
 
@@ -27,6 +34,48 @@ for _bridge in ('pupil_core_bridge', 'neon_bridge'):   # the scene video paramet
     MODULES[_bridge].append('ros/scene_video.py')
 #: Parameters every rclpy node declares itself.
 BUILTIN = {'use_sim_time'}
+#: The classes of launch / launch_ros the launch files use, by module.
+LAUNCH_API = {'launch': ['LaunchDescription'], 'launch.actions': ['DeclareLaunchArgument'],
+              'launch.conditions': ['IfCondition'],
+              'launch.substitutions': ['LaunchConfiguration', 'PythonExpression'],
+              'launch_ros': [], 'launch_ros.actions': ['Node'],
+              'launch_ros.parameter_descriptions': ['ParameterValue']}
+
+
+class Call:
+    """One recorded constructor call; ``repr`` is the call as written in the launch file."""
+
+    def __init__(self, *args, **kwargs):
+        self.args, self.kwargs = args, kwargs
+
+    def __repr__(self):
+        def text(value):
+            return value.__name__ if isinstance(value, type) else repr(value)
+        parts = [text(a) for a in self.args] + [f'{k}={text(v)}' for k, v in self.kwargs.items()]
+        return f'{type(self).__name__}({", ".join(parts)})'
+
+
+def describe(path: Path, monkeypatch) -> list[Call]:
+    """Run ``path``'s ``generate_launch_description()``; return its recorded actions."""
+    for name, classes in LAUNCH_API.items():
+        module = types.ModuleType(name)
+        for cls in classes:
+            setattr(module, cls, type(cls, (Call,), {}))
+        monkeypatch.setitem(sys.modules, name, module)
+    monkeypatch.delitem(sys.modules, 'gaze_object_detector.ros.launch_parts', raising=False)
+    import ament_index_python.packages as ament
+    monkeypatch.setattr(ament, 'get_package_share_directory', lambda pkg: f'/share/{pkg}')
+    spec = importlib.util.spec_from_file_location(f'launch_file_{path.stem}', path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    description = module.generate_launch_description()
+    monkeypatch.delitem(sys.modules, 'gaze_object_detector.ros.launch_parts', raising=False)
+    assert type(description).__name__ == 'LaunchDescription'
+    return list(description.args[0])
+
+
+def of_kind(actions: list[Call], kind: str) -> list[Call]:
+    return [a for a in actions if type(a).__name__ == kind]
 
 
 def declared_parameters(paths: list[str]) -> set[str]:
@@ -52,30 +101,27 @@ def console_scripts() -> set[str]:
     raise AssertionError('setup.py has no console_scripts')
 
 
-def launched_nodes(path: Path) -> list[tuple[str, dict[str, ast.AST]]]:
-    """Return (executable, {parameter: value expression}) for every Node(...) call."""
+def launched_nodes(path: Path, monkeypatch) -> list[tuple[str, dict[str, Call]]]:
+    """Return (executable, {parameter: value}) for every Node of a launch file."""
     nodes = []
-    for node in ast.walk(ast.parse(path.read_text())):
-        if isinstance(node, ast.Call) and getattr(node.func, 'id', None) == 'Node':
-            kw = {k.arg: k.value for k in node.keywords}
-            params: dict[str, ast.AST] = {}
-            for item in getattr(kw.get('parameters'), 'elts', []):
-                if ast.unparse(item) == "LaunchConfiguration('params_file')":
-                    continue   # a parameters file (checked by test_config)
-                assert isinstance(item, ast.Dict), 'parameters must be literal dicts'
-                for key, value in zip(item.keys, item.values):
-                    assert isinstance(key, ast.Constant), f'{path.name}: ** in parameters'
-                    params[key.value] = value
-            nodes.append((kw['executable'].value, params))
+    for node in of_kind(describe(path, monkeypatch), 'Node'):
+        params: dict[str, Call] = {}
+        for item in node.kwargs.get('parameters', []):
+            if repr(item) == "LaunchConfiguration('params_file')":
+                continue   # a parameters file (checked by test_config)
+            assert isinstance(item, dict), 'parameters must be dicts'
+            params.update(item)
+        nodes.append((node.kwargs['executable'], params))
     return nodes
 
 
 @pytest.mark.parametrize('name,bridge', [('pupil_core.launch.py', 'pupil_core_bridge'),
                                          ('neon.launch.py', 'neon_bridge')])
-def test_launch_file_names_real_executables_and_parameters(name: str, bridge: str) -> None:
+def test_launch_file_names_real_executables_and_parameters(name: str, bridge: str,
+                                                           monkeypatch) -> None:
     path = ROOT / 'launch' / name
     py_compile.compile(str(path), doraise=True)
-    nodes = dict(launched_nodes(path))
+    nodes = dict(launched_nodes(path, monkeypatch))
     assert set(nodes) == {bridge, 'detector', 'scene_overlay'}
     scripts = console_scripts()
     for executable, params in nodes.items():
@@ -86,7 +132,8 @@ def test_launch_file_names_real_executables_and_parameters(name: str, bridge: st
     assert {'image_width', 'image_height'} <= set(detector)
     if 'image_width' in nodes[bridge]:   # the same launch argument on both nodes
         for key in ('image_width', 'image_height'):
-            assert ast.dump(nodes[bridge][key]) == ast.dump(detector[key])
+            assert repr(nodes[bridge][key]) == repr(detector[key]) == \
+                f"ParameterValue(LaunchConfiguration('{key}'), value_type=int)"
 
 
 def test_declared_parameters_are_found() -> None:
@@ -99,67 +146,62 @@ def test_declared_parameters_are_found() -> None:
         declared_parameters(MODULES['detector'])
 
 
-def declared_launch_arguments(path: Path) -> set[str]:
-    """Names of the DeclareLaunchArgument(...) calls of a launch file."""
-    return {node.args[0].value for node in ast.walk(ast.parse(path.read_text()))
-            if isinstance(node, ast.Call) and getattr(node.func, 'id', None) ==
-            'DeclareLaunchArgument' and node.args and isinstance(node.args[0], ast.Constant)}
-
-
-@pytest.mark.parametrize('name', ['detector.launch.py', 'pupil_core.launch.py',
-                                  'neon.launch.py'])
-def test_launch_file_passes_use_sim_time_to_every_node(name: str) -> None:
-    """``use_sim_time:=true`` is a declared argument and reaches every node as a bool."""
-    path = ROOT / 'launch' / name
-    assert 'use_sim_time' in declared_launch_arguments(path)
-    tree = ast.parse(path.read_text())
-    names = {target.id: ast.unparse(node.value) for node in ast.walk(tree)
-             if isinstance(node, ast.Assign) for target in node.targets
-             if isinstance(target, ast.Name)}
-    nodes = launched_nodes(path)
-    assert nodes
-    for executable, params in nodes:
-        assert 'use_sim_time' in params, f'{name}: {executable} does not get use_sim_time'
-        text = ast.unparse(params['use_sim_time'])
-        text = names.get(text, text)
-        assert text == "ParameterValue(LaunchConfiguration('use_sim_time'), value_type=bool)"
-
-
 LAUNCH_FILES = sorted((ROOT / 'launch').glob('*.launch.py'))
 
 
-def launch_arguments(path: Path) -> dict[str, dict[str, ast.AST]]:
-    """{name: {keyword: value expression}} of the DeclareLaunchArgument(...) calls."""
-    return {node.args[0].value: {k.arg: k.value for k in node.keywords}
-            for node in ast.walk(ast.parse(path.read_text()))
-            if isinstance(node, ast.Call) and getattr(node.func, 'id', None) ==
-            'DeclareLaunchArgument' and node.args and isinstance(node.args[0], ast.Constant)}
+def launch_arguments(path: Path, monkeypatch) -> dict[str, dict[str, object]]:
+    """{name: {keyword: value}} of the launch file's DeclareLaunchArgument actions."""
+    return {a.args[0]: a.kwargs
+            for a in of_kind(describe(path, monkeypatch), 'DeclareLaunchArgument')}
 
 
 @pytest.mark.parametrize('path', LAUNCH_FILES, ids=[p.name for p in LAUNCH_FILES])
-def test_every_launch_argument_has_a_description_and_is_used(path: Path) -> None:
+def test_launch_file_passes_use_sim_time_to_every_node(path: Path, monkeypatch) -> None:
+    """``use_sim_time:=true`` is a declared argument and reaches every node as a bool."""
+    assert 'use_sim_time' in launch_arguments(path, monkeypatch)
+    nodes = launched_nodes(path, monkeypatch)
+    assert nodes
+    for executable, params in nodes:
+        assert 'use_sim_time' in params, f'{path.name}: {executable} does not get use_sim_time'
+        assert repr(params['use_sim_time']) == \
+            "ParameterValue(LaunchConfiguration('use_sim_time'), value_type=bool)"
+
+
+@pytest.mark.parametrize('path', LAUNCH_FILES, ids=[p.name for p in LAUNCH_FILES])
+def test_every_launch_argument_has_a_description_and_is_used(path: Path, monkeypatch) -> None:
     """``--show-args`` never prints "no description given"; no argument is ignored."""
-    arguments = launch_arguments(path)
+    arguments = launch_arguments(path, monkeypatch)
     assert len(arguments) >= 4, path.name   # the reading finds them
-    text = path.read_text()
+    used = repr(of_kind(describe(path, monkeypatch), 'Node'))
     for name, keywords in arguments.items():
         description = keywords.get('description')
-        assert description is not None, f'{path.name}: {name} has no description'
-        if isinstance(description, ast.Constant):
-            assert str(description.value).strip(), f'{path.name}: {name}: empty description'
-        assert f"LaunchConfiguration('{name}')" in text, f'{path.name}: {name} is unused'
+        assert isinstance(description, str) and description.strip(), \
+            f'{path.name}: {name} has no description'
+        assert f"LaunchConfiguration('{name}')" in used, f'{path.name}: {name} is unused'
 
 
 @pytest.mark.parametrize('path', LAUNCH_FILES, ids=[p.name for p in LAUNCH_FILES])
-def test_the_shipped_bundle_choice_reaches_the_detector(path: Path) -> None:
+def test_the_shipped_bundle_choice_reaches_the_detector(path: Path, monkeypatch) -> None:
     """Where a launch file lets model_path '' pick the shipped bundle, model_dims picks too.
 
     ``model_dims:=2`` (Pupil Core's 2D gaze mapper, Neon) must reach the detector, not be
     silently ignored while the 3D bundle is loaded.
     """
-    detector = dict(launched_nodes(path)).get('detector')
+    detector = dict(launched_nodes(path, monkeypatch)).get('detector')
     if detector is None or 'model_path' not in detector:
         pytest.skip(f'{path.name} passes a parameters file, not model_path')
-    assert 'model_dims' in launch_arguments(path), path.name
-    assert ast.unparse(detector['model_dims']) == \
+    assert 'model_dims' in launch_arguments(path, monkeypatch), path.name
+    assert repr(detector['model_dims']) == \
         "ParameterValue(LaunchConfiguration('model_dims'), value_type=int)"
+
+
+def test_the_stand_ins_see_what_the_files_say(monkeypatch) -> None:
+    """The recording reads real values: arguments, defaults, conditions, remappings."""
+    actions = describe(ROOT / 'launch' / 'neon.launch.py', monkeypatch)
+    arguments = {a.args[0]: a.kwargs for a in of_kind(actions, 'DeclareLaunchArgument')}
+    assert arguments['model_dims']['default_value'] == '2'
+    assert arguments['image_width']['default_value'] == '1600'
+    overlay = [n for n in of_kind(actions, 'Node') if n.kwargs['executable'] == 'scene_overlay']
+    assert repr(overlay[0].kwargs['condition']) == "IfCondition(LaunchConfiguration('overlay'))"
+    assert repr(overlay[0].kwargs['remappings']) == \
+        "[('gaze', LaunchConfiguration('gaze_topic'))]"
