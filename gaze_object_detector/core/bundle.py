@@ -210,8 +210,8 @@ class Bundle:
         return '\n'.join(lines)
 
 
-def _flat_arrays(bundle: Bundle) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-    arrays: dict[str, np.ndarray] = {}
+def _flat_arrays(bundle: Bundle) -> tuple[dict[str, NDArray[np.generic]], dict[str, Any]]:
+    arrays: dict[str, NDArray[np.generic]] = {}
     models, n_features = {}, bundle.config.n_features
     for role, model in (('classifier', bundle.classifier_model),
                         ('regressor', bundle.regressor_model)):
@@ -283,7 +283,7 @@ def _json_default(obj: object) -> object:
 DEFAULT_MAX_BYTES = 32 * 1024 * 1024
 
 
-def _read_member(zf: zipfile.ZipFile, info: zipfile.ZipInfo) -> np.ndarray:
+def _read_member(zf: zipfile.ZipFile, info: zipfile.ZipInfo) -> NDArray[np.generic]:
     """One ``.npy`` member, its header checked against its declared size before reading."""
     with zf.open(info) as fh:
         raw = fh.read(info.file_size + 1)
@@ -306,7 +306,7 @@ def _read_member(zf: zipfile.ZipFile, info: zipfile.ZipInfo) -> np.ndarray:
     return np.lib.format.read_array(bio, allow_pickle=False)
 
 
-def _read_archive(path: Path, max_bytes: int) -> dict[str, np.ndarray]:
+def _read_archive(path: Path, max_bytes: int) -> dict[str, NDArray[np.generic]]:
     """Every array of the archive, declared sizes checked against ``max_bytes`` first."""
     limit = f'{max_bytes / 1e6:g} MB (raise it with --max-bundle-mb)'
     if path.stat().st_size > max_bytes:
@@ -331,7 +331,7 @@ def _read_archive(path: Path, max_bytes: int) -> dict[str, np.ndarray]:
                           f'{type(err).__name__}: {err}') from err
 
 
-def _metadata(path: Path, data: dict[str, np.ndarray]) -> dict[str, Any]:
+def _metadata(path: Path, data: dict[str, NDArray[np.generic]]) -> dict[str, Any]:
     if _META_KEY not in data:
         raise BundleError(f'bundle {path}: not a model bundle (no {_META_KEY} entry)')
     try:
@@ -348,7 +348,7 @@ def _metadata(path: Path, data: dict[str, np.ndarray]) -> dict[str, Any]:
 
 
 def _models(path: Path, meta: dict[str, Any],
-            data: dict[str, np.ndarray]) -> dict[str, ExportedModel]:
+            data: dict[str, NDArray[np.generic]]) -> dict[str, ExportedModel]:
     specs = meta.pop('models', None)
     models: dict[str, ExportedModel] = {}
     for role in ('classifier', 'regressor'):

@@ -24,6 +24,7 @@ from gaze_object_detector.core.event_windows import stream_events
 from gaze_object_detector.core.events import event_names, EventConfig
 from gaze_object_detector.core.sparse import Csr
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 BINNINGS = ('floor', 'round')
 
@@ -150,7 +151,8 @@ class FeatureConfig:
         return f'{self.dims}D grid {grid}, {win}, {self.binning}{events}'
 
 
-def _axis_cells(values: np.ndarray, resolution: float, cells: int, binning: str) -> np.ndarray:
+def _axis_cells(values: NDArray[np.float64], resolution: float, cells: int,
+                binning: str) -> NDArray[np.int64]:
     with np.errstate(over='ignore'):   # huge finite values become inf, clipped below
         scaled = values / resolution * cells
     if binning == 'round':
@@ -160,7 +162,7 @@ def _axis_cells(values: np.ndarray, resolution: float, cells: int, binning: str)
     return np.clip(scaled, 0, cells - 1).astype(np.int64)
 
 
-def cell_indices(xyz: np.ndarray, config: FeatureConfig) -> np.ndarray:
+def cell_indices(xyz: ArrayLike, config: FeatureConfig) -> NDArray[np.int64]:
     """Compute the flat cell index per sample (int64), -1 where the sample is invalid.
 
     A sample is invalid when x or y is not finite, or, in 3D, when z is not finite.
@@ -317,11 +319,11 @@ class SlidingHeatmap:
         self._times.clear()
         self._dense_n = -1
 
-    def counts(self) -> np.ndarray:
+    def counts(self) -> NDArray[np.int64]:
         """Return a copy of the cell counts, int64, flattened."""
         return self._counts.copy()
 
-    def features(self, out: np.ndarray | None = None) -> np.ndarray:
+    def features(self, out: NDArray[np.float32] | None = None) -> NDArray[np.float32]:
         """Normalised dense feature vector (float32); all zeros for an empty window.
 
         Without ``out`` the returned array is the heatmap's own buffer: it is valid until
@@ -346,7 +348,7 @@ class SlidingHeatmap:
             self._dense_n = n
         return self._dense
 
-    def sparse(self) -> tuple[np.ndarray, np.ndarray]:
+    def sparse(self) -> tuple[NDArray[np.int64], NDArray[np.float32]]:
         """Non-zero cells: ``(indices int64 sorted, values float32)``, at most T entries."""
         n = len(self._cells)
         if not n:
@@ -355,7 +357,7 @@ class SlidingHeatmap:
         values = (self._counts[idx] / n).astype(np.float32)
         return idx, values
 
-    def image(self) -> np.ndarray:
+    def image(self) -> NDArray[np.uint8]:
         """Render the window as 8-bit grey levels (rows y, columns x; depth summed)."""
         grid = self._counts.reshape(self.config.shape)
         if self.config.dims == 3:

@@ -20,6 +20,7 @@ from gaze_object_detector.core.errors import FeatureConfigError
 from gaze_object_detector.core.heatmap import FeatureConfig, featurize_arrays
 from gaze_object_detector.core.sparse import Csr, RowSelection
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 
 class Recording(Protocol):
@@ -38,26 +39,26 @@ class Recording(Protocol):
     def height(self) -> int:
         """Scene image height in pixels."""
     @property
-    def gaze_t(self) -> np.ndarray:
+    def gaze_t(self) -> NDArray[np.int64]:
         """Sample times (ns)."""
     @property
-    def gaze_xyz(self) -> np.ndarray:
+    def gaze_xyz(self) -> NDArray[np.float64]:
         """Samples x, y (px), z (m)."""
     @property
-    def frame_t(self) -> np.ndarray:
+    def frame_t(self) -> NDArray[np.int64]:
         """Scene frame times (ns)."""
     @property
-    def box_t(self) -> np.ndarray:
+    def box_t(self) -> NDArray[np.int64]:
         """Times of the annotated frames (ns)."""
     @property
-    def boxes(self) -> np.ndarray:
+    def boxes(self) -> NDArray[np.float64]:
         """Boxes x1, y1, x2, y2 (px)."""
     @property
     def meta(self) -> dict[str, Any]:
         """Further ``recording.json`` fields (``protocol``, ``scenario``)."""
 
 
-def boxes_to_cxcywh(boxes: np.ndarray, width: int, height: int) -> np.ndarray:
+def boxes_to_cxcywh(boxes: ArrayLike, width: int, height: int) -> NDArray[np.float64]:
     """``(x1, y1, x2, y2)`` pixels to normalised ``(cx, cy, w, h)``."""
     boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
     out = np.empty_like(boxes)
@@ -68,8 +69,8 @@ def boxes_to_cxcywh(boxes: np.ndarray, width: int, height: int) -> np.ndarray:
     return out
 
 
-def cxcywh_to_boxes(norm: np.ndarray, width: int, height: int,
-                    clamp: bool = True) -> np.ndarray:
+def cxcywh_to_boxes(norm: ArrayLike, width: int, height: int,
+                    clamp: bool = True) -> NDArray[np.float64]:
     """Normalised ``(cx, cy, w, h)`` to ``(x1, y1, x2, y2)`` pixels, clamped to the image."""
     norm = np.asarray(norm, dtype=np.float64).reshape(-1, 4)
     half_w = np.abs(norm[:, 2]) * width / 2.0
@@ -82,8 +83,8 @@ def cxcywh_to_boxes(norm: np.ndarray, width: int, height: int,
     return out
 
 
-def window_labels(t_first: np.ndarray, t_end: np.ndarray, box_t: np.ndarray,
-                  boxes: np.ndarray, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
+def window_labels(t_first: ArrayLike, t_end: ArrayLike, box_t: ArrayLike, boxes: ArrayLike,
+                  width: int, height: int) -> tuple[NDArray[np.int8], NDArray[np.float64]]:
     """Label windows as in the paper.
 
     Args:
@@ -120,8 +121,8 @@ def window_labels(t_first: np.ndarray, t_end: np.ndarray, box_t: np.ndarray,
     return label, target
 
 
-def recording_labels(recording: Recording, t_first: np.ndarray,
-                     t_end: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def recording_labels(recording: Recording, t_first: ArrayLike,
+                     t_end: ArrayLike) -> tuple[NDArray[np.int8], NDArray[np.float64]]:
     """Label windows with the boxes and resolution of a recording (:func:`window_labels`)."""
     return window_labels(t_first, t_end, recording.box_t, recording.boxes,
                          recording.width, recording.height)
@@ -147,21 +148,21 @@ class LabelledWindows:
     """
 
     X: Csr
-    label: np.ndarray
-    box: np.ndarray
-    t_first: np.ndarray
-    t_end: np.ndarray
-    t_last: np.ndarray
-    recording: np.ndarray
-    subject: np.ndarray
-    frame_label: np.ndarray
-    scenario: np.ndarray
+    label: NDArray[np.int8]
+    box: NDArray[np.float64]
+    t_first: NDArray[np.int64]
+    t_end: NDArray[np.int64]
+    t_last: NDArray[np.int64]
+    recording: NDArray[np.str_]
+    subject: NDArray[np.str_]
+    frame_label: NDArray[np.int8]
+    scenario: NDArray[np.str_]
 
     def __len__(self) -> int:
         """Return the number of windows."""
         return int(self.X.shape[0])
 
-    def target(self, kind: str = 'window') -> np.ndarray:
+    def target(self, kind: str = 'window') -> NDArray[np.int8]:
         """Return the classifier's training target for ``kind``.
 
         ``label`` for ``'window'`` (the paper's), ``frame_label`` for ``'frame'`` (what the
@@ -215,7 +216,7 @@ _COLUMNS = ('label', 'box', 't_first', 't_end', 't_last', 'recording', 'subject'
 _TEXT_COLUMNS = ('recording', 'subject', 'scenario')
 
 
-def _empty_column(name: str) -> np.ndarray:
+def _empty_column(name: str) -> NDArray[Any]:   # the column's dtype
     if name == 'box':
         return np.zeros((0, 4))
     if name in _TEXT_COLUMNS:
@@ -268,8 +269,8 @@ def protocol_intervals(rec: Recording) -> list[tuple[int, int]]:
     return out
 
 
-def outside_intervals(t_first: np.ndarray, t_end: np.ndarray,
-                      intervals: Sequence[tuple[int, int]]) -> np.ndarray:
+def outside_intervals(t_first: NDArray[np.int64], t_end: NDArray[np.int64],
+                      intervals: Sequence[tuple[int, int]]) -> NDArray[np.bool_]:
     """Return True for each window ``[t_first, t_end]`` overlapping none of ``intervals``."""
     keep = np.ones(len(t_end), dtype=bool)
     for lo, hi in intervals:

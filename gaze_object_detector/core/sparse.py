@@ -35,7 +35,7 @@ class SparseLike(Protocol):
 class ScipyCsr(SparseLike, Protocol):
     """The members of SciPy's CSR matrix that :meth:`Csr.of` reads."""
 
-    data: NDArray[np.generic]
+    data: NDArray[np.floating]
     shape: tuple[int, int]
     has_sorted_indices: bool
     has_canonical_format: bool
@@ -58,9 +58,9 @@ class Csr:
         shape: ``(n_rows, n_cols)``.
     """
 
-    indptr: np.ndarray
-    indices: np.ndarray
-    data: np.ndarray
+    indptr: NDArray[np.int64]
+    indices: NDArray[np.integer]
+    data: NDArray[np.floating]
     shape: tuple[int, int]
 
     @classmethod
@@ -96,7 +96,7 @@ class Csr:
                    (0, int(n_cols)))
 
     @classmethod
-    def from_arrays(cls, indptr: np.ndarray, indices: np.ndarray, data: np.ndarray,
+    def from_arrays(cls, indptr: ArrayLike, indices: ArrayLike, data: ArrayLike,
                     shape: ArrayLike) -> Csr:
         """Build from stored arrays and check them (raises ``ValueError``)."""
         shape = tuple(int(v) for v in np.asarray(shape).ravel())
@@ -142,7 +142,7 @@ class Csr:
         """Return same entries with values cast to ``dtype``."""
         return Csr(self.indptr, self.indices, self.data.astype(dtype), self.shape)
 
-    def row(self, i: int) -> tuple[np.ndarray, np.ndarray]:
+    def row(self, i: int) -> tuple[NDArray[np.integer], NDArray[np.floating]]:
         """Row ``i`` as ``(indices, values)``."""
         a, b = int(self.indptr[i]), int(self.indptr[i + 1])
         return self.indices[a:b], self.data[a:b]
@@ -171,18 +171,18 @@ class Csr:
             return self.take([i])
         return self.take(rows)
 
-    def toarray(self) -> np.ndarray:
+    def toarray(self) -> NDArray[np.floating]:
         """Dense ``(n_rows, n_cols)`` array."""
         out = np.zeros(self.shape, self.data.dtype)
         rows = np.repeat(np.arange(self.shape[0]), np.diff(self.indptr))
         out[rows, self.indices] = self.data
         return out
 
-    def row_ids(self) -> np.ndarray:
+    def row_ids(self) -> NDArray[np.intp]:
         """Row of each stored entry."""
         return np.repeat(np.arange(self.shape[0]), np.diff(self.indptr))
 
-    def row_sums(self, data: np.ndarray | None = None) -> np.ndarray:
+    def row_sums(self, data: NDArray[np.floating] | None = None) -> NDArray[np.floating]:
         """Sum of each row (of ``data`` in place of the values), in the values' dtype.
 
         Summed per row with ``np.add.reduceat`` over the non-empty rows, as SciPy does.
@@ -194,11 +194,11 @@ class Csr:
             out[rows] = np.add.reduceat(data, self.indptr[rows])
         return out
 
-    def row_sqnorms(self) -> np.ndarray:
+    def row_sqnorms(self) -> NDArray[np.floating]:
         """Sum of squares of each row (:meth:`row_sums` of the squared values)."""
         return self.row_sums(self.data * self.data)
 
-    def scale_columns(self, scale: np.ndarray) -> Csr:
+    def scale_columns(self, scale: NDArray[np.floating]) -> Csr:
         """Every entry multiplied by its column's ``scale`` (zero products dropped)."""
         data = self.data * scale[self.indices]
         keep = data != 0
@@ -208,7 +208,7 @@ class Csr:
         np.cumsum(np.bincount(self.row_ids()[keep], minlength=self.shape[0]), out=indptr[1:])
         return Csr(indptr, self.indices[keep], data[keep], self.shape)
 
-    def transpose_csc(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def transpose_csc(self) -> tuple[NDArray[np.int64], NDArray[np.intp], NDArray[np.floating]]:
         """Column-compressed form: ``(col_ptr, row_of_entry, value)``, rows ascending."""
         order = np.argsort(self.indices, kind='stable')
         col_ptr = np.zeros(self.shape[1] + 1, np.int64)

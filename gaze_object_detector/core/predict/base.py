@@ -11,7 +11,7 @@ detected)``, a regressor the output vector(s). NumPy only.
 from __future__ import annotations
 
 from collections.abc import Iterator
-from typing import Any, NotRequired, TypedDict
+from typing import Any, cast, NotRequired, TypedDict
 
 from gaze_object_detector.core.sparse import Csr, SparseLike
 import numpy as np
@@ -36,7 +36,7 @@ class ExportedModel(TypedDict):
     kind: str                             #: a key of :data:`..KINDS`
     classifier: bool
     params: dict[str, Any]                #: JSON values of the family (``k``, ``shape``, ...)
-    arrays: dict[str, NDArray[Any]]
+    arrays: dict[str, NDArray[np.generic]]
     n_features: NotRequired[int]          #: stored by bundles, checked when loading
 
 
@@ -48,7 +48,7 @@ class LeanModel:
     n_out: int
     nbytes: int
 
-    def __init__(self, arrays: dict[str, np.ndarray], meta: dict[str, Any],
+    def __init__(self, arrays: dict[str, NDArray[np.generic]], meta: dict[str, Any],
                  n_features: int) -> None:
         """Keep the arrays and parameters the model was built from."""
         self.arrays = dict(arrays)
@@ -56,12 +56,12 @@ class LeanModel:
         self.classifier = bool(meta.get('classifier'))
 
     @classmethod
-    def from_arrays(cls, arrays: dict[str, np.ndarray], meta: dict[str, Any],
+    def from_arrays(cls, arrays: dict[str, NDArray[np.generic]], meta: dict[str, Any],
                     n_features: int) -> LeanModel:
         """Build from a bundle's arrays; raises ``ValueError``/``KeyError`` if they do not fit."""
         return cls(arrays, meta, n_features)
 
-    def to_arrays(self) -> dict[str, np.ndarray]:
+    def to_arrays(self) -> dict[str, NDArray[np.generic]]:
         """Return the arrays a bundle stores for this model."""
         return dict(self.arrays)
 
@@ -86,7 +86,7 @@ def as_rows(X: RowsIn, dtype: DTypeLike | None = None) -> Matrix:
     return dense if dtype is None else dense.astype(dtype)
 
 
-def stored_rows(arrays: dict[str, np.ndarray], prefix: str, n_features: int) -> Csr:
+def stored_rows(arrays: dict[str, NDArray[np.generic]], prefix: str, n_features: int) -> Csr:
     """Rows a model stores as ``<prefix>data/indices/indptr/shape`` (float64)."""
     mat = Csr.from_arrays(arrays[f'{prefix}indptr'], arrays[f'{prefix}indices'],
                           arrays[f'{prefix}data'].astype(np.float64), arrays[f'{prefix}shape'])
@@ -95,7 +95,8 @@ def stored_rows(arrays: dict[str, np.ndarray], prefix: str, n_features: int) -> 
     return mat
 
 
-def gather(indptr: np.ndarray, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def gather(indptr: NDArray[np.integer],
+           idx: NDArray[np.integer]) -> tuple[NDArray[np.integer], NDArray[np.integer]]:
     """Positions of all entries of the compressed slices ``idx`` and each slice's length."""
     starts = indptr[idx]
     lens = indptr[idx + 1] - starts
@@ -136,7 +137,7 @@ class Rows:
         self.c_ptr, self.c_rows, self.c_data = mat.transpose_csc()
         self.nbytes = int(mat.data.nbytes * 2 + mat.indices.nbytes * 2 + self.sqnorm.nbytes)
 
-    def dots(self, X: Csr) -> np.ndarray:
+    def dots(self, X: Csr) -> FloatArray:
         """Dense ``X @ mat.T`` (float64), in blocks of bounded size."""
         out = np.empty((X.shape[0], self.n))
         col_len = np.diff(self.c_ptr)
@@ -161,10 +162,11 @@ class Rows:
     def sqdist_sparse(self, idx: NDArray[np.intp], val: FloatArray) -> FloatArray:
         """Squared distances of one window (its non-zero cells) to every row."""
         pos, lens = gather(self.c_ptr, idx)
-        dot: np.ndarray
+        dot: FloatArray
         if pos.size:
-            dot = np.bincount(self.c_rows[pos], weights=self.c_data[pos] * np.repeat(val, lens),
-                              minlength=self.n)
+            dot = cast(FloatArray, np.bincount(   # float64: it has weights
+                self.c_rows[pos], weights=self.c_data[pos] * np.repeat(val, lens),
+                minlength=self.n))
         else:
             dot = np.zeros(self.n)
         d2: FloatArray = self.sqnorm + float(val @ val) - 2.0 * dot
@@ -173,7 +175,7 @@ class Rows:
 
     def sqdist_batch(self, X: Matrix) -> FloatArray:
         """Squared distances of many windows (dense or Csr) to every row."""
-        xx: np.ndarray
+        xx: NDArray[np.floating]
         if isinstance(X, Csr):
             dot = self.dots(X)
             xx = X.row_sqnorms()

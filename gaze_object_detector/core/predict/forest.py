@@ -32,7 +32,7 @@ class LeanForest(LeanModel):
 
     KIND = 'forest'
 
-    def __init__(self, arrays: dict[str, np.ndarray], meta: dict[str, Any],
+    def __init__(self, arrays: dict[str, NDArray[np.generic]], meta: dict[str, Any],
                  n_features: int) -> None:
         """Build from exported arrays (pre-order node numbering, leaves have feature -1)."""
         super().__init__(arrays, meta, n_features)

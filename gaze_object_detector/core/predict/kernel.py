@@ -23,7 +23,7 @@ class LeanKernel(LeanModel):
 
     KIND = 'kernel'
 
-    def __init__(self, arrays: dict[str, np.ndarray], meta: dict[str, Any],
+    def __init__(self, arrays: dict[str, NDArray[np.generic]], meta: dict[str, Any],
                  n_features: int) -> None:
         """Build from exported arrays."""
         super().__init__(arrays, meta, n_features)

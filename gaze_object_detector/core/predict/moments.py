@@ -13,6 +13,7 @@ from __future__ import annotations
 from gaze_object_detector.core.predict.base import as_rows, FloatArray, RowsIn
 from gaze_object_detector.core.sparse import Csr
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 
 def moment_names(dims: int) -> list[str]:
@@ -22,10 +23,10 @@ def moment_names(dims: int) -> list[str]:
             + ['cells', 'peak', 'concentration', 'entropy'])
 
 
-_TABLES: dict[tuple[int, ...], np.ndarray] = {}
+_TABLES: dict[tuple[int, ...], FloatArray] = {}
 
 
-def _moment_table(shape: tuple[int, ...]) -> np.ndarray:
+def _moment_table(shape: tuple[int, ...]) -> FloatArray:
     """Per cell: the centre of each axis in [0, 1] and its square, ``(n_cells, 2 * dims)``."""
     table = _TABLES.get(shape)
     if table is None:
@@ -36,7 +37,8 @@ def _moment_table(shape: tuple[int, ...]) -> np.ndarray:
     return table
 
 
-def heatmap_moments(idx: np.ndarray, val: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+def heatmap_moments(idx: NDArray[np.integer], val: ArrayLike,
+                    shape: tuple[int, ...]) -> FloatArray:
     """Summary features of one heatmap given by its non-zero cells.
 
     Per axis the mean and standard deviation of the cell centre (in [0, 1] of the axis),
@@ -44,23 +46,23 @@ def heatmap_moments(idx: np.ndarray, val: np.ndarray, shape: tuple[int, ...]) ->
     (concentration) and the entropy: ``2 * dims + 4`` float64 values.
     """
     dims = len(shape)
-    val = np.asarray(val, np.float64)
+    share = np.asarray(val, np.float64)
     out = np.zeros(2 * dims + 4)
-    if val.size == 0:
+    if share.size == 0:
         return out
-    m = val @ _moment_table(shape)[idx]
+    m = share @ _moment_table(shape)[idx]
     mean = m[:dims]
     out[:dims] = mean
     out[dims:2 * dims] = np.sqrt(np.maximum(m[dims:] - mean * mean, 0.0))
-    out[2 * dims] = val.size
-    out[2 * dims + 1] = val.max()
-    out[2 * dims + 2] = val @ val
-    out[2 * dims + 3] = -(val @ np.log(val))
+    out[2 * dims] = share.size
+    out[2 * dims + 1] = share.max()
+    out[2 * dims + 2] = share @ share
+    out[2 * dims + 3] = -(share @ np.log(share))
     return out
 
 
-def window_summary(idx: np.ndarray, val: np.ndarray, shape: tuple[int, ...],
-                   n_events: int = 0) -> np.ndarray:
+def window_summary(idx: NDArray[np.integer], val: NDArray[np.floating], shape: tuple[int, ...],
+                   n_events: int = 0) -> FloatArray:
     """:func:`heatmap_moments` of the cells, then the ``n_events`` event columns (dense).
 
     ``idx`` sorted; entries at or past the cells (``prod(shape)``) are event columns.

@@ -10,7 +10,7 @@ window summary (:func:`summary_forest`).
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, cast
 
 from gaze_object_detector.core.errors import ModelError
 from gaze_object_detector.core.events import event_names
@@ -19,6 +19,7 @@ from gaze_object_detector.core.predict.moments import moment_names
 from gaze_object_detector.learning.methods.common import check_binary, export_forests, step
 from gaze_object_detector.learning.registry import Estimator
 import numpy as np
+from numpy.typing import NDArray
 
 ROLES = ('classifier', 'regressor')
 _BEST = {'classifier': {'n_estimators': 20, 'min_samples_leaf': 20, 'max_depth': 10},
@@ -103,7 +104,7 @@ def export(fitted: Estimator, n_features: int) -> ExportedModel:
         out = export_forests([est], [list(range(est.n_outputs_))], est.n_outputs_, False,
                              params)
     if summary.columns is not None:
-        feature = out['arrays']['feature']
+        feature = cast('NDArray[np.int32]', out['arrays']['feature'])   # export_forests'
         table = np.asarray(summary.columns, np.int32)
         out['arrays']['feature'] = np.where(feature >= 0, table[np.maximum(feature, 0)],
                                             -1).astype(np.int32)
