@@ -11,10 +11,33 @@ detected)``, a regressor the output vector(s). NumPy only.
 from __future__ import annotations
 
 from collections.abc import Iterator
-from typing import Any
+from typing import Any, cast, NotRequired, TypedDict
 
-from gaze_object_detector.core.sparse import Csr
+from gaze_object_detector.core.sparse import Csr, SparseLike
 import numpy as np
+from numpy.typing import ArrayLike, DTypeLike, NDArray
+
+#: Windows as callers give them: a Csr, a SciPy CSR matrix or dense rows.
+RowsIn = Csr | SparseLike | ArrayLike
+#: Windows as the predictors work on them: a Csr or a 2D dense array.
+Matrix = Csr | NDArray[np.floating]
+FloatArray = NDArray[np.float64]
+#: A classifier's output for many windows: ``(score, detected)``.
+Scored = tuple[FloatArray, NDArray[np.bool_]]
+#: ``predict_batch``: a classifier's :data:`Scored`, or a regressor's output rows.
+BatchOut = Scored | FloatArray
+#: ``predict_sparse``: a classifier's ``(score, detected)``, or a regressor's output vector.
+OneOut = tuple[float, bool] | FloatArray
+
+
+class ExportedModel(TypedDict):
+    """A model in lean form: what a method's ``export`` returns and a bundle stores."""
+
+    kind: str                             #: a key of :data:`..KINDS`
+    classifier: bool
+    params: dict[str, Any]                #: JSON values of the family (``k``, ``shape``, ...)
+    arrays: dict[str, NDArray[np.generic]]
+    n_features: NotRequired[int]          #: stored by bundles, checked when loading
 
 
 class LeanModel:
@@ -25,7 +48,7 @@ class LeanModel:
     n_out: int
     nbytes: int
 
-    def __init__(self, arrays: dict[str, np.ndarray], meta: dict[str, Any],
+    def __init__(self, arrays: dict[str, NDArray[np.generic]], meta: dict[str, Any],
                  n_features: int) -> None:
         """Keep the arrays and parameters the model was built from."""
         self.arrays = dict(arrays)
@@ -33,20 +56,20 @@ class LeanModel:
         self.classifier = bool(meta.get('classifier'))
 
     @classmethod
-    def from_arrays(cls, arrays: dict[str, np.ndarray], meta: dict[str, Any],
+    def from_arrays(cls, arrays: dict[str, NDArray[np.generic]], meta: dict[str, Any],
                     n_features: int) -> LeanModel:
         """Build from a bundle's arrays; raises ``ValueError``/``KeyError`` if they do not fit."""
         return cls(arrays, meta, n_features)
 
-    def to_arrays(self) -> dict[str, np.ndarray]:
+    def to_arrays(self) -> dict[str, NDArray[np.generic]]:
         """Return the arrays a bundle stores for this model."""
         return dict(self.arrays)
 
-    def predict_sparse(self, idx: np.ndarray, val: np.ndarray) -> Any:
+    def predict_sparse(self, idx: NDArray[np.intp], val: FloatArray) -> OneOut:
         """One window given by its non-zero cells."""
         raise NotImplementedError
 
-    def predict_batch(self, X: Any) -> Any:
+    def predict_batch(self, X: RowsIn) -> BatchOut:
         """Many windows (dense or CSR)."""
         raise NotImplementedError
 
@@ -55,15 +78,15 @@ class LeanModel:
         return self.KIND
 
 
-def as_rows(X: Any, dtype: Any = None) -> Any:
+def as_rows(X: RowsIn, dtype: DTypeLike | None = None) -> Matrix:
     """Return a Csr (from a Csr or anything CSR-like) or a 2D dense array, as given otherwise."""
     if isinstance(X, Csr) or hasattr(X, 'indptr'):
         return Csr.of(X, dtype)
-    X = np.atleast_2d(np.asarray(X))
-    return X if dtype is None else X.astype(dtype)
+    dense = np.atleast_2d(np.asarray(X))
+    return dense if dtype is None else dense.astype(dtype)
 
 
-def stored_rows(arrays: dict[str, np.ndarray], prefix: str, n_features: int) -> Csr:
+def stored_rows(arrays: dict[str, NDArray[np.generic]], prefix: str, n_features: int) -> Csr:
     """Rows a model stores as ``<prefix>data/indices/indptr/shape`` (float64)."""
     mat = Csr.from_arrays(arrays[f'{prefix}indptr'], arrays[f'{prefix}indices'],
                           arrays[f'{prefix}data'].astype(np.float64), arrays[f'{prefix}shape'])
@@ -72,7 +95,8 @@ def stored_rows(arrays: dict[str, np.ndarray], prefix: str, n_features: int) -> 
     return mat
 
 
-def gather(indptr: np.ndarray, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def gather(indptr: NDArray[np.integer],
+           idx: NDArray[np.integer]) -> tuple[NDArray[np.integer], NDArray[np.integer]]:
     """Positions of all entries of the compressed slices ``idx`` and each slice's length."""
     starts = indptr[idx]
     lens = indptr[idx + 1] - starts
@@ -83,17 +107,19 @@ def gather(indptr: np.ndarray, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     return offsets + np.arange(total), lens
 
 
-def batch_rows(X: Any, chunk: int) -> Iterator[tuple[int, Any]]:
+def batch_rows(X: Matrix, chunk: int) -> Iterator[tuple[int, Matrix]]:
     """Consecutive blocks of at most ``chunk`` rows."""
     for start in range(0, X.shape[0], chunk):
         yield start, X[start:start + chunk]
 
 
-def join_batches(parts: list[Any], classifier: bool, n_out: int) -> Any:
-    """Concatenate per-batch outputs: (labels, scores) pairs, or regression rows."""
+def join_batches(parts: list[BatchOut], classifier: bool, n_out: int) -> BatchOut:
+    """Concatenate per-batch outputs: (scores, labels) pairs, or regression rows."""
     if classifier:
-        return (np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts]))
-    return np.concatenate(parts).reshape(-1, n_out)
+        pairs = [p for p in parts if isinstance(p, tuple)]
+        return (np.concatenate([p[0] for p in pairs]), np.concatenate([p[1] for p in pairs]))
+    rows = [p for p in parts if not isinstance(p, tuple)]
+    return np.concatenate(rows).reshape(-1, n_out)
 
 
 class Rows:
@@ -111,7 +137,7 @@ class Rows:
         self.c_ptr, self.c_rows, self.c_data = mat.transpose_csc()
         self.nbytes = int(mat.data.nbytes * 2 + mat.indices.nbytes * 2 + self.sqnorm.nbytes)
 
-    def dots(self, X: Csr) -> np.ndarray:
+    def dots(self, X: Csr) -> FloatArray:
         """Dense ``X @ mat.T`` (float64), in blocks of bounded size."""
         out = np.empty((X.shape[0], self.n))
         col_len = np.diff(self.c_ptr)
@@ -133,26 +159,29 @@ class Rows:
             start = stop
         return out
 
-    def sqdist_sparse(self, idx: np.ndarray, val: np.ndarray) -> np.ndarray:
+    def sqdist_sparse(self, idx: NDArray[np.intp], val: FloatArray) -> FloatArray:
         """Squared distances of one window (its non-zero cells) to every row."""
         pos, lens = gather(self.c_ptr, idx)
-        dot: np.ndarray
+        dot: FloatArray
         if pos.size:
-            dot = np.bincount(self.c_rows[pos], weights=self.c_data[pos] * np.repeat(val, lens),
-                              minlength=self.n)
+            dot = cast(FloatArray, np.bincount(   # float64: it has weights
+                self.c_rows[pos], weights=self.c_data[pos] * np.repeat(val, lens),
+                minlength=self.n))
         else:
             dot = np.zeros(self.n)
-        d2 = self.sqnorm + float(val @ val) - 2.0 * dot
-        return np.maximum(d2, 0.0, out=d2)
+        d2: FloatArray = self.sqnorm + float(val @ val) - 2.0 * dot
+        np.maximum(d2, 0.0, out=d2)
+        return d2
 
-    def sqdist_batch(self, X: Any) -> np.ndarray:
+    def sqdist_batch(self, X: Matrix) -> FloatArray:
         """Squared distances of many windows (dense or Csr) to every row."""
-        xx: np.ndarray
+        xx: NDArray[np.floating]
         if isinstance(X, Csr):
             dot = self.dots(X)
             xx = X.row_sqnorms()
         else:
             dot = self.dots(Csr.from_dense(X, np.float64))
             xx = np.einsum('ij,ij->i', X, X)
-        d2 = xx[:, None] + self.sqnorm[None, :] - 2.0 * dot
-        return np.maximum(d2, 0.0, out=d2)
+        d2: FloatArray = xx[:, None] + self.sqnorm[None, :] - 2.0 * dot
+        np.maximum(d2, 0.0, out=d2)
+        return d2

@@ -10,13 +10,16 @@ window summary (:func:`summary_forest`).
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, cast
 
 from gaze_object_detector.core.errors import ModelError
 from gaze_object_detector.core.events import event_names
+from gaze_object_detector.core.predict.base import ExportedModel
 from gaze_object_detector.core.predict.moments import moment_names
 from gaze_object_detector.learning.methods.common import check_binary, export_forests, step
+from gaze_object_detector.learning.registry import Estimator
 import numpy as np
+from numpy.typing import NDArray
 
 ROLES = ('classifier', 'regressor')
 _BEST = {'classifier': {'n_estimators': 20, 'min_samples_leaf': 20, 'max_depth': 10},
@@ -79,12 +82,12 @@ def summary_forest(role: str, params: dict[str, Any], n_features: int, random_st
 
 
 def make(role: str, params: dict[str, Any], n_features: int, random_state: int = 0,
-         n_jobs: int | None = None, shape: tuple[int, ...] | None = None) -> Any:
+         n_jobs: int | None = None, shape: tuple[int, ...] | None = None) -> Estimator:
     """Return the pipeline: HeatmapMoments, then a random forest."""
     return summary_forest(role, params, n_features, random_state, n_jobs, shape, 'moments')
 
 
-def export(fitted: Any, n_features: int) -> dict[str, Any]:
+def export(fitted: Estimator, n_features: int) -> ExportedModel:
     """Return the forest with the grid shape its moments need (lean kind ``forest``).
 
     The trees' features are renumbered into the whole window summary (moments, then event
@@ -101,7 +104,7 @@ def export(fitted: Any, n_features: int) -> dict[str, Any]:
         out = export_forests([est], [list(range(est.n_outputs_))], est.n_outputs_, False,
                              params)
     if summary.columns is not None:
-        feature = out['arrays']['feature']
+        feature = cast('NDArray[np.int32]', out['arrays']['feature'])   # export_forests'
         table = np.asarray(summary.columns, np.int32)
         out['arrays']['feature'] = np.where(feature >= 0, table[np.maximum(feature, 0)],
                                             -1).astype(np.int32)
