@@ -9,6 +9,7 @@ loading needs neither scikit-learn nor pickle and gives the same results with Ub
 
 from __future__ import annotations
 
+from collections.abc import Callable
 import io
 import json
 import os
@@ -21,6 +22,7 @@ from gaze_object_detector._fs import atomic_write_text, name_target
 from gaze_object_detector.core.checksum import check_file, sha256_of, sidecar_path
 from gaze_object_detector.core.checksum import verify as verify_bundle
 from gaze_object_detector.core.errors import BundleError, FeatureConfigError, GazeDetectorError
+from gaze_object_detector.core.events import with_events
 from gaze_object_detector.core.flag_filter import check_filter_spec, check_threshold
 from gaze_object_detector.core.heatmap import FeatureConfig
 from gaze_object_detector.core.predict import lean_model
@@ -139,6 +141,43 @@ class Bundle:
             return score, detected, np.full(4, np.nan)
         return score, detected, reg.predict_sparse(idx, val) if x is None else \
             reg.predict_features(x)
+
+    def predict_window(self, idx: np.ndarray, val: np.ndarray, events: list[float] | None,
+                       threshold: float | None, decide: Callable[[bool], bool]
+                       ) -> tuple[float, bool, np.ndarray | None]:
+        """Score, flag and box of one window of the online detector, the box only if needed.
+
+        The same numbers as :meth:`predict_sparse_one` on the window's row (its cells, then
+        its non-zero event features, float32), without building that row when both models
+        read the window summary.
+
+        Args:
+            idx: The window's non-zero cells, sorted (``SlidingHeatmap.sparse()``).
+            val: Their shares (float32).
+            events: The window's event features (``SlidingEvents.features()``), None for a
+                bundle without events.
+            threshold: Overrides :attr:`threshold` for this call.
+            decide: Maps the raw detection to the flag to publish (the flag filter); the
+                regressor runs only when it returns True.
+
+        Returns:
+            ``(score, flag, box)``: box (normalised ``cx, cy, w, h``) None when the flag is
+            off.
+        """
+        clf: Any = self._clf
+        reg: Any = self._reg
+        if self._shared_moments:
+            x = clf.window_features(idx, val, events)
+            score, detected = clf.predict_features(x)
+            flag = decide(bool(self._detect(score, detected, threshold)))
+            return float(score), flag, reg.predict_features(x) if flag else None
+        if events is not None:
+            idx, val = with_events(idx, val, self.config.n_cells, events)
+        idx = np.asarray(idx, dtype=np.intp)
+        val = np.asarray(val, dtype=np.float64)
+        score, detected = clf.predict_sparse(idx, val)
+        flag = decide(bool(self._detect(score, detected, threshold)))
+        return float(score), flag, reg.predict_sparse(idx, val) if flag else None
 
     def _rows(self, X: Any) -> Any:
         X = as_rows(X, np.float64)

@@ -218,6 +218,9 @@ class SlidingHeatmap:
         self._times: deque[int] = deque()
         self._window_ns = None if config.window_s is None else int(round(config.window_s * 1e9))
         self._rounding = config.binning == 'round'
+        # The binning's numbers, looked up once (cell_of runs for every sample).
+        self._bins = (float(config.width), float(config.height), config.grid,
+                      float(config.depth_max), config.gz if config.dims == 3 else 0)
         self._dense = np.zeros(config.n_cells, dtype=np.float32)
         # ``_dense`` holds counts / n for n == ``_dense_n``; a full count window keeps it
         # current in O(1) per push (n stays T), otherwise it is recomputed on demand.
@@ -255,15 +258,16 @@ class SlidingHeatmap:
 
     def cell_of(self, x: float, y: float, z: float = math.nan) -> int:
         """Flat cell of one sample, -1 if invalid (same rule as :func:`cell_indices`)."""
-        cfg = self.config
         if not (math.isfinite(x) and math.isfinite(y)):
             return -1
-        flat = (_scalar_cell(x, cfg.width, cfg.grid, self._rounding) * cfg.grid
-                + _scalar_cell(y, cfg.height, cfg.grid, self._rounding))
-        if cfg.dims == 3:
+        width, height, grid, depth_max, gz = self._bins
+        rounding = self._rounding
+        flat = (_scalar_cell(x, width, grid, rounding) * grid
+                + _scalar_cell(y, height, grid, rounding))
+        if gz:
             if not math.isfinite(z):
                 return -1
-            flat = flat * cfg.gz + _scalar_cell(z, cfg.depth_max, cfg.gz, self._rounding)
+            flat = flat * gz + _scalar_cell(z, depth_max, gz, rounding)
         return flat
 
     def push(self, t_ns: int, x: float, y: float, z: float = math.nan) -> bool:

@@ -12,12 +12,14 @@ eye-movement event columns) and walk the trees node by node. NumPy only.
 
 from __future__ import annotations
 
+from array import array
 from bisect import bisect_left
 from typing import Any
 
 from gaze_object_detector.core.predict.base import (as_rows, batch_rows, gather, join_batches,
                                                     LeanModel)
-from gaze_object_detector.core.predict.moments import moment_names, moments_of, window_summary
+from gaze_object_detector.core.predict.moments import (moment_list, moment_names,
+                                                       moments_of, window_summary)
 from gaze_object_detector.core.sparse import Csr
 import numpy as np
 
@@ -80,6 +82,12 @@ class LeanForest(LeanModel):
         self._end = self.chain_end.tolist()
         self._right = self.right.tolist()
         self._roots = self.roots.tolist()
+        # The node-by-node walk reads compact typed arrays (a few cache lines per window,
+        # where lists of Python objects spread over megabytes): feature (-1: leaf),
+        # threshold, right child.
+        self._walk = (array('h' if n_features < 2**15 else 'l', self._feature),
+                      array('d', self._threshold), array('l', self._right)) \
+            if self.moments else None
         self.nbytes = int(sum(x.nbytes for x in (self.left, self.right, self.feature,
                                                  self.threshold, self.value)))
 
@@ -110,31 +118,47 @@ class LeanForest(LeanModel):
             return p[..., 1], p[..., 1] > p[..., 0]
         return total / self.counts
 
-    def _leaves_dense(self, x: list[float]) -> list[int]:
-        right, feat, thr = self._right, self._feature, self._threshold
-        leaves = []
-        for node in self._roots:
-            f = feat[node]
-            while f >= 0:  # pre-order: the left child is node + 1
-                node = right[node] if x[f] > thr[node] else node + 1
-                f = feat[node]
-            leaves.append(node)
-        return leaves
-
     def moment_features(self, idx: np.ndarray, val: np.ndarray) -> list[float]:
         """Return the float32-rounded moments of one window (for :meth:`predict_features`)."""
         keep = val != 0
         if not keep.all():
             idx, val = idx[keep], val[keep]
-        return window_summary(idx, val, self.shape, self.n_events).astype(np.float32).tolist()
+        x: list[float] = window_summary(idx, val, self.shape, self.n_events).astype(
+            np.float32).tolist()
+        return x
+
+    def window_features(self, idx: np.ndarray, val: np.ndarray,
+                        events: list[float] | None) -> list[float]:
+        """:meth:`moment_features` of a window given apart: its cells and its event features.
+
+        ``idx`` sorted, ``val`` their non-zero shares (float32); ``events`` dense, the
+        ``n_events`` event columns (None or empty without). The same bits as
+        :meth:`moment_features` of the window's sparse row, without building it.
+        """
+        if len(events or ()) != self.n_events:
+            raise ValueError(f'{len(events or ())} event features, the forest reads '
+                             f'{self.n_events}')
+        row = moment_list(idx, val.astype(np.float64), self.shape)
+        x: list[float] = np.array(row + events if events else row, np.float32).tolist()
+        return x
 
     def predict_features(self, x: list[float]) -> Any:
         """One window given by its moment features (a moments forest only)."""
+        assert self._walk is not None, 'predict_features needs a moments forest'
+        feature, threshold, right = self._walk
         values = self._values
         total = [0.0] * self.n_out
-        for leaf in self._leaves_dense(x):  # sequential sums in tree order, as sklearn
-            row = values[leaf]
-            for j in range(self.n_out):
+        out = range(self.n_out)
+        for node in self._roots:  # pre-order: the left child is node + 1
+            f = feature[node]
+            while f >= 0:
+                if x[f] > threshold[node]:
+                    node = right[node]
+                else:
+                    node += 1
+                f = feature[node]
+            row = values[node]
+            for j in out:  # sequential sums in tree order, as sklearn
                 total[j] += row[j]
         if self.classifier:
             p0, p1 = total[0] / self.n_trees, total[1] / self.n_trees

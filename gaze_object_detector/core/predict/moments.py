@@ -10,6 +10,7 @@ the same bits. NumPy only.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 from gaze_object_detector.core.predict.base import as_rows
@@ -38,6 +39,19 @@ def _moment_table(shape: tuple[int, ...]) -> np.ndarray:
     return table
 
 
+def moment_list(idx: np.ndarray, val: np.ndarray, shape: tuple[int, ...]) -> list[float]:
+    """:func:`heatmap_moments` as a list (``val`` float64; the arithmetic of both)."""
+    dims = len(shape)
+    if val.size == 0:
+        return [0.0] * (2 * dims + 4)
+    m: list[float] = (val @ _moment_table(shape)[idx]).tolist()
+    mean = m[:dims]
+    # Elementwise IEEE operations and a correctly rounded sqrt: the same bits as NumPy's.
+    sd = [math.sqrt(max(s2 - mu * mu, 0.0)) for s2, mu in zip(m[dims:], mean)]
+    return mean + sd + [float(val.size), float(val.max()), float(val @ val),
+                        -float(val @ np.log(val))]
+
+
 def heatmap_moments(idx: np.ndarray, val: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
     """Summary features of one heatmap given by its non-zero cells.
 
@@ -45,20 +59,7 @@ def heatmap_moments(idx: np.ndarray, val: np.ndarray, shape: tuple[int, ...]) ->
     then the number of occupied cells, the largest cell share, the sum of squared shares
     (concentration) and the entropy: ``2 * dims + 4`` float64 values.
     """
-    dims = len(shape)
-    val = np.asarray(val, np.float64)
-    out = np.zeros(2 * dims + 4)
-    if val.size == 0:
-        return out
-    m = val @ _moment_table(shape)[idx]
-    mean = m[:dims]
-    out[:dims] = mean
-    out[dims:2 * dims] = np.sqrt(np.maximum(m[dims:] - mean * mean, 0.0))
-    out[2 * dims] = val.size
-    out[2 * dims + 1] = val.max()
-    out[2 * dims + 2] = val @ val
-    out[2 * dims + 3] = -(val @ np.log(val))
-    return out
+    return np.array(moment_list(idx, np.asarray(val, np.float64), shape), np.float64)
 
 
 def window_summary(idx: np.ndarray, val: np.ndarray, shape: tuple[int, ...],
