@@ -43,7 +43,7 @@ def shares(bundle: Bundle, probes: dict, threshold: float) -> list[float]:
     for kind in ('fixation', 'scan'):
         det, flags = OnlineDetector(bundle), []
         for i, (x, y, z) in enumerate(probes[kind].tolist()):
-            d = det.push(10**9 + i * 5_000_000, x, y, z)
+            d = det.push(10**9 + i * 5_000_000, x, y, z).detection
             if d is not None:
                 flags.append(d.detected)
         out.append(round(float(np.mean(flags)), 2))

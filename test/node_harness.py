@@ -114,11 +114,11 @@ class Harness:
         self.spin_until(lambda: self.detector.stats.received >= self.sent)
         online = self.detector.online
         self.spin_until(lambda: not self.legacy or (
-            len(self.got['detected']) >= online.evaluations
-            and len(self.got['score']) >= online.evaluations
-            and len(self.got['polygon']) >= online.detections - online.bad_boxes))
+            len(self.got['detected']) >= online.counts.evaluations
+            and len(self.got['score']) >= online.counts.evaluations
+            and len(self.got['polygon']) >= online.counts.detections - online.counts.bad_boxes))
         self.spin_until(lambda: not conversions.VISION_MSGS
-                        or len(self.got['detections']) >= online.evaluations)
+                        or len(self.got['detections']) >= online.counts.evaluations)
 
     def wait_outputs(self, n: int) -> None:
         self.spin_until(lambda: len(self.got['detected']) >= n)

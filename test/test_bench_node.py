@@ -17,7 +17,7 @@ def test_fixation_stream_is_detected_online_as_offline(dims):
     online = OnlineDetector(bundle)
     flags = {}
     for i in range(2 * n):
-        det = online.push(i * 5_000_000, *xyz[i % n])
+        det = online.push(i * 5_000_000, *xyz[i % n]).detection
         if det is not None and i >= n:
             flags[i - n] = det.detected
     assert [flags[r] for r in sorted(flags)] == detected[sorted(flags)].tolist()

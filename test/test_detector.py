@@ -12,6 +12,7 @@ import dataclasses
 import math
 
 from gaze_object_detector.core.bundle import load_bundle
+from gaze_object_detector.core.detection import DetectorCounts, Outcome, Pushed
 from gaze_object_detector.core.detector import Detection, OnlineDetector
 from gaze_object_detector.core.errors import FeatureConfigError, GazeDetectorError
 from gaze_object_detector.core.events import EventConfig
@@ -57,7 +58,7 @@ def any_bundle(request, bundle, events_bundle):
 def _feed(detector: OnlineDetector, t: np.ndarray, xyz: np.ndarray) -> list[Detection]:
     out = []
     for ti, (x, y, z) in zip(t.tolist(), xyz.tolist()):
-        det = detector.push(ti, x, y, z)
+        det = detector.push(ti, x, y, z).detection
         if det is not None:
             out.append(det)
     return out
@@ -73,8 +74,8 @@ def test_online_equals_offline_predict(any_bundle, rec, dense_max_cells):
     assert online.dense is (dense_max_cells > 0)
     got = {d.stamp_ns: d for d in _feed(online, rec.gaze_t, rec.gaze_xyz)}
     n_valid = int((cell_indices(rec.gaze_xyz, bundle.config) >= 0).sum())
-    assert online.evaluations == n_valid - bundle.config.window + 1
-    assert online.invalid == len(rec.gaze_t) - n_valid and online.resets == 0
+    assert online.counts.evaluations == n_valid - bundle.config.window + 1
+    assert online.counts.invalid == len(rec.gaze_t) - n_valid and online.counts.resets == 0
     expect_box = cxcywh_to_boxes(box, rec.width, rec.height)
     for i, t_last in enumerate(windows.t_last.tolist()):
         det = got[t_last]
@@ -88,7 +89,7 @@ def test_online_equals_offline_predict(any_bundle, rec, dense_max_cells):
             assert (cx - w / 2, cy + h / 2) == pytest.approx((det.box[0], det.box[3]))
         else:
             assert det.box is None and det.center_size is None
-    assert online.detections == sum(d.detected for d in got.values())
+    assert online.counts.detections == sum(d.detected for d in got.values())
 
 
 @settings(max_examples=20, deadline=None,
@@ -139,8 +140,8 @@ def test_eval_rate_follows_sample_time(bundle, rec):
         assert d == every[d.stamp_ns]
     online.configure(eval_rate_hz=0.0)
     t = int(rec.gaze_t[-1])
-    assert online.push(t + 1, 500.0, 500.0, 2.0) is not None
-    assert online.push(t + 2, 500.0, 500.0, 2.0) is not None
+    assert online.push(t + 1, 500.0, 500.0, 2.0).outcome is Outcome.EVALUATED
+    assert online.push(t + 2, 500.0, 500.0, 2.0).detection is not None
 
 
 def test_time_checks_resets_and_min_fill(bundle):
@@ -151,30 +152,68 @@ def test_time_checks_resets_and_min_fill(bundle):
     dets = _feed(online, t, xyz)
     assert len(dets) == 60 - cfg.window // 2 + 1 and dets[0].samples == cfg.window // 2
     # A late sample (older, within the gap) is dropped; time going far back resets.
-    assert online.push(int(t[-1]) - 1_000_000, 544.0, 540.0, 2.0) is None
-    assert online.out_of_order == 1 and online.resets == 0
-    assert online.push(int(t[0]) - 2 * NS, 544.0, 540.0, 2.0) is None
-    assert online.resets == 1 and online.last_jump_ns < 0 and len(online.heatmap) == 1
+    late = online.push(int(t[-1]) - 1_000_000, 544.0, 540.0, 2.0)
+    assert late.outcome is Outcome.OUT_OF_ORDER and late.detection is None and not late.reset
+    assert online.counts.out_of_order == 1 and online.counts.resets == 0
+    back = online.push(int(t[0]) - 2 * NS, 544.0, 540.0, 2.0)
+    assert back.reset and back.jump_ns == int(t[0]) - 2 * NS - int(t[-1])
+    assert back.outcome is Outcome.KEPT and back.detection is None   # 1 sample < min_fill
+    assert online.counts.resets == 1 and len(online.heatmap) == 1
     # A forward gap beyond reset_gap_s resets too; a larger reset_gap_s keeps the window.
     online.configure(reset_gap_s=5.0, min_fill=1.0)
     assert online.gap_ns == 5 * NS
-    assert online.push(int(t[0]), 544.0, 540.0, 2.0) is None
-    assert online.resets == 1 and len(online.heatmap) == 2
-    assert online.push(int(t[0]) + 6 * NS, 544.0, 540.0, 2.0) is None
-    assert online.resets == 2 and online.last_jump_ns == 6 * NS
-    assert online.received == 64
+    kept = online.push(int(t[0]), 544.0, 540.0, 2.0)
+    assert kept.outcome is Outcome.KEPT and not kept.reset
+    assert online.counts.resets == 1 and len(online.heatmap) == 2
+    forward = online.push(int(t[0]) + 6 * NS, 544.0, 540.0, 2.0)
+    assert forward.reset and forward.jump_ns == 6 * NS and forward.detection is None
+    assert online.counts.resets == 2 and online.counts.received == 64
 
 
 def test_invalid_clamped_and_disabled(bundle):
     online = OnlineDetector(bundle, min_fill=0.0)
-    assert online.push(0, math.nan, 10.0, 1.0) is None
-    assert online.push(1, 10.0, 10.0, math.nan) is None
-    assert (online.invalid, online.no_depth) == (2, 1)
-    det = online.push(2, -5.0, 2000.0, 1.0)   # outside the image: binned at the border
-    assert det is not None and det.samples == 1 and online.clamped == 1
+    assert online.push(0, math.nan, 10.0, 1.0).outcome is Outcome.INVALID
+    no_depth = online.push(1, 10.0, 10.0, math.nan)
+    assert no_depth.outcome is Outcome.NO_DEPTH and no_depth.detection is None
+    assert (online.counts.invalid, online.counts.no_depth) == (2, 1)
+    pushed = online.push(2, -5.0, 2000.0, 1.0)   # outside the image: binned at the border
+    assert pushed.outcome is Outcome.EVALUATED and not pushed.reset
+    det = pushed.detection
+    assert det is not None and det.samples == 1 and online.counts.clamped == 1
     online.enabled = False
-    assert online.push(3, 10.0, 10.0, 1.0) is None and len(online.heatmap) == 2
+    disabled = online.push(3, 10.0, 10.0, 1.0)
+    assert disabled.outcome is Outcome.KEPT and len(online.heatmap) == 2
     assert online.counters()['evaluations'] == 1
+
+
+def test_push_says_what_happened_and_the_counts_add_up(bundle):
+    """Every kind of outcome, a reset with it or not; the counts are what push reported."""
+    online = OnlineDetector(bundle, min_fill=0.0)   # 3D model; reset gap 0.5 s
+    ms = 1_000_000
+    stream = [(NS, 500.0, 500.0, 2.0),               # evaluated (min_fill 0)
+              (NS + 5 * ms, math.nan, 500.0, 2.0),   # invalid
+              (NS + 10 * ms, 500.0, 500.0, math.nan),   # no depth
+              (NS + 2 * ms, 500.0, 500.0, 2.0),      # out of order (2 ms back)
+              (3 * NS, 500.0, 500.0, math.nan),      # reset (2 s forward), no depth
+              (4 * NS, 500.0, 500.0, 2.0),           # reset, evaluated
+              (4 * NS + 5 * ms, 500.0, 500.0, 2.0)]  # evaluated
+    got = [online.push(*sample) for sample in stream]
+    assert [p.outcome for p in got] == [
+        Outcome.EVALUATED, Outcome.INVALID, Outcome.NO_DEPTH, Outcome.OUT_OF_ORDER,
+        Outcome.NO_DEPTH, Outcome.EVALUATED, Outcome.EVALUATED]
+    assert [p.jump_ns for p in got] == [0, 0, 0, 0, 2 * NS - 10 * ms, NS, 0]
+    assert [p.reset for p in got] == [False] * 4 + [True, True, False]
+    assert all((p.detection is not None) == (p.outcome is Outcome.EVALUATED) for p in got)
+    assert got[5].detection.samples == 1 and got[6].detection.samples == 2
+    online.enabled = False
+    assert online.push(4 * NS + 10 * ms, 500.0, 500.0, 2.0) == Pushed(Outcome.KEPT)
+    counts = online.counters()
+    assert list(counts) == [f.name for f in dataclasses.fields(DetectorCounts)]
+    assert counts == {'received': 8, 'invalid': 3, 'no_depth': 2, 'out_of_order': 1,
+                      'clamped': 0, 'resets': 2, 'evaluations': 3,
+                      'detections': online.counts.detections,
+                      'raw_detections': online.counts.raw_detections, 'bad_boxes': 0,
+                      'missed': 0}
 
 
 def test_box_clamp_to_image(bundle):
@@ -201,7 +240,7 @@ def test_extreme_finite_values_bin_online_as_offline(bundle, binning):
     assert (offline >= 0).all()
     online = OnlineDetector(bundle, min_fill=0.0)
     dets = _feed(online, NS + 5_000_000 * np.arange(len(xyz)), xyz)
-    assert online.invalid == 0 and len(dets) == len(xyz)
+    assert online.counts.invalid == 0 and len(dets) == len(xyz)
 
 
 def test_unusable_schedules_are_refused_with_the_rule(bundle):
@@ -227,7 +266,7 @@ def test_gaps_in_the_sample_timeline_count_missed_samples(bundle):
     t = NS + 5_000_000 * np.array([0, 1, 2, 3, 13, 14, 16, 17, 18, 1000])
     _feed(online, t, np.tile([500.0, 500.0, 2.0], (len(t), 1)))
     # 3 -> 13 skips 9 samples, 14 -> 16 skips 1 (2 periods > 1.5); 18 -> 1000 is a reset.
-    assert online.missed == 10 and online.resets == 1
+    assert online.counts.missed == 10 and online.counts.resets == 1
     assert online.counters()['missed'] == 10
 
 
@@ -262,7 +301,7 @@ def test_flag_filter_filters_the_published_flag_and_its_box(bundle, rec):
     got = _feed(online, rec.gaze_t, rec.gaze_xyz)
     assert [d.detected for d in got] == expected.tolist()
     assert [d.score for d in got] == [d.score for d in raw]
-    assert online.detections == expected.sum() and online.raw_detections == raw_flags.sum()
+    assert online.counts.detections == expected.sum() and online.counts.raw_detections == raw_flags.sum()
     assert online.counters()['raw_detections'] == raw_flags.sum()
     # The box of a published detection is the regressor's box of that window, also where
     # the raw flag is off (the filter holds the flag on).
@@ -292,11 +331,11 @@ def test_flag_filter_restarts_with_the_window(bundle):
     online, kept = make(), make(reset_gap_s=120.0)
     for detector in (online, kept):
         dets = _feed(detector, t, xyz)
-        assert len(dets) == 1 and not dets[0].detected and detector.raw_detections == 1
+        assert len(dets) == 1 and not dets[0].detected and detector.counts.raw_detections == 1
     after = _feed(online, t + 60 * NS, xyz)   # a minute later: window and filter restart
-    assert online.resets == 1 and len(after) == 1 and not after[0].detected
+    assert online.counts.resets == 1 and len(after) == 1 and not after[0].detected
     after = _feed(kept, t + 60 * NS, xyz)     # no reset: 60 s of raw "on" publish it
-    assert kept.resets == 0 and len(after) == cfg.window and all(d.detected for d in after)
+    assert kept.counts.resets == 0 and len(after) == cfg.window and all(d.detected for d in after)
 
 
 def test_set_operating_and_checks():

@@ -101,22 +101,22 @@ def test_every_transition(harness, bundle_path: Path) -> None:
     h.spin_until(lambda: m.topics()['gaze'] == 1 and h.pub.get_subscription_count() == 1)
     t, xyz = _gaze(200)
     h.feed(t, xyz)
-    assert node.online.evaluations > 0
-    assert len(h.got['detected']) == node.online.evaluations
+    assert node.online.counts.evaluations > 0
+    assert len(h.got['detected']) == node.online.counts.evaluations
     if conversions.VISION_MSGS:
-        assert len(h.got['detections']) == node.online.evaluations
+        assert len(h.got['detections']) == node.online.counts.evaluations
 
     assert m.transition(Transition.TRANSITION_DEACTIVATE)
     assert m.state() == 'inactive'
     # Inactive: no gaze subscription (nothing can be taken), the publishers are off.
     h.spin_until(lambda: m.topics()['gaze'] == 0 and h.pub.get_subscription_count() == 0)
-    evaluations = node.online.evaluations
+    evaluations = node.online.counts.evaluations
     assert not any(pub.is_activated for pub in node._pubs)
     # Reactivated: the same window goes on.
     assert m.transition(Transition.TRANSITION_ACTIVATE)
     h.spin_until(lambda: m.topics()['gaze'] == 1 and h.pub.get_subscription_count() == 1)
     h.feed(*_gaze(50, 30.0))
-    assert node.online.evaluations > evaluations
+    assert node.online.counts.evaluations > evaluations
     assert m.transition(Transition.TRANSITION_DEACTIVATE)
 
     assert m.transition(Transition.TRANSITION_CLEANUP)
@@ -125,7 +125,7 @@ def test_every_transition(harness, bundle_path: Path) -> None:
     h.spin_until(lambda: m.topics()['object_detected'] == 0)
     # Configured again: a fresh bundle and window.
     assert m.transition(Transition.TRANSITION_CONFIGURE)
-    assert node.bundle is not None and node.online.evaluations == 0
+    assert node.bundle is not None and node.online.counts.evaluations == 0
     assert m.transition(Transition.TRANSITION_INACTIVE_SHUTDOWN)
     assert m.state() == 'finalized'
     assert node.bundle is None

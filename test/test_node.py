@@ -36,9 +36,11 @@ from geometry_msgs.msg import PointStamped
 from node_harness import FRAME, Harness
 import numpy as np
 import pytest
+from rcl_interfaces.msg import Log
 import rclpy
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import SetBool
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -226,7 +228,7 @@ def test_eval_rate_is_in_message_time(harness_factory, bundle_path, held_out):
     h.wait_outputs(len(keep))
     h.feed(rec.gaze_t[hi:hi + 1], rec.gaze_xyz[hi:hi + 1])  # a sync point: all were taken
     assert [m.data for m in h.got['detected']][:len(keep)] == detected[keep].tolist()
-    assert h.detector.online.evaluations in (len(keep), len(keep) + 1)
+    assert h.detector.online.counts.evaluations in (len(keep), len(keep) + 1)
 
 
 def test_parameters_are_validated_and_enable_service(harness_factory, bundle_path,
@@ -262,7 +264,7 @@ def test_parameters_are_validated_and_enable_service(harness_factory, bundle_pat
     rec = held_out['rec']
     lo, hi = _segment(held_out, _positive(held_out), 30)
     h.feed(rec.gaze_t[lo:hi], rec.gaze_xyz[lo:hi])
-    assert h.detector.online.evaluations == 0 and len(h.detector.heatmap) == CONFIG.window
+    assert h.detector.online.counts.evaluations == 0 and len(h.detector.heatmap) == CONFIG.window
     future = srv.call_async(SetBool.Request(data=True))
     h.spin_until(future.done)
     assert future.result().success
@@ -347,7 +349,7 @@ def test_read_only_parameter_extremes_start_and_publish(harness_factory, bundle_
         if h.got[key]:
             break
     h.spin_until(lambda: len(h.got[key]) >= 1)
-    assert h.detector.online.evaluations >= 1
+    assert h.detector.online.counts.evaluations >= 1
 
 
 def test_nan_bursts_time_jumps_and_bad_messages_are_survived(harness_factory, bundle_path,
@@ -394,15 +396,15 @@ def test_nan_bursts_time_jumps_and_bad_messages_are_survived(harness_factory, bu
         [m.data for m in h.got['detected'][n_out:2 * n_out]]
     stats, online = h.detector.stats, h.detector.online
     n_bad = int((cell_indices(xyz, CONFIG) < 0).sum())
-    assert (online.resets, stats.malformed, online.out_of_order) == (2, 2, 1)
-    assert online.invalid == 60 + 3 * n_bad
+    assert (online.counts.resets, stats.malformed, online.counts.out_of_order) == (2, 2, 1)
+    assert online.counts.invalid == 60 + 3 * n_bad
     assert stats.received == 3 * len(t) + 60 + 3
     # /diagnostics reports the same counters (1 Hz steady timer).
     h.spin_until(lambda: any(_diag(m, h.namespace).get('window resets') == '2'
                              for m in h.got['diagnostics']))
     values = [_diag(m, h.namespace) for m in h.got['diagnostics']
               if _diag(m, h.namespace).get('window resets') == '2']
-    assert values[-1]['invalid samples dropped (NaN/inf)'] == str(online.invalid)
+    assert values[-1]['invalid samples dropped (NaN/inf)'] == str(online.counts.invalid)
     assert values[-1]['malformed messages dropped'] == '2'
     assert values[-1]['model'] == str(bundle_path)
 
@@ -417,8 +419,8 @@ def test_unstamped_gaps_and_extreme_values_are_counted(harness_factory, bundle_p
                     [500.0, 500.0, 2.0], [500.0, 500.0, 2.0]])
     h.feed(t, xyz)
     stats, online = h.detector.stats, h.detector.online
-    assert stats.unstamped == 3 and online.missed == 9
-    assert online.invalid == 0 and stats.malformed == 0   # 1e308 clamped as offline
+    assert stats.unstamped == 3 and online.counts.missed == 9
+    assert online.counts.invalid == 0 and stats.malformed == 0   # 1e308 clamped as offline
     h.spin_until(lambda: any(_diag(m, h.namespace).get('samples missing (gaps in stamps)')
                              == '9' for m in h.got['diagnostics']))
     values = [_diag(m, h.namespace) for m in h.got['diagnostics']][-1]
@@ -431,6 +433,33 @@ def _diag(msg: DiagnosticArray, namespace: str) -> dict[str, str]:
     return {kv.key: kv.value for status in msg.status
             if status.name.startswith(f'{namespace}/gaze_object_detector:')
             for kv in status.values}
+
+
+def test_resets_and_gaze_without_depth_reach_the_log_over_dds(harness_factory, bundle_path):
+    """What push reports for a sample reaches /rosout: the reset and its jump, no depth."""
+    h = harness_factory(bundle_path, min_fill=0.0)
+    logs: list[Log] = []
+    h.io.create_subscription(Log, '/rosout', logs.append, QoSProfile(
+        depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    t = 10 * 1_000_000_000 + 5_000_000 * np.arange(3)
+    h.feed(t, np.array([[500.0, 500.0, 2.0], [500.0, 500.0, math.nan], [500.0, 500.0, 2.0]]))
+    h.feed(t[-1:] - 3_000_000_000, np.array([[500.0, 500.0, 2.0]]))   # 3 s back: a reset
+    mine = h.namespace.strip('/')
+
+    def logged(text: str) -> bool:
+        return any(text in log.msg for log in logs if mine in log.name)
+
+    h.spin_until(lambda: logged('gaze without depth (z NaN) is dropped')
+                 and logged('gaze time went backwards by 3.000 s'))
+    assert logged('window reset (1 so far)')
+    online = h.detector.online
+    assert (online.counts.resets, online.counts.no_depth, online.counts.evaluations) == \
+        (1, 1, 3)
+    h.spin_until(lambda: any(_diag(m, h.namespace).get('window resets') == '1'
+                             for m in h.got['diagnostics']))
+    values = [_diag(m, h.namespace) for m in h.got['diagnostics']][-1]
+    assert values['of them without depth (3D model)'] == '1'
 
 
 def test_bad_bundle_or_parameters_stop_startup(tmp_path, bundle_path):

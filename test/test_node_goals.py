@@ -81,7 +81,8 @@ def _stream(camera: str, seed: int, seconds: float) -> tuple[np.ndarray, np.ndar
 
 def _raw(bundle, t: np.ndarray, xyz: np.ndarray, **kwargs) -> list:
     online = OnlineDetector(bundle, **kwargs)
-    return [d for d in (online.push(int(ti), *p) for ti, p in zip(t, xyz)) if d is not None]
+    return [d for d in (online.push(int(ti), *p).detection for ti, p in zip(t, xyz))
+            if d is not None]
 
 
 # ---------------------------------------------------------------- cameras (13.4)

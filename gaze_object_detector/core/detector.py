@@ -7,31 +7,36 @@ the samples' time (a late sample is dropped; a jump backwards or forwards longer
 (``eval_rate_hz``; 0 = every valid sample), waits for ``min_fill`` of the window, runs the
 bundle and clamps the box to the image. Fed the samples of a recording, it returns exactly
 the offline ``Bundle.predict`` of the offline windows (``test/test_detector.py``).
+:meth:`OnlineDetector.push` says what happened to each sample (a :class:`Pushed`: its
+:class:`Outcome`, the time jump that reset the window before it, the :class:`Detection`
+when evaluated); :class:`DetectorCounts` sums it up for diagnostics.
 
 The operating point is part of the decision: ``threshold`` (None: the bundle's stored one)
 and an optional :class:`~gaze_object_detector.core.flag_filter.FlagFilter` on the flag. A
 :class:`Detection`'s ``detected`` (and so its box) is the filtered flag; its ``score`` is
 the classifier's raw score.
 
-Pure: numpy and the standard library, no clock, no logging. Counters for diagnostics are
-plain attributes.
+Pure: numpy and the standard library, no clock, no logging.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any
+from os import PathLike
 
+from gaze_object_detector.core.bundle import Bundle
+from gaze_object_detector.core.detection import (Detection, DetectorCounts, Outcome, PUSHED,
+                                                 Pushed)
 from gaze_object_detector.core.errors import BundleError, FeatureConfigError, GazeDetectorError
-from gaze_object_detector.core.events import SlidingEvents, with_events
+from gaze_object_detector.core.events import SlidingEvents
 from gaze_object_detector.core.flag_filter import FlagFilter
 from gaze_object_detector.core.heatmap import FeatureConfig, SlidingHeatmap
 import numpy as np
 
 #: Dense features (a reused buffer) up to this many cells; above, the window's non-zero
-#: cells go to ``Bundle.predict_sparse_one`` (the bundle works on them anyway; with the
-#: shipped 8,000-cell bundle this saves about 30 us per evaluation).
+#: cells go to :meth:`Bundle.predict_window` straight from the heatmap (the bundle works on
+#: them anyway; with the shipped 8,000-cell bundle this saves about 30 us per evaluation).
 DENSE_MAX_CELLS = 1024
 #: Nanoseconds per second (the one definition; stamps are int ns).
 NS_PER_S = 1_000_000_000
@@ -78,37 +83,6 @@ def schedule_problem(eval_rate_hz: float, min_fill: float, reset_gap_s: float,
     return None
 
 
-@dataclasses.dataclass(frozen=True)
-class Detection:
-    """The result of one evaluation of the window.
-
-    Attributes:
-        stamp_ns: Time (ns) of the newest sample in the window (the one just pushed).
-        window_start_ns: Time (ns) of the oldest sample in the window.
-        detected: The classifier's decision: the wearer looks at an object.
-        score: The classifier's score in [0, 1], NaN if the model gives none.
-        box: The regressed box as pixel corners ``(x1, y1, x2, y2)``, clamped to the image
-            (``0 <= x1 <= x2 <= width``, same for y); None when not detected or when the
-            model returned a non-finite box (counted in ``bad_boxes``).
-        samples: Valid samples in the window.
-    """
-
-    stamp_ns: int
-    window_start_ns: int
-    detected: bool
-    score: float
-    box: tuple[float, float, float, float] | None
-    samples: int
-
-    @property
-    def center_size(self) -> tuple[float, float, float, float] | None:
-        """The box as centre x, centre y, width, height in pixels (None without a box)."""
-        if self.box is None:
-            return None
-        x1, y1, x2, y2 = self.box
-        return (x1 + x2) / 2.0, (y1 + y2) / 2.0, x2 - x1, y2 - y1
-
-
 class OnlineDetector:
     """Sliding window, time checks, message-time schedule and the model, per sample.
 
@@ -117,32 +91,21 @@ class OnlineDetector:
         enabled: When False the window keeps filling but nothing is evaluated.
         eval_rate_hz, min_fill, reset_gap_s, expected_rate_hz: The schedule (change with
             :meth:`configure`; validated by :func:`schedule_problem`).
-        received: Samples pushed.
-        invalid: Samples dropped because x/y (or z of a 3D model) is not finite.
-        no_depth: Of them, samples with finite x/y but no depth (a 3D model).
-        out_of_order: Samples older than the previous one (within ``reset_gap_s``) dropped.
-        clamped: Valid samples outside the image (binned into the border cells).
-        resets: Window resets after a time jump; ``last_jump_ns`` is the last jump's size
-            (negative: backwards).
-        evaluations: Detections returned; ``detections``: of them, detected (the flag after
-            the filter); ``raw_detections``: windows above the threshold (before it).
+        counts: The counters (:class:`DetectorCounts`).
         threshold: ``detected = score > threshold``; None: the bundle's (see
             :attr:`Bundle.threshold <gaze_object_detector.core.bundle.Bundle.threshold>`).
         flag_filter: The minimum-duration filter of the flag, None: none.
-        bad_boxes: Detected windows whose regressed box was not finite.
-        missed: Samples missing from the timeline: per forward step of more than 1.5
-            expected periods (and within the reset gap), the periods it skipped.
     """
 
-    def __init__(self, bundle: Any, width: int | None = None, height: int | None = None,
+    def __init__(self, bundle: Bundle, width: int | None = None, height: int | None = None,
                  eval_rate_hz: float = 0.0, min_fill: float = 1.0, reset_gap_s: float = 0.0,
                  dense_max_cells: int = DENSE_MAX_CELLS,
                  expected_rate_hz: float = DEFAULT_RATE_HZ, threshold: float | None = None,
                  flag_filter: FlagFilter | None = None) -> None:
-        """Create an empty window for ``bundle`` (a :class:`~.bundle.Bundle`).
+        """Create an empty window for ``bundle``.
 
         Args:
-            bundle: Has ``config`` and ``predict_one`` / ``predict_sparse_one``.
+            bundle: The models and their feature config.
             width: Scene width in pixels (default: the bundle's); gaze is binned and boxes
                 scaled relative to it.
             height: Scene height in pixels (default: the bundle's).
@@ -160,18 +123,19 @@ class OnlineDetector:
         Raises:
             FeatureConfigError: a schedule outside :func:`schedule_problem`'s rule.
         """
-        cfg: FeatureConfig = bundle.config
+        cfg = bundle.config
         self.bundle = bundle
         self.config = dataclasses.replace(cfg, width=cfg.width if width is None else width,
                                           height=cfg.height if height is None else height)
         self.width, self.height = self.config.width, self.config.height
         self.heatmap = SlidingHeatmap(self.config)
         self.dense = self.config.n_cells <= dense_max_cells
-        self._features = np.zeros(self.config.n_features, dtype=np.float32)
+        self._features = np.zeros(self.config.n_cells, dtype=np.float32)
         ev = self.config.events
         self.events = None if ev is None else SlidingEvents(ev, self.config.window,
                                                             self.config.window_s,
                                                             self.config.dims == 3)
+        self._3d = self.config.dims == 3
         self.enabled = True
         self.eval_rate_hz, self.min_fill, self.reset_gap_s = 0.0, 1.0, 0.0
         self.expected_rate_hz = DEFAULT_RATE_HZ
@@ -180,12 +144,9 @@ class OnlineDetector:
                        expected_rate_hz=expected_rate_hz)
         self._t_prev: int | None = None
         self._t_eval: int | None = None
-        self.received = self.invalid = self.no_depth = self.out_of_order = 0
-        self.clamped = self.resets = self.evaluations = self.detections = self.bad_boxes = 0
-        self.last_jump_ns = 0
-        self.missed = 0
+        self.counts = DetectorCounts()
         self.threshold, self.flag_filter = threshold, flag_filter
-        self.raw_detections = self._filter_resets = 0
+        self._t_flag = 0   # the time the flag filter is fed (the window's newest sample)
 
     def configure(self, eval_rate_hz: float | None = None, min_fill: float | None = None,
                   reset_gap_s: float | None = None,
@@ -217,8 +178,8 @@ class OnlineDetector:
         """The time jump (ns) beyond which the window is reset."""
         return self._gap_ns
 
-    def push(self, t_ns: int, x: float, y: float, z: float = math.nan) -> Detection | None:
-        """Add one sample; return a :class:`Detection` when the window is evaluated.
+    def push(self, t_ns: int, x: float, y: float, z: float = math.nan) -> Pushed:
+        """Add one sample; return what happened to it (with the detection when evaluated).
 
         Args:
             t_ns: The sample's time in ns (message stamp).
@@ -226,64 +187,79 @@ class OnlineDetector:
             y: Scene y in pixels.
             z: Depth in metres (NaN without depth; a 3D model drops such samples).
         """
-        self.received += 1
+        counts = self.counts
+        counts.received += 1
         prev = self._t_prev
+        jump = 0
         if prev is not None:
             if t_ns < prev and prev - t_ns <= self._gap_ns:
-                self.out_of_order += 1
-                return None
+                counts.out_of_order += 1
+                return PUSHED[Outcome.OUT_OF_ORDER]
             step = t_ns - prev
             if abs(step) > self._gap_ns:
-                self.heatmap.reset()
-                if self.events is not None:
-                    self.events.reset()
-                self._t_eval = None
-                self.resets += 1
-                self.last_jump_ns = step
+                self._reset()
+                jump = step
             elif 2 * step > 3 * self.sample_period_ns:
-                self.missed += int(round(step / self.sample_period_ns)) - 1
+                counts.missed += int(round(step / self.sample_period_ns)) - 1
         self._t_prev = t_ns
         events = self.events
         if not self.heatmap.push(t_ns, x, y, z):
             if events is not None:
                 events.push_invalid()
-            self.invalid += 1
-            if self.config.dims == 3 and math.isfinite(x) and math.isfinite(y):
-                self.no_depth += 1
-            return None
+            counts.invalid += 1
+            outcome = Outcome.INVALID
+            if self._3d and math.isfinite(x) and math.isfinite(y):
+                counts.no_depth += 1
+                outcome = Outcome.NO_DEPTH
+            return Pushed(outcome, None, jump) if jump else PUSHED[outcome]
         if events is not None:
             events.push(t_ns, x, y, z)
         if not (0.0 <= x <= self.width and 0.0 <= y <= self.height):
-            self.clamped += 1
-        if not self.enabled or self.heatmap.fill < self.min_fill:
-            return None
-        if self._period_ns and self._t_eval is not None and \
-                t_ns - self._t_eval < self._period_ns:
-            return None
+            counts.clamped += 1
+        if not self.enabled or self.heatmap.fill < self.min_fill or (
+                self._period_ns and self._t_eval is not None
+                and t_ns - self._t_eval < self._period_ns):
+            return Pushed(Outcome.KEPT, None, jump) if jump else PUSHED[Outcome.KEPT]
         self._t_eval = t_ns
-        return self.evaluate()
+        return Pushed(Outcome.EVALUATED, self.evaluate(), jump)
+
+    def _reset(self) -> None:
+        """Empty the window (a time jump): heatmap, events, schedule, the flag's history."""
+        self.heatmap.reset()
+        if self.events is not None:
+            self.events.reset()
+        if self.flag_filter is not None:
+            self.flag_filter.reset()
+        self._t_eval = None
+        self.counts.resets += 1
 
     def evaluate(self) -> Detection:
-        """Run the model on the current window (the schedule is not consulted)."""
-        heatmap, events, n_cells = self.heatmap, self.events, self.config.n_cells
+        """Run the model on the current window (the schedule is not consulted).
+
+        The regressor runs only for a window whose (filtered) flag is on: a box is
+        published with no other.
+        """
+        heatmap, events = self.heatmap, self.events
         if self.dense:
-            heatmap.features(out=self._features[:n_cells])
-            if events is not None:
-                self._features[n_cells:] = events.features()
-            score, detected, box = self.bundle.predict_one(self._features, self.threshold)
+            dense = heatmap.features(out=self._features)
+            idx = np.flatnonzero(dense)
+            val = dense[idx]
         else:
             idx, val = heatmap.sparse()
-            if events is not None:
-                idx, val = with_events(idx, val, n_cells, events.features())
-            score, detected, box = self.bundle.predict_sparse_one(idx, val, self.threshold)
-        detected = self._filtered(heatmap.t_last or 0, bool(detected))
-        self.evaluations += 1
+        self._t_flag = heatmap.t_last or 0
+        score, detected, box = self.bundle.predict_window(
+            idx, val, None if events is None else events.features(), self.threshold,
+            self._filtered)
+        counts = self.counts
+        counts.evaluations += 1
         pixels = None
         if detected:
-            self.detections += 1
-            pixels = self.clamp_box(float(box[0]), float(box[1]), float(box[2]), float(box[3]))
+            counts.detections += 1
+            if box is not None:
+                pixels = self.clamp_box(float(box[0]), float(box[1]), float(box[2]),
+                                        float(box[3]))
             if pixels is None:
-                self.bad_boxes += 1
+                counts.bad_boxes += 1
         t_first, t_last = heatmap.t_first, heatmap.t_last
         return Detection(stamp_ns=t_last if t_last is not None else 0,
                          window_start_ns=t_first if t_first is not None else 0,
@@ -305,21 +281,16 @@ class OnlineDetector:
         return x1, y1, x2, y2
 
     def counters(self) -> dict[str, int]:
-        """All counters by name (a snapshot, for diagnostics)."""
-        return {name: getattr(self, name) for name in (
-            'received', 'invalid', 'no_depth', 'out_of_order', 'clamped', 'resets',
-            'evaluations', 'detections', 'bad_boxes', 'missed', 'raw_detections')}
+        """All counters by name (a snapshot of :attr:`counts`, for diagnostics)."""
+        return dataclasses.asdict(self.counts)
 
-    def _filtered(self, t_ns: int, raw: bool) -> bool:
+    def _filtered(self, raw: bool) -> bool:
         """Return the published flag: the raw one through :attr:`flag_filter`."""
-        self.raw_detections += raw
+        self.counts.raw_detections += raw
         flt = self.flag_filter
         if flt is None:
             return raw
-        if self.resets != self._filter_resets:  # the window was emptied: so is the history
-            self._filter_resets = self.resets
-            flt.reset()
-        return flt.update(t_ns, raw)
+        return flt.update(self._t_flag, raw)
 
     def set_operating(self, threshold: float, min_on_s: float, min_off_s: float) -> None:
         """Set threshold and filter from settings (:func:`check_operating`); keeps its state.
@@ -343,14 +314,14 @@ class OnlineDetector:
         return {'threshold': "the model's rule" if t is None else f'{t:g}',
                 'flag filter min_on_s / min_off_s': 'off' if flt is None else
                 f'{flt["min_on_s"]:g} / {flt["min_off_s"]:g}',
-                'raw detections (before the flag filter)': str(self.raw_detections)}
+                'raw detections (before the flag filter)': str(self.counts.raw_detections)}
 
 
 #: Settings of the operating point (the node's run-time parameters of that name).
 OPERATING = ('threshold', 'min_on_s', 'min_off_s')
 
 
-def check_operating(name: str, value: Any) -> None:
+def check_operating(name: str, value: object) -> None:
     """Check one operating setting (other names pass).
 
     ``threshold``: see :func:`operating_threshold`; ``min_on_s`` / ``min_off_s``: a float,
@@ -369,7 +340,7 @@ def check_operating(name: str, value: Any) -> None:
 
 
 def check_resolution(config: FeatureConfig, width: int, height: int, allow: bool,
-                     path: Any) -> str | None:
+                     path: str | PathLike[str] | None) -> str | None:
     """Refuse a bundle trained at another resolution than the camera's, unless ``allow``.
 
     Returns:

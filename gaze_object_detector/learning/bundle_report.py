@@ -77,8 +77,8 @@ def object_share(bundle: Bundle, kind: str, raw: bool = False) -> float:
     flt = bundle.flag_filter
     detector.set_operating(-1.0, 0.0 if raw else flt['min_on_s'],
                            0.0 if raw else flt['min_off_s'])
-    flags = [d.detected for d in map(detector.push, t.tolist(), *xyz.T.tolist())
-             if d is not None]
+    flags = [p.detection.detected for p in map(detector.push, t.tolist(), *xyz.T.tolist())
+             if p.detection is not None]
     return float(np.mean(flags))
 
 

@@ -105,11 +105,12 @@ def _drain(node: Any, listener: _Listener, published: int, stall_s: float = 5.0)
     """Wait until the node got every gaze sample and its outputs all arrived (or stall)."""
     last, last_change = None, time.monotonic()
     while True:
-        n_eval = node.online.evaluations
+        n_eval = node.online.counts.evaluations
         state = (node.stats.received, n_eval, len(listener.evals), len(listener.boxes),
                  len(listener.scores))
+        counts = node.online.counts
         if state[0] >= published and state[2] == n_eval and state[4] >= n_eval and \
-                len(listener.boxes) >= node.online.detections - node.online.bad_boxes:
+                len(listener.boxes) >= counts.detections - counts.bad_boxes:
             return
         if state != last:
             last, last_change = state, time.monotonic()
@@ -362,7 +363,7 @@ def _result(paths: list[Path], detector: Any, listener: _Listener, truth: _Truth
         eval_detected=detected, eval_box=box, eval_latency_s=latency, gt_recording=gt_rec,
         gt_t=gt_t, gt_detected=np.array([d for _, _, d in truth.frames], bool), gt_box=gt_box,
         gaze_published=truth.gaze, gaze_received=detector.stats.received,
-        evaluations_node=detector.online.evaluations, bag_s=bag_s, wall_s=wall_s,
+        evaluations_node=detector.online.counts.evaluations, bag_s=bag_s, wall_s=wall_s,
         eval_score=score, scores_received=len(listener.scores), score_pairing=pairing,
         operating=detector.online.operating_values())
 

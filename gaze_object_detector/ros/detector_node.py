@@ -22,6 +22,7 @@ import time
 from typing import Any
 
 from gaze_object_detector.core.bundle import Bundle, load_bundle
+from gaze_object_detector.core.detection import Outcome
 from gaze_object_detector.core.detector import (check_resolution, DEFAULT_RATE_HZ,
                                                 DENSE_MAX_CELLS, Detection, MAX_RATE_HZ,
                                                 MIN_RATE_HZ, NS_PER_S, OnlineDetector,
@@ -335,20 +336,21 @@ class DetectorLogic:
             if t == 0:
                 self._count_unstamped()
             point = msg.point
-            resets, no_depth = online.resets, online.no_depth
-            detection = online.push(t, point.x, point.y, point.z)
+            pushed = online.push(t, point.x, point.y, point.z)
+            detection = pushed.detection
+            if detection is not None:   # first the answer, then the book-keeping
+                self._publish(detection, stamp, header.frame_id)
             self._timeline.add(t, online.gap_ns)
-            if online.resets != resets:
-                self._log_reset()
+            if pushed.jump_ns:
+                self._log_reset(pushed.jump_ns)
             if detection is None:
-                if online.no_depth != no_depth:
+                if pushed.outcome is Outcome.NO_DEPTH:
                     self.get_logger().warning(
                         'gaze without depth (z NaN) is dropped: the model is 3D; for a tracker '
                         'without depth use a 2D bundle (model_dims:=2, or model_path:=)',
                         throttle_duration_sec=30.0)
                 return
             self._frame_id = header.frame_id
-            self._publish(detection, stamp, header.frame_id)
             elapsed = time.perf_counter() - start
             stats.latency_sum_s += elapsed
             if elapsed > stats.latency_max_s:
@@ -366,14 +368,13 @@ class DetectorLogic:
                 "gaze stamped 0 (publisher without 'stamp: now'?): the window's time checks "
                 "and schedule use the stamps; counted in /diagnostics 'unstamped samples'")
 
-    def _log_reset(self) -> None:
+    def _log_reset(self, jump: int) -> None:
         online = self.online
         assert online is not None
-        jump = online.last_jump_ns
         what = 'went backwards' if jump < 0 else 'jumped forward'
         self.get_logger().warning(
             f'gaze time {what} by {abs(jump) / NS_PER_S:.3f} s (limit '
-            f'{online.gap_ns / NS_PER_S:g} s): window reset ({online.resets} so far)',
+            f'{online.gap_ns / NS_PER_S:g} s): window reset ({online.counts.resets} so far)',
             throttle_duration_sec=10.0)
 
     def _on_lost(self, status: object) -> None:
