@@ -295,7 +295,7 @@ def test_scene_frames_become_jpeg_and_raw(refused_port: int) -> None:
         while len(jpeg) < 3 or len(raw) < 3:
             assert time.monotonic() < end, f'{len(jpeg)} JPEG, {len(raw)} raw frames'
             time.sleep(0.01)
-        assert h.bridge.stats.duplicates == 1 and h.bridge.scene_skipped == 0
+        assert h.bridge.stats.duplicates == 1 and h.bridge.stats.scene_skipped == 0
         for k, (c, r) in enumerate(zip(jpeg, raw)):
             stamp = c.header.stamp.sec * 1_000_000_000 + c.header.stamp.nanosec
             assert abs(stamp - (frames[k].timestamp_unix_ns + 1_000)) <= 1

@@ -61,7 +61,16 @@ class TrackerUnavailable(Exception):
 
 @dataclasses.dataclass
 class BridgeStats:
-    """Counters since start (diagnostics report them and the rates of the last second)."""
+    """The counters of every bridge since start (diagnostics report them, and the rates).
+
+    Attributes:
+        published: Gaze samples published; ``invalid``: of them NaN (no gaze).
+        duplicates: Duplicate or out-of-order samples (or scene frames) dropped.
+        malformed: Messages from the tracker that could not be read.
+        connects: Connections made; ``failures``: connections lost or refused.
+        scene_skipped: Scene frames skipped while the encoder was busy (bridges with
+            scene video that encode asynchronously).
+    """
 
     published: int = 0
     invalid: int = 0
@@ -69,6 +78,7 @@ class BridgeStats:
     malformed: int = 0
     connects: int = 0
     failures: int = 0
+    scene_skipped: int = 0
 
 
 class BridgeNode(Node):

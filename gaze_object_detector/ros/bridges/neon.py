@@ -129,7 +129,6 @@ class NeonBridge(BridgeNode):
             self.scene = declare_scene_video(self, self.frame_id)
         except ImageError as err:
             raise BridgeError(str(err)) from None
-        self.scene_skipped = 0
         if not self.address.strip() and not self.discover:
             raise BridgeError("parameter address: give the Companion device's address "
                               '(-p address:=<its IP>) or -p discover:=true')
@@ -248,7 +247,7 @@ class NeonBridge(BridgeNode):
             if est is None:
                 continue
             if busy is not None and not busy.done():
-                self.scene_skipped += 1
+                self.stats.scene_skipped += 1
                 continue
             t_ns = est.to_ros(int(frame.timestamp_unix_ns))
             if t_ns <= self._last_frame_t:
@@ -268,7 +267,7 @@ class NeonBridge(BridgeNode):
                   'image size': f'{info.width}x{info.height}' if info else 'unknown'}
         if self.scene is not None:
             values['scene frames published'] = self.scene.published
-            values['scene frames skipped (encoder busy)'] = self.scene_skipped
+            values['scene frames skipped (encoder busy)'] = self.stats.scene_skipped
         return values
 
 
