@@ -157,15 +157,25 @@ class LegacyOutputs:
             (RegionOfInterest, 'object_bbox'), (PolygonStamped, 'object_bbox_stamped'))]
 
     def publish(self, detection: Detection, stamp: Any, frame_id: str) -> None:
-        """Publish the flag, the score (if finite) and, when there is one, the box."""
+        """Publish the flag, the score (if finite) and, when there is one, the box.
+
+        A topic nobody subscribes to is skipped (its message would reach no one; the
+        count is the middleware's matched subscriptions at this moment).
+        """
         detected, score, roi, polygon = self.publishers
         messages = self._messages
-        messages.detected.data = detection.detected
-        detected.publish(messages.detected)
-        if math.isfinite(detection.score):
+        if detected.get_subscription_count():
+            messages.detected.data = detection.detected
+            detected.publish(messages.detected)
+        if math.isfinite(detection.score) and score.get_subscription_count():
             messages.score.data = detection.score
             score.publish(messages.score)
         if detection.box is not None:
-            roi_msg, polygon_msg = messages.fill_box(detection.box, stamp, frame_id)
-            roi.publish(roi_msg)
-            polygon.publish(polygon_msg)
+            want_roi, want_polygon = roi.get_subscription_count(), \
+                polygon.get_subscription_count()
+            if want_roi or want_polygon:
+                roi_msg, polygon_msg = messages.fill_box(detection.box, stamp, frame_id)
+                if want_roi:
+                    roi.publish(roi_msg)
+                if want_polygon:
+                    polygon.publish(polygon_msg)
