@@ -301,7 +301,8 @@ def test_flag_filter_filters_the_published_flag_and_its_box(bundle, rec):
     got = _feed(online, rec.gaze_t, rec.gaze_xyz)
     assert [d.detected for d in got] == expected.tolist()
     assert [d.score for d in got] == [d.score for d in raw]
-    assert online.counts.detections == expected.sum() and online.counts.raw_detections == raw_flags.sum()
+    assert online.counts.detections == expected.sum()
+    assert online.counts.raw_detections == raw_flags.sum()
     assert online.counters()['raw_detections'] == raw_flags.sum()
     # The box of a published detection is the regressor's box of that window, also where
     # the raw flag is off (the filter holds the flag on).
