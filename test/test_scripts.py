@@ -74,7 +74,17 @@ def _probe_feature_sets(tmp_path, datasets):
     assert '2D | moments only | across-scenario AUC' in out, out
 
 
+def _node_stages(tmp_path, datasets):
+    out = _run([sys.executable, SCRIPTS / 'node_stages.py', '--samples', '50', '--gap-ms',
+                '0'])
+    assert '50 samples, 0 ms apart' in out, out
+    for stage in ('heatmap push', 'events push', 'summary + classifier', 'regressor',
+                  'total'):
+        assert f'  {stage} ' in out, out
+
+
 CASES = {'eval_events.py': _eval_events, 'probe_feature_sets.py': _probe_feature_sets,
+         'node_stages.py': _node_stages,
          'cluster_bench.py': _cluster_bench, 'feature_subsets.py': _feature_subsets,
          'paper_grid.sh': _paper_grid}
 

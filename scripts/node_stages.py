@@ -1,0 +1,83 @@
+"""Time the stages of the detector's per-sample path, samples arriving apart as at 200 Hz.
+
+The bench's fixation stream (``bench node``) goes through an
+:class:`~gaze_object_detector.core.detector.OnlineDetector`'s parts one sample at a time:
+heatmap push, event push, the window's cells, its event features, then
+``Bundle.predict_window`` split at the flag decision (window summary + classifier, then
+the regressor). With ``--gap-ms`` (default 5) the process sleeps between samples, as the
+node does between messages at 200 Hz: the code then runs cold, which is what the node's
+latency sees (several times the cost of a tight loop, ``--gap-ms 0``). Prints the median
+per stage in microseconds.
+
+    python scripts/node_stages.py [--model BUNDLE.npz] [--samples 1500] [--gap-ms 5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+from gaze_object_detector.bench.node import fixation_stream
+from gaze_object_detector.core.bundle import load_bundle
+from gaze_object_detector.core.detector import OnlineDetector
+from gaze_object_detector.resources import default_bundle_path
+import numpy as np
+
+STAGES = ('heatmap push', 'events push', 'window cells', 'event features',
+          'summary + classifier', 'regressor')
+
+
+def stage_times(model: str, samples: int, gap_s: float) -> dict[str, float]:
+    """Return the median time (us) of each stage over the evaluated samples."""
+    bundle = load_bundle(model)
+    xyz, _, _ = fixation_stream(bundle)
+    online = OnlineDetector(bundle)
+    heatmap, events = online.heatmap, online.events
+    times: dict[str, list[int]] = {name: [] for name in STAGES}
+    clock = time.perf_counter_ns
+    decided = [0]
+
+    def decide(raw: bool) -> bool:
+        decided[0] = clock()
+        return True   # the regressor always runs, as for a detected window
+
+    warm = bundle.config.window + 100
+    for i in range(samples + warm):
+        if gap_s and i >= warm:
+            time.sleep(gap_s)
+        t = 10**12 + i * 5_000_000
+        x, y, z = (float(v) for v in xyz[i % len(xyz)])
+        marks = [clock()]
+        heatmap.push(t, x, y, z)
+        marks.append(clock())
+        if events is not None:
+            events.push(t, x, y, z)
+        marks.append(clock())
+        idx, val = heatmap.sparse()
+        marks.append(clock())
+        features = None if events is None else events.features()
+        marks.append(clock())
+        bundle.predict_window(idx, val, features, None, decide)
+        marks += [decided[0], clock()]
+        if i >= warm:
+            for name, a, b in zip(STAGES, marks, marks[1:]):
+                times[name].append(b - a)
+    return {name: float(np.median(v)) / 1e3 for name, v in times.items()}
+
+
+def main() -> None:
+    """Print the stage medians."""
+    parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    parser.add_argument('--model', default=str(default_bundle_path()))
+    parser.add_argument('--samples', type=int, default=1500)
+    parser.add_argument('--gap-ms', type=float, default=5.0)
+    args = parser.parse_args()
+    medians = stage_times(args.model, args.samples, args.gap_ms / 1e3)
+    print(f'{args.samples} samples, {args.gap_ms:g} ms apart, median us per stage:')
+    for name, value in medians.items():
+        print(f'  {name:22s} {value:8.1f}')
+    print(f'  {"total":22s} {sum(medians.values()):8.1f}')
+
+
+if __name__ == '__main__':
+    main()
