@@ -217,7 +217,7 @@ class DetectorLogic:
         self._enable_srv = self.create_service(SetBool, '~/enable', self._on_enable)
         self._diagnostics = DetectorDiagnostics(
             f'{self.get_fully_qualified_name()}: gaze object detector',
-            self.stats, self.online.counters())
+            self.stats, self.online.counts)
         self._last_input_wall: float | None = None
         self._diag_timer = self.create_timer(
             1.0, self._publish_diagnostics, clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -410,7 +410,7 @@ class DetectorLogic:
                                     'off (vision_msgs not installed)',
                 **online.operating_values()}
         status = self._diagnostics.status(
-            time.monotonic(), self.stats, online.counters(), info, enabled=self.enabled,
+            time.monotonic(), self.stats, online.counts, info, enabled=self.enabled,
             expected_rate_hz=self.expected_rate_hz, lost_reported=self.lost_event_registered,
             last_input=self._last_input_wall, hardware_id=self._frame_id,
             missing=self._timeline.missing)

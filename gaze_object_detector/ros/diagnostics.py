@@ -2,7 +2,7 @@
 
 Kept out of the node so the node holds only parameters, QoS, pub/sub and services; the
 numbers come from the node's message counters (:class:`NodeStats`) and the online
-detector's window counters (``OnlineDetector.counters()``).
+detector's window counters (:class:`~gaze_object_detector.core.detection.DetectorCounts`).
 """
 
 from __future__ import annotations
@@ -12,6 +12,7 @@ import time
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from gaze_object_detector.core.detection import DetectorCounts
 
 
 @dataclasses.dataclass
@@ -64,22 +65,23 @@ class Timeline:
 class DetectorDiagnostics:
     """One :class:`DiagnosticStatus` per period from the counters' change since the last."""
 
-    def __init__(self, name: str, stats: NodeStats, counters: dict[str, int],
+    def __init__(self, name: str, stats: NodeStats, counts: DetectorCounts,
                  now: float = 0.0) -> None:
         """Start the first period at ``now`` (monotonic seconds) with these counters."""
         self.name = name
-        self._last = (now or time.monotonic(), dataclasses.replace(stats), dict(counters))
+        self._last = (now or time.monotonic(), dataclasses.replace(stats),
+                      dataclasses.replace(counts))
 
-    def status(self, now: float, s: NodeStats, c: dict[str, int], info: dict[str, Any], *,
+    def status(self, now: float, s: NodeStats, c: DetectorCounts, info: dict[str, Any], *,
                enabled: bool, expected_rate_hz: float, lost_reported: bool,
                last_input: float | None, hardware_id: str, missing: int) -> DiagnosticStatus:
         """Return the status of the period ending ``now``; resets the period's maximum."""
         then, before, counts_before = self._last
         span = max(now - then, 1e-9)
-        n_eval = c['evaluations'] - counts_before['evaluations']
+        n_eval = c.evaluations - counts_before.evaluations
         mean_ms = 1e3 * (s.latency_sum_s - before.latency_sum_s) / n_eval if n_eval else 0.0
         rate = (s.received - before.received) / span
-        bad = (c['invalid'] - counts_before['invalid']) + (s.malformed - before.malformed)
+        bad = (c.invalid - counts_before.invalid) + (s.malformed - before.malformed)
         level, message = DiagnosticStatus.OK, (f'{rate:.1f} Hz gaze, {n_eval / span:.1f} '
                                                'evaluations/s')
         silent = None if last_input is None else now - last_input
@@ -98,20 +100,20 @@ class DetectorDiagnostics:
         values = {
             'input rate (Hz)': f'{rate:.2f}',
             'samples received': s.received,
-            'invalid samples dropped (NaN/inf)': c['invalid'],
-            'of them without depth (3D model)': c['no_depth'],
-            'out-of-order samples dropped': c['out_of_order'],
+            'invalid samples dropped (NaN/inf)': c.invalid,
+            'of them without depth (3D model)': c.no_depth,
+            'out-of-order samples dropped': c.out_of_order,
             'malformed messages dropped': s.malformed,
             'expected input rate (Hz)': f'{expected_rate_hz:g}',
             'samples missing (gaps in stamps)': missing,
             'messages lost (transport event)': (s.lost if lost_reported
                                                 else 'not reported by this RMW'),
             'unstamped samples (stamp 0)': s.unstamped,
-            'out-of-image samples clamped': c['clamped'],
-            'window resets': c['resets'],
-            'evaluations': c['evaluations'],
-            'detections': c['detections'],
-            'non-finite boxes dropped': c['bad_boxes'],
+            'out-of-image samples clamped': c.clamped,
+            'window resets': c.resets,
+            'evaluations': c.evaluations,
+            'detections': c.detections,
+            'non-finite boxes dropped': c.bad_boxes,
             'evaluation latency mean, last period (ms)': f'{mean_ms:.3f}',
             'evaluation latency max, last period (ms)': f'{1e3 * s.latency_max_s:.3f}',
             **info,
@@ -120,7 +122,7 @@ class DetectorDiagnostics:
                                   hardware_id=hardware_id)
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
         s.latency_max_s = 0.0
-        self._last = (now, dataclasses.replace(s), dict(c))
+        self._last = (now, dataclasses.replace(s), dataclasses.replace(c))
         return status
 
     @staticmethod
