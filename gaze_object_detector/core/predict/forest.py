@@ -76,8 +76,6 @@ class LeanForest(LeanModel):
         self.f_ptr = np.searchsorted(self.feature[by_feature], np.arange(n_features + 1))
         neg = np.flatnonzero(internal & (self.threshold < 0))
         self.neg = neg if neg.size else None
-        self._feature = self.feature.tolist()
-        self._threshold = self.threshold.tolist()
         self._values = [tuple(row) for row in self.value.tolist()] if self.moments else []
         self._end = self.chain_end.tolist()
         self._right = self.right.tolist()
@@ -85,8 +83,8 @@ class LeanForest(LeanModel):
         # The node-by-node walk reads compact typed arrays (a few cache lines per window,
         # where lists of Python objects spread over megabytes): feature (-1: leaf),
         # threshold, right child.
-        self._walk = (array('h' if n_features < 2**15 else 'l', self._feature),
-                      array('d', self._threshold), array('l', self._right)) \
+        self._walk = (array('h' if n_features < 2**15 else 'l', self.feature.tolist()),
+                      array('d', self.threshold.tolist()), array('l', self._right)) \
             if self.moments else None
         self.nbytes = int(sum(x.nbytes for x in (self.left, self.right, self.feature,
                                                  self.threshold, self.value)))
