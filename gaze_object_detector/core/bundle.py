@@ -9,6 +9,7 @@ loading needs neither scikit-learn nor pickle and gives the same results with Ub
 
 from __future__ import annotations
 
+from collections.abc import Callable
 import io
 import json
 import os
@@ -21,6 +22,7 @@ from gaze_object_detector._fs import atomic_write_text, name_target
 from gaze_object_detector.core.checksum import check_file, sha256_of, sidecar_path
 from gaze_object_detector.core.checksum import verify as verify_bundle
 from gaze_object_detector.core.errors import BundleError, FeatureConfigError, GazeDetectorError
+from gaze_object_detector.core.events import with_events
 from gaze_object_detector.core.flag_filter import check_filter_spec, check_threshold
 from gaze_object_detector.core.heatmap import FeatureConfig
 from gaze_object_detector.core.predict import ExportedModel, lean_model
@@ -157,6 +159,51 @@ class Bundle:
         if isinstance(box, tuple):
             raise BundleError(f'bundle {self.path or "(in memory)"}: models swapped')
         return score, detected, box
+
+    def predict_window(self, idx: NDArray[np.intp], val: NDArray[np.float32],
+                       events: list[float] | None, threshold: float | None,
+                       decide: Callable[[bool], bool]) -> tuple[float, bool, FloatArray | None]:
+        """Score, flag and box of one window of the online detector, the box only if needed.
+
+        The same numbers as :meth:`predict_sparse_one` on the window's row (its cells, then
+        its non-zero event features, float32), without building that row when both models
+        read the window summary.
+
+        Args:
+            idx: The window's non-zero cells, sorted (``SlidingHeatmap.sparse()``).
+            val: Their shares (float32).
+            events: The window's event features (``SlidingEvents.features()``), None for a
+                bundle without events.
+            threshold: Overrides :attr:`threshold` for this call.
+            decide: Maps the raw detection to the flag to publish (the flag filter); the
+                regressor runs only when it returns True.
+
+        Returns:
+            ``(score, flag, box)``: box (normalised ``cx, cy, w, h``) None when the flag is
+            off.
+        """
+        box: OneOut
+        if self._moments is not None:
+            clf, reg = self._moments
+            x = clf.window_features(idx, val, events)
+            scored = clf.predict_features(x)
+        else:
+            if events is not None:
+                idx, val = with_events(idx, val, self.config.n_cells, events)
+            cells = np.asarray(idx, dtype=np.intp)
+            values = np.asarray(val, dtype=np.float64)
+            scored = self._clf.predict_sparse(cells, values)
+        if not isinstance(scored, tuple):   # checked in __init__
+            raise BundleError(f'bundle {self.path or "(in memory)"}: models swapped')
+        score, detected = scored
+        flag = decide(bool(self._detect(score, detected, threshold)))
+        if not flag:
+            return float(score), flag, None
+        box = reg.predict_features(x) if self._moments is not None else \
+            self._reg.predict_sparse(cells, values)
+        if isinstance(box, tuple):
+            raise BundleError(f'bundle {self.path or "(in memory)"}: models swapped')
+        return float(score), flag, box
 
     def _rows(self, X: RowsIn) -> Matrix:
         rows = as_rows(X, np.float64)
