@@ -142,68 +142,50 @@ class Bundle:
         """
         cells = np.asarray(idx, dtype=np.intp)
         values = np.asarray(val, dtype=np.float64)
-        box: OneOut
-        if self._moments is None:
-            scored = self._clf.predict_sparse(cells, values)
-        else:   # the moments computed once for both
-            x = self._moments[0].moment_features(cells, values)
-            scored = self._moments[0].predict_features(x)
-        if not isinstance(scored, tuple):   # checked in __init__
-            raise BundleError(f'bundle {self.path or "(in memory)"}: models swapped')
-        score, detected = scored
-        detected = self._detect(score, detected, threshold)
-        if not detected and not box_if_negative:
-            return score, detected, np.full(4, np.nan)
-        box = self._reg.predict_sparse(cells, values) if self._moments is None else \
-            self._moments[1].predict_features(x)
-        if isinstance(box, tuple):
-            raise BundleError(f'bundle {self.path or "(in memory)"}: models swapped')
-        return score, detected, box
+        x = None if self._moments is None else self._moments[0].moment_features(cells, values)
+        score, detected, box = self._score_box(x, (cells, values), threshold, bool,
+                                               box_if_negative)
+        return score, detected, np.full(4, np.nan) if box is None else box
 
     def predict_window(self, idx: NDArray[np.intp], val: NDArray[np.float32],
                        events: list[float] | None, threshold: float | None,
                        decide: Callable[[bool], bool]) -> tuple[float, bool, FloatArray | None]:
         """Score, flag and box of one window of the online detector, the box only if needed.
 
-        The same numbers as :meth:`predict_sparse_one` on the window's row (its cells, then
-        its non-zero event features, float32), without building that row when both models
-        read the window summary.
-
-        Args:
-            idx: The window's non-zero cells, sorted (``SlidingHeatmap.sparse()``).
-            val: Their shares (float32).
-            events: The window's event features (``SlidingEvents.features()``), None for a
-                bundle without events.
-            threshold: Overrides :attr:`threshold` for this call.
-            decide: Maps the raw detection to the flag to publish (the flag filter); the
-                regressor runs only when it returns True.
-
-        Returns:
-            ``(score, flag, box)``: box (normalised ``cx, cy, w, h``) None when the flag is
-            off.
+        The numbers of :meth:`predict_sparse_one` on the window's row (its cells, then its
+        non-zero event features, float32), without building that row when both models read
+        the window summary. ``idx``, ``val``: ``SlidingHeatmap.sparse()``; ``events``:
+        ``SlidingEvents.features()`` (None without); ``decide`` maps the raw detection to
+        the flag to publish (the flag filter). The box (normalised ``cx, cy, w, h``) is None
+        when the flag is off: the regressor runs only for a published flag.
         """
-        box: OneOut
         if self._moments is not None:
+            x = self._moments[0].window_features(idx, val, events)
+            return self._score_box(x, None, threshold, decide, False)
+        if events is not None:
+            idx, val = with_events(idx, val, self.config.n_cells, events)
+        row = np.asarray(idx, dtype=np.intp), np.asarray(val, dtype=np.float64)
+        return self._score_box(None, row, threshold, decide, False)
+
+    def _score_box(self, x: list[float] | None,
+                   row: tuple[NDArray[np.intp], FloatArray] | None, threshold: float | None,
+                   decide: Callable[[bool], bool],
+                   box_always: bool) -> tuple[float, bool, FloatArray | None]:
+        """Both models on the window summary ``x`` (moments forests) or its sparse ``row``."""
+        box: Callable[[], OneOut]
+        if x is not None and self._moments is not None:
             clf, reg = self._moments
-            x = clf.window_features(idx, val, events)
-            scored = clf.predict_features(x)
+            scored, box = clf.predict_features(x), lambda: reg.predict_features(x)
+        elif row is not None:
+            scored, box = self._clf.predict_sparse(*row), lambda: self._reg.predict_sparse(*row)
         else:
-            if events is not None:
-                idx, val = with_events(idx, val, self.config.n_cells, events)
-            cells = np.asarray(idx, dtype=np.intp)
-            values = np.asarray(val, dtype=np.float64)
-            scored = self._clf.predict_sparse(cells, values)
-        if not isinstance(scored, tuple):   # checked in __init__
-            raise BundleError(f'bundle {self.path or "(in memory)"}: models swapped')
-        score, detected = scored
-        flag = decide(bool(self._detect(score, detected, threshold)))
-        if not flag:
+            raise ValueError('_score_box needs the window summary or the sparse row')
+        # __init__ checked that the classifier scores (a tuple) and the regressor boxes.
+        score, detected = cast('tuple[float, bool]', scored)
+        flag = decide(self._detect(score, detected, threshold))
+        if not (flag or box_always):
             return float(score), flag, None
-        box = reg.predict_features(x) if self._moments is not None else \
-            self._reg.predict_sparse(cells, values)
-        if isinstance(box, tuple):
-            raise BundleError(f'bundle {self.path or "(in memory)"}: models swapped')
-        return float(score), flag, box
+        return float(score), flag, cast('FloatArray', box())
 
     def _rows(self, X: RowsIn) -> Matrix:
         rows = as_rows(X, np.float64)
