@@ -187,7 +187,7 @@ def test_shipped_default_bundles_load_and_predict(dims) -> None:
     assert {r.split('.')[0].split('_')[0] for r in meta['training']['recordings']} == \
         {'walk', 'tabletop'}
     assert 0.0 < bundle.threshold < 1.0 and bundle.threshold == meta['threshold']
-    assert set(bundle.flag_filter) == {'min_on_s', 'min_off_s'}
+    assert set(bundle.flag_filter) == {'min_on_s', 'min_off_s', 'tau_s', 'hysteresis'}
     np.testing.assert_array_equal(detected, score > bundle.threshold)
 
 
@@ -203,7 +203,8 @@ def test_threshold_from_metadata_setter_and_argument(saved, recs, tmp_path) -> N
 
     loaded = bd.load_bundle(_rewrite_metadata(path, tmp_path / 't.npz', with_threshold))
     assert loaded.threshold == cut
-    assert loaded.flag_filter == {'min_on_s': 0.2, 'min_off_s': 0.5}
+    assert loaded.flag_filter == {'min_on_s': 0.2, 'min_off_s': 0.5, 'tau_s': 0.0,
+                                  'hysteresis': 0.0}  # stored before tau_s existed
     assert 'detected = score >' in loaded.describe()
     s2, detected, _b = loaded.predict(win.X)
     np.testing.assert_array_equal(s2, score)

@@ -329,14 +329,14 @@ def test_set_operating_keeps_the_filter_state(bundle):
     assert online.flag_filter is None and online.threshold is None
     online.set_operating(0.4, 0.1, 0.2)
     assert online.threshold == 0.4 and online.flag_filter.to_dict() == {
-        'min_on_s': 0.1, 'min_off_s': 0.2}
+        **bundle.flag_filter, 'min_on_s': 0.1, 'min_off_s': 0.2}   # the bundle's tau_s...
     flt = online.flag_filter
     flt.update(0, True)
     flt.update(NS, True)
     assert flt.state
     online.set_operating(math.nan, 0.5, 0.0)
     assert online.flag_filter is flt and flt.state and online.threshold is None
-    assert flt.to_dict() == {'min_on_s': 0.5, 'min_off_s': 0.0}
+    assert flt.to_dict() == {**bundle.flag_filter, 'min_on_s': 0.5, 'min_off_s': 0.0}
     values = online.operating_values()
     assert values['flag filter min_on_s / min_off_s'] == '0.5 / 0'
     assert values['threshold'] == ("the model's rule" if bundle.threshold is None

@@ -235,7 +235,7 @@ def test_train_stores_operating_point_and_refuses_to_overwrite(dataset, tmp_path
     meta = loaded.metadata
     assert meta['protocol_phases'] == 'drop' and '--protocol-phases drop' in meta['command']
     assert loaded.threshold == meta['threshold'] and 0.0 <= loaded.threshold <= 1.0
-    assert set(meta['flag_filter']) == {'min_on_s', 'min_off_s'}
+    assert set(meta['flag_filter']) == {'min_on_s', 'min_off_s', 'tau_s', 'hysteresis'}
     for name in ('majority', 'balanced_accuracy', 'roc_auc', 'precision', 'recall',
                  'frame_roc_auc', 'frame_majority', 'flips_per_min', 'truth_flips_per_min'):
         assert name in meta['cv']['by_recording'], name

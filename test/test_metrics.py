@@ -88,7 +88,7 @@ def test_flag_filter_holds_changes_for_the_minimum_duration() -> None:
     flags = [True, False, True, True, False]
     assert passthrough.run(range(5), flags).tolist() == flags
     spec = FlagFilter.from_dict({'min_on_s': 0.5}).to_dict()
-    assert spec == {'min_on_s': 0.5, 'min_off_s': 0.0}
+    assert spec == {'min_on_s': 0.5, 'min_off_s': 0.0, 'tau_s': 0.0, 'hysteresis': 0.0}
     for bad in (-1.0, math.inf, math.nan):
         with pytest.raises(ValueError, match='min_on_s'):
             FlagFilter(min_on_s=bad)

@@ -21,7 +21,8 @@ from gaze_object_detector._fs import atomic_write_text, name_target
 from gaze_object_detector.core.checksum import check_file, sha256_of, sidecar_path
 from gaze_object_detector.core.checksum import verify as verify_bundle
 from gaze_object_detector.core.errors import BundleError, FeatureConfigError, GazeDetectorError
-from gaze_object_detector.core.flag_filter import check_filter_spec, check_threshold
+from gaze_object_detector.core.flag_filter import (check_filter_spec, check_threshold,
+                                                   LIMITS as FILTER_LIMITS)
 from gaze_object_detector.core.heatmap import FeatureConfig
 from gaze_object_detector.core.predict import lean_model
 from gaze_object_detector.core.predict.base import as_rows
@@ -82,10 +83,13 @@ class Bundle:
 
     @property
     def flag_filter(self) -> dict[str, float]:
-        """Flag-filter defaults (metadata ``flag_filter``; both 0 when absent)."""
+        """Flag-filter defaults (metadata ``flag_filter``; each setting 0 when absent).
+
+        The keys of :data:`~gaze_object_detector.core.flag_filter.LIMITS`: ``min_on_s``,
+        ``min_off_s``, ``tau_s``, ``hysteresis``.
+        """
         spec = self.metadata.get('flag_filter') or {}
-        return {'min_on_s': float(spec.get('min_on_s', 0.0)),
-                'min_off_s': float(spec.get('min_off_s', 0.0))}
+        return {name: float(spec.get(name, 0.0)) for name in FILTER_LIMITS}
 
     def _detect(self, score: Any, detected: Any, threshold: float | None) -> Any:
         t = self._threshold if threshold is None else check_threshold(threshold, self.path)
@@ -178,8 +182,8 @@ class Bundle:
                      "operating point: the classifier's own rule (score > 0.5)")
         if meta.get('flag_filter') is not None:
             f = self.flag_filter
-            lines.append(f"flag filter defaults: min_on_s={f['min_on_s']:g}, "
-                         f"min_off_s={f['min_off_s']:g}")
+            lines.append('flag filter defaults: ' + ', '.join(f'{k}={v:g}'
+                                                              for k, v in f.items()))
         if meta.get('protocol_phases'):
             lines.append(f'protocol phases at training: {meta["protocol_phases"]}')
         for name, cv in meta.get('cv', {}).items():

@@ -25,7 +25,7 @@ from typing import Any
 
 from gaze_object_detector.core.errors import BundleError, FeatureConfigError, GazeDetectorError
 from gaze_object_detector.core.events import SlidingEvents, with_events
-from gaze_object_detector.core.flag_filter import FlagFilter
+from gaze_object_detector.core.flag_filter import DEFAULT_THRESHOLD, FlagFilter
 from gaze_object_detector.core.heatmap import FeatureConfig, SlidingHeatmap
 import numpy as np
 
@@ -276,7 +276,7 @@ class OnlineDetector:
             if events is not None:
                 idx, val = with_events(idx, val, n_cells, events.features())
             score, detected, box = self.bundle.predict_sparse_one(idx, val, self.threshold)
-        detected = self._filtered(heatmap.t_last or 0, bool(detected))
+        detected = self._filtered(heatmap.t_last or 0, bool(detected), float(score))
         self.evaluations += 1
         pixels = None
         if detected:
@@ -310,8 +310,8 @@ class OnlineDetector:
             'received', 'invalid', 'no_depth', 'out_of_order', 'clamped', 'resets',
             'evaluations', 'detections', 'bad_boxes', 'missed', 'raw_detections')}
 
-    def _filtered(self, t_ns: int, raw: bool) -> bool:
-        """Return the published flag: the raw one through :attr:`flag_filter`."""
+    def _filtered(self, t_ns: int, raw: bool, score: float = math.nan) -> bool:
+        """Return the published flag: the raw one (and its score) through the filter."""
         self.raw_detections += raw
         flt = self.flag_filter
         if flt is None:
@@ -319,7 +319,8 @@ class OnlineDetector:
         if self.resets != self._filter_resets:  # the window was emptied: so is the history
             self._filter_resets = self.resets
             flt.reset()
-        return flt.update(t_ns, raw)
+        t = self.bundle.threshold if self.threshold is None else self.threshold
+        return flt.update(t_ns, raw, score, DEFAULT_THRESHOLD if t is None else t)
 
     def set_operating(self, threshold: float, min_on_s: float, min_off_s: float) -> None:
         """Set threshold and filter from settings (:func:`check_operating`); keeps its state.
@@ -331,7 +332,9 @@ class OnlineDetector:
             check_operating(name, value)
         self.threshold = operating_threshold(threshold)
         if self.flag_filter is None:
-            self.flag_filter = FlagFilter(min_on_s, min_off_s)
+            self.flag_filter = FlagFilter.from_dict({  # the bundle's tau_s, hysteresis
+                **(getattr(self.bundle, 'flag_filter', None) or {}),
+                'min_on_s': min_on_s, 'min_off_s': min_off_s})
         else:
             self.flag_filter.min_on_ns = int(round(float(min_on_s) * 1e9))
             self.flag_filter.min_off_ns = int(round(float(min_off_s) * 1e9))
@@ -343,6 +346,8 @@ class OnlineDetector:
         return {'threshold': "the model's rule" if t is None else f'{t:g}',
                 'flag filter min_on_s / min_off_s': 'off' if flt is None else
                 f'{flt["min_on_s"]:g} / {flt["min_off_s"]:g}',
+                'flag filter tau_s / hysteresis': 'off' if flt is None else
+                f'{flt["tau_s"]:g} / {flt["hysteresis"]:g}',
                 'raw detections (before the flag filter)': str(self.raw_detections)}
 
 

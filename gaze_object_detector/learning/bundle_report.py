@@ -15,11 +15,13 @@ from gaze_object_detector.core.detector import OnlineDetector
 from gaze_object_detector.data.simulate import probe
 import numpy as np
 
-CARD_COLUMNS = ('file', 'label', 'threshold', 'filter on / off (s)', 'majority', 'accuracy',
+FILTER_COLUMN = 'filter on / off / tau (s), hysteresis'
+CARD_COLUMNS = ('file', 'label', 'threshold', FILTER_COLUMN, 'majority', 'accuracy',
                 'bal. acc.', 'AUC', 'precision', 'recall', 'frame majority', 'frame acc.',
                 'frame bal. acc.', 'frame AUC', 'frame precision', 'frame recall',
-                'flips/min filtered flag (truth)', 'MAE x 100 x, y, w, h')
-PROBE_COLUMNS = ('file', 'threshold', 'filter on / off (s)',
+                'filtered flag: frame bal. acc.', 'flips/min filtered flag (truth)',
+                'MAE x 100 x, y, w, h')
+PROBE_COLUMNS = ('file', 'threshold', FILTER_COLUMN,
                  'fixation: "object" (filtered / raw)', 'scan: "object" (filtered / raw)',
                  'goal')
 
@@ -35,7 +37,8 @@ def _threshold(bundle: Bundle) -> str:
 
 def _filter(bundle: Bundle) -> str:
     flt = bundle.flag_filter
-    return f"{flt['min_on_s']:g} / {flt['min_off_s']:g}"
+    return (f"{flt['min_on_s']:g} / {flt['min_off_s']:g} / {flt['tau_s']:g}, "
+            f"{flt['hysteresis']:g}")
 
 
 def card_row(path: Path, bundle: Bundle) -> str:
@@ -54,6 +57,7 @@ def card_row(path: Path, bundle: Bundle) -> str:
     return ' | '.join([
         f'| `{path.name}`', meta.get('classifier', {}).get('label', 'window'),
         _threshold(bundle), _filter(bundle), *figures(window), *figures(frame),
+        f"{100 * chosen['frame_balanced_accuracy']:.1f}",
         f"{chosen['flips_per_min']:.0f} ({chosen['truth_flips_per_min']:.0f})",
         ', '.join(f"{cv[f'mae100_{t}']:.1f}" for t in ('cx', 'cy', 'w', 'h')) + ' |'])
 
@@ -73,10 +77,10 @@ def object_share(bundle: Bundle, kind: str, raw: bool = False) -> float:
     config = bundle.config
     t, xyz = probe.stream(kind, np.random.default_rng(probe.SEED), config.width,
                           config.height)
-    detector = OnlineDetector(bundle)
-    flt = bundle.flag_filter
-    detector.set_operating(-1.0, 0.0 if raw else flt['min_on_s'],
-                           0.0 if raw else flt['min_off_s'])
+    detector = OnlineDetector(bundle)   # no filter: the raw flag at the bundle's threshold
+    if not raw:   # the node's defaults: the bundle's whole filter
+        detector.set_operating(-1.0, bundle.flag_filter['min_on_s'],
+                               bundle.flag_filter['min_off_s'])
     flags = [d.detected for d in map(detector.push, t.tolist(), *xyz.T.tolist())
              if d is not None]
     return float(np.mean(flags))
