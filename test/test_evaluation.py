@@ -365,3 +365,30 @@ def test_classifier_label_window_or_frame(dataset, tmp_path, capsys) -> None:
     assert "frame label (the newest frame's box flag)" in capsys.readouterr().out
     result = json.loads(next((out / 'results').glob('*.json')).read_text())
     assert result['label'] == 'frame' and 'label=frame' in result['signature']
+
+
+def test_evaluate_event_methods_use_the_cameras_events_config(dataset, tmp_path) -> None:
+    """Evaluate event methods on windows with the event columns, as ``train`` does.
+
+    The folds' figures are those of the training code on those windows.
+    """
+    from gaze_object_detector.learning.methods import with_events
+    from gaze_object_detector.learning.training import fold_scores
+
+    out = tmp_path / 'eval'
+    summary = ev.evaluate(dataset, out, ['events', 'events_moments'], ['events_moments'],
+                          [100], [4], [2], ['recording'], cv=2, stride=2, progress=False)
+    assert (summary['computed'], summary['skipped']) == (3, 0)
+    plain = FeatureConfig(dims=2, grid=4, window=100)
+    win = ev.cached_windows(dataset, plain, out / 'cache', 2, 'drop', ('events_moments',))
+    recs = read_dataset(dataset)
+    config = with_events(dataclasses.replace(plain, width=recs[0].width,
+                                             height=recs[0].height), 'events_moments')
+    assert win.X.shape[1] == config.n_features > config.n_cells
+    assert ev.cached_windows(dataset, plain, out / 'cache', 2).X.shape[1] == config.n_cells
+    path = out / 'results' / 'd2_g4_t100_classifier_events_moments_recording.json'
+    result = json.loads(path.read_text())
+    expect = fold_scores(win, 'classifier', 'events_moments', 'recording', 2, 'paper',
+                         shape=config.shape, full=True)
+    np.testing.assert_allclose(result['fold_scores'], expect, rtol=0, atol=1e-12,
+                               equal_nan=True)

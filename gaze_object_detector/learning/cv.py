@@ -115,16 +115,22 @@ def dataset_key(datasets: Path | str | Sequence[Path | str]) -> list[str]:
 
 
 def cached_windows(dataset: Path | Sequence[Path], config: FeatureConfig, cache: Path,
-                   stride: int = 1, protocol_phases: str = 'drop') -> LabelledWindows:
+                   stride: int = 1, protocol_phases: str = 'drop',
+                   methods: Sequence[str] = ()) -> LabelledWindows:
     """Labelled windows of a dataset for ``config`` (cached in ``cache`` as ``.npz``).
 
     The resolution is taken from the dataset's first recording (``labelled_windows``
-    refuses others); ``protocol_phases`` as ``core.labels.recording_windows``.
+    refuses others); ``protocol_phases`` as ``core.labels.recording_windows``. When one of
+    ``methods`` needs the eye-movement event features and ``config`` has no events config,
+    the camera's default one is added (as ``train`` does: ``methods.with_events``).
     """
     from gaze_object_detector.core.labels import labelled_windows
+    from gaze_object_detector.learning.methods import with_events
 
-    key = hashlib.sha256(json.dumps([dataset_key(dataset), config.to_dict(), stride,
-                                     protocol_phases], sort_keys=True).encode()).hexdigest()[:16]
+    parts: list[Any] = [dataset_key(dataset), config.to_dict(), stride, protocol_phases]
+    if with_events(config, *methods) is not config:
+        parts.append('camera events')   # resolved below, once the resolution is known
+    key = hashlib.sha256(json.dumps(parts, sort_keys=True).encode()).hexdigest()[:16]
     path = cache / f'lwindows_d{config.dims}_g{config.grid}_t{config.window}_{key}.npz'
     if path.is_file():
         try:
@@ -134,6 +140,7 @@ def cached_windows(dataset: Path | Sequence[Path], config: FeatureConfig, cache:
     recs = read_recordings(dataset)
     if (recs[0].width, recs[0].height) != (config.width, config.height):
         config = dataclasses.replace(config, width=recs[0].width, height=recs[0].height)
+    config = with_events(config, *methods)
     win = labelled_windows(recs, config, protocol_phases).take(slice(None, None, stride))
     win.save(path)
     return win
@@ -180,6 +187,10 @@ def task_signature(task: Task, cv: int, preset: str, stride: int,
     That is the estimator (repr), folds, stride, the protocol phases and scenarios
     (:class:`GridOptions`) and the version of the stored metrics.
     """
-    n = FeatureConfig(dims=task.dims, grid=task.grid).n_cells
-    return (f'{make(task.method, task.role, preset, n)!r} cv={cv} stride={stride} '
+    from gaze_object_detector.learning.methods import with_events
+
+    config = with_events(FeatureConfig(dims=task.dims, grid=task.grid), task.method)
+    shape = config.shape if config.events is not None else None  # columns beyond the grid
+    est = make(task.method, task.role, preset, config.n_features, shape=shape)
+    return (f'{est!r} cv={cv} stride={stride} '
             f'{(options or GridOptions()).describe()} metrics=2')

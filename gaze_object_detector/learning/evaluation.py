@@ -46,14 +46,16 @@ def run_task(task: Task, dataset: Path | list[Path], out: Path, cv: int = 5, pre
     base = base or FeatureConfig()
     options = options or GridOptions()
     config = dataclasses.replace(base, dims=task.dims, grid=task.grid, window=task.window)
-    win = cached_windows(dataset, config, out / 'cache', stride, options.protocol_phases)
+    win = cached_windows(dataset, config, out / 'cache', stride, options.protocol_phases,
+                         (task.method,))
     if options.train_scenario and not is_shift(task.scheme):
         win = win.take(win.scenario == options.train_scenario)
         if not len(win):
             raise ModelError(f'{dataset}: no windows of scenario {options.train_scenario!r}')
     fit_times: list[float] = []
     scores = fold_scores(win, task.role, task.method, task.scheme, cv, preset,
-                         fit_seconds=fit_times, full=True, label=options.label)
+                         shape=config.shape, fit_seconds=fit_times, full=True,
+                         label=options.label)
     fit_s = sum(fit_times)
     n_rows = len(win) if task.role == 'classifier' else len(regression_rows(win.label,
                                                                             win.box))
@@ -155,7 +157,8 @@ def task_windows(task: Task, settings: TaskSettings) -> int:
     """Build (or find) the feature cache of a task's configuration; its number of windows."""
     config = FeatureConfig(dims=task.dims, grid=task.grid, window=task.window)
     return len(cached_windows(settings.dataset, config, settings.out / 'cache',
-                              settings.stride, settings.options.protocol_phases).label)
+                              settings.stride, settings.options.protocol_phases,
+                              (task.method,)).label)
 
 
 def _run(task: Task, settings: TaskSettings) -> dict[str, Any]:
