@@ -446,5 +446,5 @@ def with_events(idx: np.ndarray, val: np.ndarray, n_cells: int,
                 events: list[float]) -> tuple[np.ndarray, np.ndarray]:
     """Return a window's sparse row: its cells, then its non-zero event features (float32)."""
     ev = np.array(events, np.float32)
-    nz = np.flatnonzero(ev)
-    return np.concatenate([idx, nz + n_cells]), np.concatenate([val, ev[nz]])
+    nz = ev.nonzero()[0]   # np.flatnonzero of a 1-D array, without its Python wrapper
+    return np.concatenate((idx, nz + n_cells)), np.concatenate((val, ev[nz]))

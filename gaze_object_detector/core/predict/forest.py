@@ -123,19 +123,38 @@ class LeanForest(LeanModel):
 
     def moment_features(self, idx: np.ndarray, val: np.ndarray) -> list[float]:
         """Return the float32-rounded moments of one window (for :meth:`predict_features`)."""
-        keep = val != 0
-        if not keep.all():
+        if not val.all():   # (NaN counts as non-zero, as in ``val != 0``)
+            keep = val != 0
             idx, val = idx[keep], val[keep]
         return window_summary(idx, val, self.shape, self.n_events).astype(np.float32).tolist()
 
     def predict_features(self, x: list[float]) -> Any:
         """One window given by its moment features (a moments forest only)."""
         values = self._values
-        total = [0.0] * self.n_out
-        for leaf in self._leaves_dense(x):  # sequential sums in tree order, as sklearn
-            row = values[leaf]
-            for j in range(self.n_out):
-                total[j] += row[j]
+        leaves = self._leaves_dense(x)
+        # Sequential sums in tree order, as scikit-learn (unrolled for 2 and 4 outputs).
+        if self.n_out == 2:
+            a = b = 0.0
+            for leaf in leaves:
+                row = values[leaf]
+                a += row[0]
+                b += row[1]
+            total = [a, b]
+        elif self.n_out == 4:
+            a = b = c = d = 0.0
+            for leaf in leaves:
+                row = values[leaf]
+                a += row[0]
+                b += row[1]
+                c += row[2]
+                d += row[3]
+            total = [a, b, c, d]
+        else:
+            total = [0.0] * self.n_out
+            for leaf in leaves:
+                row = values[leaf]
+                for j in range(self.n_out):
+                    total[j] += row[j]
         if self.classifier:
             p0, p1 = total[0] / self.n_trees, total[1] / self.n_trees
             return p1, p1 > p0

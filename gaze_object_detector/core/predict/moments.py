@@ -10,6 +10,7 @@ the same bits. NumPy only.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 from gaze_object_detector.core.predict.base import as_rows
@@ -38,26 +39,28 @@ def _moment_table(shape: tuple[int, ...]) -> np.ndarray:
     return table
 
 
-def heatmap_moments(idx: np.ndarray, val: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+def heatmap_moments(idx: np.ndarray, val: np.ndarray, shape: tuple[int, ...],
+                    out: np.ndarray | None = None) -> np.ndarray:
     """Summary features of one heatmap given by its non-zero cells.
 
     Per axis the mean and standard deviation of the cell centre (in [0, 1] of the axis),
     then the number of occupied cells, the largest cell share, the sum of squared shares
-    (concentration) and the entropy: ``2 * dims + 4`` float64 values.
+    (concentration) and the entropy: ``2 * dims + 4`` float64 values (written into the
+    first ``2 * dims + 4`` entries of ``out`` if given, which is returned).
     """
     dims = len(shape)
     val = np.asarray(val, np.float64)
-    out = np.zeros(2 * dims + 4)
+    if out is None:
+        out = np.zeros(2 * dims + 4)
     if val.size == 0:
+        out[:2 * dims + 4] = 0.0
         return out
-    m = val @ _moment_table(shape)[idx]
-    mean = m[:dims]
-    out[:dims] = mean
-    out[dims:2 * dims] = np.sqrt(np.maximum(m[dims:] - mean * mean, 0.0))
-    out[2 * dims] = val.size
-    out[2 * dims + 1] = val.max()
-    out[2 * dims + 2] = val @ val
-    out[2 * dims + 3] = -(val @ np.log(val))
+    m = (val @ _moment_table(shape)[idx]).tolist()
+    # The same IEEE operations as NumPy's elementwise ones, on Python floats (cheaper for
+    # a handful of values): sd = sqrt(max(E[c^2] - E[c]^2, 0)).
+    sd = [math.sqrt(max(m2 - mean * mean, 0.0)) for mean, m2 in zip(m[:dims], m[dims:])]
+    out[:2 * dims + 4] = m[:dims] + sd + [val.size, val.max(), val @ val,
+                                          -(val @ np.log(val))]
     return out
 
 
@@ -69,10 +72,12 @@ def window_summary(idx: np.ndarray, val: np.ndarray, shape: tuple[int, ...],
     """
     if not n_events:
         return heatmap_moments(idx, val, shape)
-    split = int(np.searchsorted(idx, int(np.prod(shape))))
-    events = np.zeros(n_events)
-    events[idx[split:] - int(np.prod(shape))] = val[split:]
-    return np.concatenate([heatmap_moments(idx[:split], val[:split], shape), events])
+    n_cells = math.prod(shape)
+    n_mom = 2 * len(shape) + 4
+    split = int(np.searchsorted(idx, n_cells))
+    out = np.zeros(n_mom + n_events)
+    out[idx[split:] - (n_cells - n_mom)] = val[split:]
+    return heatmap_moments(idx[:split], val[:split], shape, out)
 
 
 def moments_of(X: Any, shape: tuple[int, ...], n_events: int = 0) -> np.ndarray:
