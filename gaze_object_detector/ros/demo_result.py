@@ -202,8 +202,10 @@ class DemoResult:
         op = self.operating
         if not op:
             return 'unknown'
+        smooth = op.get('flag filter tau_s / hysteresis')   # absent in older runs' JSON
         return (f'threshold: {op.get("threshold", "?")}; flag filter min_on_s / min_off_s: '
-                f'{op.get("flag filter min_on_s / min_off_s", "?")} s')
+                f'{op.get("flag filter min_on_s / min_off_s", "?")} s'
+                + ('' if smooth is None else f', tau_s / hysteresis: {smooth}'))
 
 
 def write_json(result: DemoResult, path: Path | str) -> Path:
