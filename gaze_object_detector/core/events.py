@@ -300,7 +300,7 @@ class SampleLabeller:
 def finish_window(n: int, n_inv: int, span_ns: int, ages: tuple[int, int, int], fix_n: int,
                   fix_ns: int, sacc_n: int, amp_q: int, v_peak: float, path_q: int,
                   disp: float, labels: tuple[int, int, int], idt_n: int,
-                  depth: tuple[int, ...] | None) -> list:
+                  depth: tuple[int, ...] | None) -> list[float]:
     """Return the window's features from its exact aggregates (online and offline)."""
     out = [ages[0] / 1e9, ages[1] / 1e9, max(ages[2], 0) / 1e9, float(fix_n),
            fix_ns / fix_n / 1e9 if fix_n else 0.0, float(sacc_n),
