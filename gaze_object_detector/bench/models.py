@@ -5,6 +5,7 @@ Also times the shipped bundles online (``SlidingHeatmap.sparse()`` + lean predic
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 import time
 
@@ -81,52 +82,90 @@ def bench_models(classifiers: list[str], regressors: list[str], grids: list[int]
     return '\n'.join(lines)
 
 
-def bench_bundle(path: Path | str, n_windows: int = 2000, seed: int = 0) -> str:
-    """Time one window of a bundle online: ``SlidingHeatmap.sparse()`` + lean predict.
+def bench_bundle(path: Path | str, n_windows: int = 2000, seed: int = 0,
+                 repeats: int = 5) -> str:
+    """Time one window of a bundle online (:func:`bench_bundles` of one bundle)."""
+    return bench_bundles([path], n_windows, seed, repeats)[0]
+
+
+def bench_bundles(paths: list[Path | str] | list[Path], n_windows: int = 2000, seed: int = 0,
+                  repeats: int = 5) -> list[str]:
+    """Time one window of each bundle online: ``SlidingHeatmap.sparse()`` + lean predict.
 
     The windows are those of a simulated recording fed sample by sample; the budget line
-    compares with 0.1 ms per window (200 Hz leaves 5 ms per sample).
+    compares with 0.1 ms per window (200 Hz leaves 5 ms per sample). Each timed loop
+    (features, models) runs ``repeats`` times, the bundles' passes interleaved (pass 1 of
+    every bundle, then pass 2, ...), and the fastest pass counts, wall clock and CPU time
+    each: on a shared machine a single pass swings by 20 % or more, and interleaving gives
+    every bundle the same quiet moments. One line per bundle.
     """
-    from gaze_object_detector.core.bundle import load_bundle
-    from gaze_object_detector.core.events import SlidingEvents, with_events
-    from gaze_object_detector.core.heatmap import SlidingHeatmap
-    from gaze_object_detector.data.simulate.dataset import simulate_recordings
+    timings = [_BundleTiming(p, n_windows, seed) for p in paths]
+    for _ in range(max(1, repeats)):
+        for timing in timings:
+            timing.one_pass()
+    return [timing.line(max(1, repeats)) for timing in timings]
 
-    bundle = load_bundle(path)
-    cfg = bundle.config
-    rec = simulate_recordings(1, minutes=1.0, subjects=1, seed=seed)[0]
-    hm = SlidingHeatmap(cfg)
-    ev = None if cfg.events is None else SlidingEvents(cfg.events, cfg.window, cfg.window_s,
-                                                       cfg.dims == 3)
-    windows = []
-    step = max(1, len(rec.gaze_t) // n_windows)
-    t_push = 0.0
-    for i, (t, (x, y, z)) in enumerate(zip(rec.gaze_t.tolist(), rec.gaze_xyz.tolist())):
-        if hm.push(int(t), x, y, z) and ev is not None:
-            t0 = time.perf_counter()
-            ev.push(int(t), x, y, z)
-            t_push += time.perf_counter() - t0
-        if hm.full and i % step == 0:
-            windows.append(hm.sparse() if ev is None else
-                           with_events(*hm.sparse(), cfg.n_cells, ev.features()))
-    t0, c0 = time.perf_counter(), time.process_time()
-    for _ in windows:
-        if ev is None:
-            hm.sparse()
-        else:
-            with_events(*hm.sparse(), cfg.n_cells, ev.features())
-    t_feat = (time.perf_counter() - t0) / len(windows)
-    c_feat = (time.process_time() - c0) / len(windows)
-    t_push /= len(rec.gaze_t)
-    t0, c0 = time.perf_counter(), time.process_time()
-    for idx, val in windows:
-        bundle.predict_sparse_one(idx, val)
-    t_pred = (time.perf_counter() - t0) / len(windows)
-    c_pred = (time.process_time() - c0) / len(windows)
-    total, cpu = (t_feat + t_pred) * 1e6, (c_feat + c_pred) * 1e6
-    events = ('' if ev is None else "; plus the events' update per sample "
-              f'{t_push * 1e6:.1f} us (every sample, evaluated or not)')
-    return (f'bundle {path}: {bundle.config.describe()}; {len(windows)} windows: features '
-            f'(sparse) {t_feat * 1e6:.1f} us + classifier and regressor {t_pred * 1e6:.1f} us '
-            f'= {total:.1f} us per window wall clock ({total / 100:.2f} x the 0.1 ms budget), '
-            f'{cpu:.1f} us CPU time ({cpu / 100:.2f} x){events}')
+
+class _BundleTiming:
+    """The windows of one bundle and the fastest pass of its two timed loops so far."""
+
+    def __init__(self, path: Path | str, n_windows: int, seed: int) -> None:
+        from gaze_object_detector.core.bundle import load_bundle
+        from gaze_object_detector.core.events import SlidingEvents, with_events
+        from gaze_object_detector.core.heatmap import SlidingHeatmap
+        from gaze_object_detector.data.simulate.dataset import simulate_recordings
+
+        self.path, self.bundle = path, load_bundle(path)
+        cfg = self.config = self.bundle.config
+        rec = simulate_recordings(1, minutes=1.0, subjects=1, seed=seed)[0]
+        hm = self.hm = SlidingHeatmap(cfg)
+        ev = self.ev = None if cfg.events is None else SlidingEvents(
+            cfg.events, cfg.window, cfg.window_s, cfg.dims == 3)
+        self.with_events = with_events
+        self.windows = []
+        step = max(1, len(rec.gaze_t) // n_windows)
+        t_push = 0.0
+        for i, (t, (x, y, z)) in enumerate(zip(rec.gaze_t.tolist(), rec.gaze_xyz.tolist())):
+            if hm.push(int(t), x, y, z) and ev is not None:
+                t0 = time.perf_counter()
+                ev.push(int(t), x, y, z)
+                t_push += time.perf_counter() - t0
+            if hm.full and i % step == 0:
+                self.windows.append(hm.sparse() if ev is None else
+                                    with_events(*hm.sparse(), cfg.n_cells, ev.features()))
+        self.t_push = t_push / len(rec.gaze_t)
+        self.best = [math.inf] * 4   # features wall, CPU; models wall, CPU (s per window)
+
+    def _features(self) -> None:
+        hm, ev, n_cells, with_events = self.hm, self.ev, self.config.n_cells, self.with_events
+        for _ in self.windows:
+            if ev is None:
+                hm.sparse()
+            else:
+                with_events(*hm.sparse(), n_cells, ev.features())
+
+    def _models(self) -> None:
+        predict = self.bundle.predict_sparse_one
+        for idx, val in self.windows:
+            predict(idx, val)
+
+    def one_pass(self) -> None:
+        """Time each loop once; keep the fastest."""
+        n = max(len(self.windows), 1)
+        for k, loop in ((0, self._features), (2, self._models)):
+            t0, c0 = time.perf_counter(), time.process_time()
+            loop()
+            self.best[k] = min(self.best[k], (time.perf_counter() - t0) / n)
+            self.best[k + 1] = min(self.best[k + 1], (time.process_time() - c0) / n)
+
+    def line(self, repeats: int) -> str:
+        """Return the report line."""
+        t_feat, c_feat, t_pred, c_pred = self.best
+        total, cpu = (t_feat + t_pred) * 1e6, (c_feat + c_pred) * 1e6
+        events = ('' if self.ev is None else "; plus the events' update per sample "
+                  f'{self.t_push * 1e6:.1f} us (every sample, evaluated or not)')
+        return (f'bundle {self.path}: {self.config.describe()}; {len(self.windows)} windows, '
+                f'fastest of {repeats} interleaved passes: features (sparse) '
+                f'{t_feat * 1e6:.1f} us + classifier and regressor {t_pred * 1e6:.1f} us '
+                f'= {total:.1f} us per window wall clock ({total / 100:.2f} x the 0.1 ms '
+                f'budget), {cpu:.1f} us CPU time ({cpu / 100:.2f} x){events}')

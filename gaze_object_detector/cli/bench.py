@@ -27,7 +27,7 @@ def _add_bench_models(bench: argparse._SubParsersAction) -> None:
 
 def _run_bench_models(args: argparse.Namespace) -> int:
     from gaze_object_detector.resources import default_bundle_path
-    from gaze_object_detector.bench.models import bench_bundle, bench_models
+    from gaze_object_detector.bench.models import bench_bundles, bench_models
 
     clf, reg = split_methods(args.methods)
     grids = args.grids or ([10, 30] if args.quick else [10, 20, 30, 40, 50])
@@ -37,7 +37,7 @@ def _run_bench_models(args: argparse.Namespace) -> int:
     bundles = args.bundles
     if not bundles:  # absent, or given without paths: the shipped bundles
         bundles = [p for p in (default_bundle_path(2), default_bundle_path(3)) if p.is_file()]
-    text += ''.join('\n\n' + bench_bundle(p) for p in bundles)
+    text += ''.join('\n\n' + line for line in bench_bundles(bundles))
     print(text)
     if args.out:
         args.out.write_text(text + '\n')

@@ -13,10 +13,9 @@ lenses roughly are; lens distortion is not applied): ``a = (x - cx) / fx`` and
   else smooth pursuit. A fixation is a run of fixation samples lasting at least
   ``fixation_min_s`` (as pymovements' ``ivt``; ``saccade_off_deg_s >= fixation_deg_s``
   makes its fixations exactly those of ``ivt`` at ``fixation_deg_s``);
-- I-DT (Salvucci and Goldberg, as pymovements' ``idt``, on the smoothed positions): a
-  window of ``idt_min_samples``
-  whose dispersion ``(max a - min a) + (max b - min b)`` is within ``idt_dispersion_deg``
-  grows until a sample breaks it (that sample closes the fixation, as in pymovements).
+- I-DT (Salvucci and Goldberg, as pymovements' ``idt``, on the smoothed positions): a window
+  of ``idt_min_samples`` whose dispersion ``(max a - min a) + (max b - min b)`` is within
+  ``idt_dispersion_deg`` grows until a sample breaks it (that sample closes the fixation).
 
 :class:`SlidingEvents` keeps the per-window features (:func:`event_names`) of the sliding
 window in O(1) per sample (amortised: running integer sums, monotonic deques for the
@@ -109,8 +108,7 @@ class EventConfig:
                 ok = ok and value > 0
             if not ok:
                 raise FeatureConfigError(f'events config: {f.name}={value!r} is invalid; use a '
-                                         'finite number (> 0; integers: '
-                                         f'{_COUNTS} at least)')
+                                         f'finite number (> 0; integers: {_COUNTS} at least)')
             if f.name not in _COUNTS:
                 object.__setattr__(self, f.name, float(value))
         if not self.fixation_deg_s <= self.saccade_off_deg_s <= self.saccade_on_deg_s:
@@ -124,10 +122,9 @@ class EventConfig:
         try:
             fx, fy, cx, cy = CAMERA_INTRINSICS[(int(width), int(height))]
         except KeyError:
-            raise FeatureConfigError(
-                f'no scene camera intrinsics for {width}x{height}; known: '
-                f'{sorted(CAMERA_INTRINSICS)} (give fx, fy, cx, cy in the events '
-                'config)') from None
+            raise FeatureConfigError(f'no scene camera intrinsics for {width}x{height}; known: '
+                                     f'{sorted(CAMERA_INTRINSICS)} (give fx, fy, cx, cy in '
+                                     'the events config)') from None
         return cls(fx, fy, cx, cy)
 
     @classmethod
@@ -424,15 +421,18 @@ class SlidingEvents:
         if not samples:
             return [0.0] * self.n_features
         k0, t_first, _l, step0, _z = samples[0]
-        for q in self._mono:
-            q.evict(k0)
+        m = []
+        for q in self._mono:   # q.evict(k0), then q.value(), inlined (once per window)
+            d = q.q
+            while d and d[0][0] < k0:
+                d.popleft()
+            m.append(d[0][1])
         for fifo in (self._inv, self._idt):
             while fifo and fifo[0] < k0:
                 fifo.popleft()
         last = self._runs[-1]
         now = run_contrib(last[0], last[2], last[3])
         tot = [c + d for c, d in zip(self._closed, now)]
-        m = [q.value() for q in self._mono]
         lab = self._labels
         depth = ((samples[-1][4], self._s1, self._s2, int(m[5]), int(m[6]))
                  if self.depth else None)
