@@ -25,10 +25,11 @@
     # image_height: 1080
     # detected = score > threshold (a score in [0, 1]); -1.0 = the bundle's stored threshold.
     threshold: -1.0
-    # Flag filter: seconds the raw flag must hold "object" before the published flag turns
-    # on, and "no object" before it turns off (0.0 .. 3600.0). Default: the bundle's.
-    # min_on_s: 0.1
-    # min_off_s: 0.0
+    # Flag filter: seconds the (smoothed, hysteresis) flag must hold "object" before the
+    # published flag turns on, and "no object" before it turns off (0.0 .. 3600.0). Default:
+    # the bundle's (its tau_s and hysteresis come from the bundle only, docs/node.md).
+    # min_on_s: 0.0
+    # min_off_s: 0.1
     # Evaluations per second of gaze-message time; 0.0 = at every valid gaze sample, else
     # 0.001 .. 10000.0.
     eval_rate_hz: 0.0

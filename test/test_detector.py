@@ -331,8 +331,8 @@ def test_set_operating_keeps_the_filter_state(bundle):
     assert online.threshold == 0.4 and online.flag_filter.to_dict() == {
         **bundle.flag_filter, 'min_on_s': 0.1, 'min_off_s': 0.2}   # the bundle's tau_s...
     flt = online.flag_filter
-    flt.update(0, True)
-    flt.update(NS, True)
+    flt.update(0, True, 0.9, 0.4)   # a score well above the threshold (the bundle may smooth)
+    flt.update(NS, True, 0.9, 0.4)
     assert flt.state
     online.set_operating(math.nan, 0.5, 0.0)
     assert online.flag_filter is flt and flt.state and online.threshold is None

@@ -75,7 +75,7 @@ def test_a_missing_table_fails(tables, tree):
     ('    min_fill: 1.0\n', '', 'declared parameter min_fill is missing'),
     ('    enabled: true\n', '    enabled: true\n    enable: true\n',
      'enable is not a declared parameter'),
-    ('    # min_on_s: 0.1\n', '', 'declared parameter min_on_s is missing'),
+    ('    # min_on_s: 0.0\n', '', 'declared parameter min_on_s is missing'),
     ('    eval_rate_hz: 0.0\n', '    eval_rate_hz: 30.0\n',
      'eval_rate_hz: 30.0 but the default is 0.0'),
     ('    expected_rate_hz: 200.0\n', '    expected_rate_hz: 200\n',

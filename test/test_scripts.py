@@ -74,7 +74,16 @@ def _probe_feature_sets(tmp_path, datasets):
     assert '2D | moments only | across-scenario AUC' in out, out
 
 
-CASES = {'eval_events.py': _eval_events, 'probe_feature_sets.py': _probe_feature_sets,
+def _fixation_prior(tmp_path, datasets):
+    out = _run([sys.executable, SCRIPTS / 'fixation_prior.py', datasets['walk'],
+                datasets['tabletop'], '--stride', '8'])
+    for name in ('walk', 'tabletop', 'all'):
+        assert f'{name}: ' in out and 'with an object' in out, out
+    assert out.count('fix_age >= 0.5 s:') == 3, out
+
+
+CASES = {'eval_events.py': _eval_events, 'fixation_prior.py': _fixation_prior,
+         'probe_feature_sets.py': _probe_feature_sets,
          'cluster_bench.py': _cluster_bench, 'feature_subsets.py': _feature_subsets,
          'paper_grid.sh': _paper_grid}
 
