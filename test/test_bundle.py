@@ -203,8 +203,7 @@ def test_threshold_from_metadata_setter_and_argument(saved, recs, tmp_path) -> N
 
     loaded = bd.load_bundle(_rewrite_metadata(path, tmp_path / 't.npz', with_threshold))
     assert loaded.threshold == cut
-    assert loaded.flag_filter == {'min_on_s': 0.2, 'min_off_s': 0.5, 'tau_s': 0.0,
-                                  'hysteresis': 0.0}  # stored before tau_s existed
+    assert loaded.flag_filter == {'min_on_s': .2, 'min_off_s': .5, 'tau_s': 0, 'hysteresis': 0}
     assert 'detected = score >' in loaded.describe()
     s2, detected, _b = loaded.predict(win.X)
     np.testing.assert_array_equal(s2, score)
