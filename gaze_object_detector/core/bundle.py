@@ -23,7 +23,8 @@ from gaze_object_detector.core.checksum import check_file, sha256_of, sidecar_pa
 from gaze_object_detector.core.checksum import verify as verify_bundle
 from gaze_object_detector.core.errors import BundleError, FeatureConfigError, GazeDetectorError
 from gaze_object_detector.core.events import with_events
-from gaze_object_detector.core.flag_filter import check_filter_spec, check_threshold
+from gaze_object_detector.core.flag_filter import (check_filter_spec, check_threshold,
+                                                   LIMITS as FILTER_LIMITS)
 from gaze_object_detector.core.heatmap import FeatureConfig
 from gaze_object_detector.core.predict import ExportedModel, lean_model
 from gaze_object_detector.core.predict.base import (as_rows, FloatArray, Matrix, OneOut,
@@ -89,10 +90,9 @@ class Bundle:
 
     @property
     def flag_filter(self) -> dict[str, float]:
-        """Flag-filter defaults (metadata ``flag_filter``; both 0 when absent)."""
+        """Flag-filter defaults: each key of ``flag_filter.LIMITS``, 0 when not stored."""
         spec = self.metadata.get('flag_filter') or {}
-        return {'min_on_s': float(spec.get('min_on_s', 0.0)),
-                'min_off_s': float(spec.get('min_off_s', 0.0))}
+        return {name: float(spec.get(name, 0.0)) for name in FILTER_LIMITS}
 
     def _detect(self, score: float, detected: bool, threshold: float | None) -> bool:
         t = self._threshold if threshold is None else check_threshold(threshold, self.path)
@@ -140,36 +140,36 @@ class Bundle:
             threshold: Overrides :attr:`threshold` for this call.
             box_if_negative: False: skip the regressor (box NaN) when nothing is detected.
         """
-        cells = np.asarray(idx, dtype=np.intp)
-        values = np.asarray(val, dtype=np.float64)
+        cells, values = np.asarray(idx, dtype=np.intp), np.asarray(val, dtype=np.float64)
         x = None if self._moments is None else self._moments[0].moment_features(cells, values)
-        score, detected, box = self._score_box(x, (cells, values), threshold, bool,
-                                               box_if_negative)
+        score, detected, box = self._score_box(x, (cells, values), threshold,
+                                               lambda flag, _: flag, box_if_negative)
         return score, detected, np.full(4, np.nan) if box is None else box
 
     def predict_window(self, idx: NDArray[np.intp], val: NDArray[np.float32],
                        events: list[float] | None, threshold: float | None,
-                       decide: Callable[[bool], bool]) -> tuple[float, bool, FloatArray | None]:
+                       decide: Callable[[bool, float], bool]
+                       ) -> tuple[float, bool, FloatArray | None]:
         """Score, flag and box of one window of the online detector, the box only if needed.
 
         The numbers of :meth:`predict_sparse_one` on the window's row (its cells, then its
         non-zero event features, float32), without building that row when both models read
         the window summary. ``idx``, ``val``: ``SlidingHeatmap.sparse()``; ``events``:
-        ``SlidingEvents.features()`` (None without); ``decide`` maps the raw detection to
-        the flag to publish (the flag filter). The box (normalised ``cx, cy, w, h``) is None
-        when the flag is off: the regressor runs only for a published flag.
+        ``SlidingEvents.features()`` (None without); ``decide(raw flag, score)`` gives the
+        flag to publish (the flag filter). The box (normalised ``cx, cy, w, h``) is None when
+        the flag is off: the regressor runs only for a published flag.
         """
         if self._moments is not None:
             x = self._moments[0].window_features(idx, val, events)
             return self._score_box(x, None, threshold, decide, False)
         if events is not None:
             idx, val = with_events(idx, val, self.config.n_cells, events)
-        row = np.asarray(idx, dtype=np.intp), np.asarray(val, dtype=np.float64)
-        return self._score_box(None, row, threshold, decide, False)
+        return self._score_box(None, (np.asarray(idx, dtype=np.intp), np.asarray(
+            val, dtype=np.float64)), threshold, decide, False)
 
     def _score_box(self, x: list[float] | None,
                    row: tuple[NDArray[np.intp], FloatArray] | None, threshold: float | None,
-                   decide: Callable[[bool], bool],
+                   decide: Callable[[bool, float], bool],
                    box_always: bool) -> tuple[float, bool, FloatArray | None]:
         """Both models on the window summary ``x`` (moments forests) or its sparse ``row``."""
         box: Callable[[], OneOut]
@@ -182,7 +182,7 @@ class Bundle:
             raise ValueError('_score_box needs the window summary or the sparse row')
         # __init__ checked that the classifier scores (a tuple) and the regressor boxes.
         score, detected = cast('tuple[float, bool]', scored)
-        flag = decide(self._detect(score, detected, threshold))
+        flag = decide(self._detect(score, detected, threshold), score)
         if not (flag or box_always):
             return float(score), flag, None
         return float(score), flag, cast('FloatArray', box())
@@ -225,8 +225,8 @@ class Bundle:
                      "operating point: the classifier's own rule (score > 0.5)")
         if meta.get('flag_filter') is not None:
             f = self.flag_filter
-            lines.append(f"flag filter defaults: min_on_s={f['min_on_s']:g}, "
-                         f"min_off_s={f['min_off_s']:g}")
+            lines.append('flag filter defaults: ' + ', '.join(f'{k}={v:g}'
+                                                              for k, v in f.items()))
         if meta.get('protocol_phases'):
             lines.append(f'protocol phases at training: {meta["protocol_phases"]}')
         for name, cv in meta.get('cv', {}).items():

@@ -30,7 +30,7 @@ from gaze_object_detector.core.detection import (Detection, DetectorCounts, Outc
                                                  Pushed)
 from gaze_object_detector.core.errors import BundleError, FeatureConfigError, GazeDetectorError
 from gaze_object_detector.core.events import SlidingEvents
-from gaze_object_detector.core.flag_filter import FlagFilter
+from gaze_object_detector.core.flag_filter import DEFAULT_THRESHOLD, FlagFilter
 from gaze_object_detector.core.heatmap import FeatureConfig, SlidingHeatmap
 import numpy as np
 
@@ -284,13 +284,14 @@ class OnlineDetector:
         """All counters by name (a snapshot of :attr:`counts`, for diagnostics)."""
         return dataclasses.asdict(self.counts)
 
-    def _filtered(self, raw: bool) -> bool:
-        """Return the published flag: the raw one through :attr:`flag_filter`."""
+    def _filtered(self, raw: bool, score: float) -> bool:
+        """Return the published flag: the raw one (and its score) through the filter."""
         self.counts.raw_detections += raw
         flt = self.flag_filter
         if flt is None:
             return raw
-        return flt.update(self._t_flag, raw)
+        t = self.bundle.threshold if self.threshold is None else self.threshold
+        return flt.update(self._t_flag, raw, score, DEFAULT_THRESHOLD if t is None else t)
 
     def set_operating(self, threshold: float, min_on_s: float, min_off_s: float) -> None:
         """Set threshold and filter from settings (:func:`check_operating`); keeps its state.
@@ -302,7 +303,9 @@ class OnlineDetector:
             check_operating(name, value)
         self.threshold = operating_threshold(threshold)
         if self.flag_filter is None:
-            self.flag_filter = FlagFilter(min_on_s, min_off_s)
+            self.flag_filter = FlagFilter.from_dict({  # the bundle's tau_s, hysteresis
+                **(getattr(self.bundle, 'flag_filter', None) or {}),
+                'min_on_s': min_on_s, 'min_off_s': min_off_s})
         else:
             self.flag_filter.min_on_ns = int(round(float(min_on_s) * 1e9))
             self.flag_filter.min_off_ns = int(round(float(min_off_s) * 1e9))
@@ -314,6 +317,8 @@ class OnlineDetector:
         return {'threshold': "the model's rule" if t is None else f'{t:g}',
                 'flag filter min_on_s / min_off_s': 'off' if flt is None else
                 f'{flt["min_on_s"]:g} / {flt["min_off_s"]:g}',
+                'flag filter tau_s / hysteresis': 'off' if flt is None else
+                f'{flt["tau_s"]:g} / {flt["hysteresis"]:g}',
                 'raw detections (before the flag filter)': str(self.counts.raw_detections)}
 
 

@@ -121,8 +121,8 @@ class LeanForest(LeanModel):
 
     def moment_features(self, idx: NDArray[np.intp], val: FloatArray) -> list[float]:
         """Return the float32-rounded moments of one window (for :meth:`predict_features`)."""
-        keep = val != 0
-        if not keep.all():
+        if not val.all():   # (NaN counts as non-zero, as in ``val != 0``)
+            keep = val != 0
             idx, val = idx[keep], val[keep]
         x: list[float] = window_summary(idx, val, self.shape, self.n_events).astype(
             np.float32).tolist()

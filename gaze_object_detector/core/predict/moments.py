@@ -52,15 +52,20 @@ def moment_list(idx: NDArray[np.integer], val: FloatArray, shape: tuple[int, ...
                         -float(val @ np.log(val))]
 
 
-def heatmap_moments(idx: NDArray[np.integer], val: ArrayLike,
-                    shape: tuple[int, ...]) -> FloatArray:
+def heatmap_moments(idx: NDArray[np.integer], val: ArrayLike, shape: tuple[int, ...],
+                    out: FloatArray | None = None) -> FloatArray:
     """Summary features of one heatmap given by its non-zero cells.
 
     Per axis the mean and standard deviation of the cell centre (in [0, 1] of the axis),
     then the number of occupied cells, the largest cell share, the sum of squared shares
-    (concentration) and the entropy: ``2 * dims + 4`` float64 values.
+    (concentration) and the entropy: ``2 * dims + 4`` float64 values (written into the
+    first ``2 * dims + 4`` entries of ``out`` if given, which is returned).
     """
-    return np.array(moment_list(idx, np.asarray(val, np.float64), shape), np.float64)
+    row = moment_list(idx, np.asarray(val, np.float64), shape)
+    if out is None:
+        return np.array(row, np.float64)
+    out[:len(row)] = row
+    return out
 
 
 def window_summary(idx: NDArray[np.integer], val: NDArray[np.floating], shape: tuple[int, ...],
@@ -71,10 +76,12 @@ def window_summary(idx: NDArray[np.integer], val: NDArray[np.floating], shape: t
     """
     if not n_events:
         return heatmap_moments(idx, val, shape)
-    split = int(np.searchsorted(idx, int(np.prod(shape))))
-    events = np.zeros(n_events)
-    events[idx[split:] - int(np.prod(shape))] = val[split:]
-    return np.concatenate([heatmap_moments(idx[:split], val[:split], shape), events])
+    n_cells = math.prod(shape)
+    n_mom = 2 * len(shape) + 4
+    split = int(np.searchsorted(idx, n_cells))
+    out = np.zeros(n_mom + n_events)
+    out[idx[split:] - (n_cells - n_mom)] = val[split:]
+    return heatmap_moments(idx[:split], val[:split], shape, out)
 
 
 def moments_of(X: RowsIn, shape: tuple[int, ...], n_events: int = 0) -> FloatArray:
