@@ -37,7 +37,7 @@ def stage_times(model: str, samples: int, gap_s: float) -> dict[str, float]:
     clock = time.perf_counter_ns
     decided = [0]
 
-    def decide(raw: bool) -> bool:
+    def decide(raw: bool, score: float) -> bool:
         decided[0] = clock()
         return True   # the regressor always runs, as for a detected window
 

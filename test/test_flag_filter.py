@@ -36,7 +36,7 @@ def small():
 def _feed(detector: OnlineDetector, rec) -> list[Detection]:
     out = []
     for t, (x, y, z) in zip(rec.gaze_t.tolist(), rec.gaze_xyz.tolist()):
-        d = detector.push(t, x, y, z)
+        d = detector.push(t, x, y, z).detection
         if d is not None:
             out.append(d)
     return out

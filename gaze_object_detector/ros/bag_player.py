@@ -235,7 +235,8 @@ class BagPlayer:
         A reliable publisher waits for its subscribers' acknowledgements before it has more
         than its history depth unacknowledged, so it never overwrites what a reliable subscriber
         has not received (``stats.pacing`` says how long that took).
-        ``on_publish(topic, bag_time_ns, raw, wall_ns)`` is called after each publish.
+        ``on_publish(topic, bag_time_ns, raw, wall_ns)`` is called after each publish, with
+        the wall time just before it.
         Ctrl-C (KeyboardInterrupt) ends the replay with ``interrupted`` set.
 
         Raises:
@@ -304,12 +305,13 @@ class BagPlayer:
                 stats.clock_messages += 1
             data = raw if isinstance(raw, bytes) else bytes(raw)
             gate.admit(conn.topic)
+            wall = time.perf_counter_ns()   # before the call: an answer may come during it
             self.publishers[conn.topic].publish(data)
             stats.messages += 1
             counts[conn.topic] += 1
             stats.per_topic[conn.topic] += 1
             if on_publish is not None:
-                on_publish(conn.topic, t, data, time.perf_counter_ns())
+                on_publish(conn.topic, t, data, wall)
             if progress and time.monotonic() >= next_line:
                 next_line = time.monotonic() + 0.5
                 done = (t - self.start_ns) / 1e9
