@@ -130,7 +130,7 @@ def cached_windows(dataset: Path | Sequence[Path], config: FeatureConfig, cache:
     from gaze_object_detector.core.labels import labelled_windows
     from gaze_object_detector.learning.methods import with_events
 
-    parts: list[Any] = [dataset_key(dataset), config.to_dict(), stride, protocol_phases]
+    parts: list[object] = [dataset_key(dataset), config.to_dict(), stride, protocol_phases]
     if with_events(config, *methods) is not config:
         parts.append('camera events')   # resolved below, once the resolution is known
     key = hashlib.sha256(json.dumps(parts, sort_keys=True).encode()).hexdigest()[:16]
