@@ -50,7 +50,8 @@ for path in PATHS:
     score, det, box = b.predict(X)
     online = OnlineDetector(b)
     rows = [(d.score, float(d.detected)) for d in
-            (online.push(int(t), *p) for t, p in zip(rec.gaze_t, rec.gaze_xyz)) if d is not None]
+            (online.push(int(t), *p).detection for t, p in zip(rec.gaze_t, rec.gaze_xyz))
+            if d is not None]
     key = path.stem
     out.update({f'{key}/gaze_t': rec.gaze_t, f'{key}/gaze_xyz': rec.gaze_xyz})
     out.update({f'{key}/indptr': X.indptr, f'{key}/indices': X.indices, f'{key}/data': X.data,
@@ -91,7 +92,7 @@ for path in PATHS:
           and same_flags(det, ref[f'{key}/det'], score, b.threshold))
     online = OnlineDetector(b)
     rows = np.array([(d.score, float(d.detected)) for d in
-                     (online.push(int(t), *p) for t, p in zip(ref[f'{key}/gaze_t'], ref[f'{key}/gaze_xyz']))
+                     (online.push(int(t), *p).detection for t, p in zip(ref[f'{key}/gaze_t'], ref[f'{key}/gaze_xyz']))
                      if d is not None]).reshape(-1, 2)
     want = ref[f'{key}/online']
     ok_online = (rows.shape == want.shape and np.allclose(rows[:, 0], want[:, 0], **TOL)
