@@ -190,19 +190,25 @@ def test_bad_input_gives_one_error_line_and_writes_nothing(data, tmp_path, capsy
 
 
 def test_shipped_bundles_prior_is_the_documented_one():
-    """A bundle made by models/README.md before ``prior`` existed: its recipe, re-derived."""
+    """The shipped bundle's prior (stored by ``train``) is models/README.md's recipe.
+
+    A bundle made by those commands before ``prior`` existed gets the same recipe re-derived
+    from its recording names (``documented_prior``), with the stored window counts to check.
+    """
     from gaze_object_detector.data.simulate.dataset import recording_seed
-    from gaze_object_detector.learning.prior import check_prior
+    from gaze_object_detector.learning.prior import check_prior, documented_prior
     from gaze_object_detector.resources import default_bundle_path
 
     meta = load_bundle(default_bundle_path(3)).metadata
-    if 'prior' in meta:
-        pytest.skip('this bundle stores its prior itself')
     prior = check_prior(meta, 'gaze_3d.npz')
+    derived = documented_prior({k: v for k, v in meta.items() if k != 'prior'})
+    assert derived is not None and derived['expect'] == {
+        'windows': meta['training']['windows'], 'positive': meta['training']['positive']}
+    keys = ('id', 'subject', 'seed', 'population_seed', 'minutes', 'scenario', 'camera')
+    assert [[e[k] for k in keys] for e in prior['recordings']] == \
+        [[e[k] for k in keys] for e in derived['recordings']]
     entries = prior['recordings']
     assert [e['id'] for e in entries] == meta['training']['recordings']
-    assert prior['expect'] == {'windows': meta['training']['windows'],
-                               'positive': meta['training']['positive']}
     for e in entries:
         scenario, k = e['id'].split('_')[0], int(e['id'].rsplit('rec', 1)[1])
         seed = {'walk': 0, 'tabletop': 1}[scenario]
