@@ -304,8 +304,7 @@ class OnlineDetector:
         self.threshold = operating_threshold(threshold)
         if self.flag_filter is None:
             self.flag_filter = FlagFilter.from_dict({  # the bundle's tau_s, hysteresis
-                **(getattr(self.bundle, 'flag_filter', None) or {}),
-                'min_on_s': min_on_s, 'min_off_s': min_off_s})
+                **self.bundle.flag_filter, 'min_on_s': min_on_s, 'min_off_s': min_off_s})
         else:
             self.flag_filter.min_on_ns = int(round(float(min_on_s) * 1e9))
             self.flag_filter.min_off_ns = int(round(float(min_off_s) * 1e9))

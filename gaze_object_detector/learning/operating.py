@@ -15,14 +15,11 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from gaze_object_detector.core.flag_filter import FlagFilter
+from gaze_object_detector.core.flag_filter import DEFAULT_THRESHOLD, FlagFilter
 from gaze_object_detector.core.labels import LabelledWindows
 from gaze_object_detector.core.metrics import (best_threshold, binary_metrics, METRICS,
                                                pooled_flips_per_minute)
 import numpy as np
-
-#: The lean predict's rule without a stored threshold: detected = score > 0.5.
-DEFAULT_THRESHOLD = 0.5
 
 #: Figures of a classifier fold, in the order ``fold_scores(..., full=True)`` returns them.
 CLASSIFIER_METRICS = (METRICS + tuple(f'frame_{m}' for m in METRICS)
