@@ -2,7 +2,8 @@
 
 The bench's fixation stream (``bench node``) goes through an
 :class:`~gaze_object_detector.core.detector.OnlineDetector`'s parts one sample at a time:
-heatmap push, event push, the window's cells, its event features, then
+heatmap push, event push, the window's cells (as ``OnlineDetector.evaluate`` takes them),
+its event features, then
 ``Bundle.predict_window`` split at the flag decision (window summary + classifier, then
 the regressor). With ``--gap-ms`` (default 5) the process sleeps between samples, as the
 node does between messages at 200 Hz: the code then runs cold, which is what the node's
@@ -53,7 +54,7 @@ def stage_times(model: str, samples: int, gap_s: float) -> dict[str, float]:
         if events is not None:
             events.push(t, x, y, z)
         marks.append(clock())
-        idx, val = heatmap.sparse()
+        idx, val = heatmap.shares() if bundle.reads_summary else heatmap.sparse()
         marks.append(clock())
         features = None if events is None else events.features()
         marks.append(clock())

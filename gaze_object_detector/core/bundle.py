@@ -34,7 +34,6 @@ from gaze_object_detector.core.sparse import Csr
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-
 FORMAT = 'gaze-object-detector-bundle'
 FORMAT_VERSION = 1
 _META_KEY = '__metadata__'
@@ -70,6 +69,7 @@ class Bundle:
         clf, reg = self._clf, self._reg   # moments forests share the window summary
         self._moments = (clf, reg) if (isinstance(clf, LeanForest) and clf.moments
                                        and isinstance(reg, LeanForest) and reg.moments) else None
+        self.reads_summary = self._moments is not None   # predict_window takes plain lists
         if not self._clf.classifier or self._reg.classifier or self._reg.n_out != 4:
             raise BundleError(f'bundle {path or "(in memory)"}: needs a classifier and a '
                               'regressor of 4 box targets')
@@ -116,8 +116,7 @@ class Bundle:
         scored, box = self._clf.predict_batch(rows), self._reg.predict_batch(rows)
         if not isinstance(scored, tuple) or isinstance(box, tuple):   # checked in __init__
             raise BundleError(f'bundle {self.path or "(in memory)"}: models swapped')
-        score, detected = scored
-        return score, self._detect_many(score, detected, threshold), box
+        return scored[0], self._detect_many(scored[0], scored[1], threshold), box
 
     def predict_one(self, features: ArrayLike,
                     threshold: float | None = None) -> tuple[float, bool, FloatArray]:
@@ -146,7 +145,8 @@ class Bundle:
                                                lambda flag, _: flag, box_if_negative)
         return score, detected, np.full(4, np.nan) if box is None else box
 
-    def predict_window(self, idx: NDArray[np.intp], val: NDArray[np.float32],
+    def predict_window(self, idx: NDArray[np.integer] | list[int],
+                       val: NDArray[np.floating] | list[float],
                        events: list[float] | None, threshold: float | None,
                        decide: Callable[[bool, float], bool]
                        ) -> tuple[float, bool, FloatArray | None]:
@@ -154,20 +154,20 @@ class Bundle:
 
         The numbers of :meth:`predict_sparse_one` on the window's row (its cells, then its
         non-zero event features, float32), without building that row when both models read
-        the window summary. ``idx``, ``val``: ``SlidingHeatmap.sparse()``; ``events``:
-        ``SlidingEvents.features()`` (None without); ``decide(raw flag, score)`` gives the
-        flag to publish (the flag filter). The box (normalised ``cx, cy, w, h``) is None when
-        the flag is off: the regressor runs only for a published flag.
+        the window summary. ``idx``, ``val``: ``SlidingHeatmap.sparse()`` (plain lists of
+        ``shares()`` if :attr:`reads_summary`); ``events``: ``SlidingEvents.features()``
+        (None without); ``decide(raw flag, score)`` gives the flag to publish (the flag
+        filter). The box (normalised ``cx, cy, w, h``) is None when the flag is off.
         """
         if self._moments is not None:
             x = self._moments[0].window_features(idx, val, events)
             return self._score_box(x, None, threshold, decide, False)
         if events is not None:
-            idx, val = with_events(idx, val, self.config.n_cells, events)
+            idx, val = with_events(np.asarray(idx), np.asarray(val), self.config.n_cells, events)
         return self._score_box(None, (np.asarray(idx, dtype=np.intp), np.asarray(
             val, dtype=np.float64)), threshold, decide, False)
 
-    def _score_box(self, x: list[float] | None,
+    def _score_box(self, x: list[int] | None,
                    row: tuple[NDArray[np.intp], FloatArray] | None, threshold: float | None,
                    decide: Callable[[bool, float], bool],
                    box_always: bool) -> tuple[float, bool, FloatArray | None]:
@@ -175,7 +175,7 @@ class Bundle:
         box: Callable[[], OneOut]
         if x is not None and self._moments is not None:
             clf, reg = self._moments
-            scored, box = clf.predict_features(x), lambda: reg.predict_features(x)
+            scored, box = clf.predict_keys(x), lambda: reg.predict_keys(x)
         elif row is not None:
             scored, box = self._clf.predict_sparse(*row), lambda: self._reg.predict_sparse(*row)
         else:

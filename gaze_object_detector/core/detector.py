@@ -33,6 +33,7 @@ from gaze_object_detector.core.events import SlidingEvents
 from gaze_object_detector.core.flag_filter import DEFAULT_THRESHOLD, FlagFilter
 from gaze_object_detector.core.heatmap import FeatureConfig, SlidingHeatmap
 import numpy as np
+from numpy.typing import NDArray
 
 #: Dense features (a reused buffer) up to this many cells; above, the window's non-zero
 #: cells go to :meth:`Bundle.predict_window` straight from the heatmap (the bundle works on
@@ -240,10 +241,14 @@ class OnlineDetector:
         published with no other.
         """
         heatmap, events = self.heatmap, self.events
+        idx: NDArray[np.integer] | list[int]
+        val: NDArray[np.floating] | list[float]
         if self.dense:
             dense = heatmap.features(out=self._features)
             idx = np.flatnonzero(dense)
             val = dense[idx]
+        elif self.bundle.reads_summary:   # the summary's input, with no NumPy call
+            idx, val = heatmap.shares()
         else:
             idx, val = heatmap.sparse()
         self._t_flag = heatmap.t_last or 0

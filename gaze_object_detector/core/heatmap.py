@@ -17,6 +17,7 @@ from __future__ import annotations
 from collections import deque
 import dataclasses
 import math
+import struct
 from typing import Any
 
 from gaze_object_detector.core.errors import FeatureConfigError
@@ -360,6 +361,14 @@ class SlidingHeatmap:
         idx = np.fromiter(sorted(self._nonzero), dtype=np.int64, count=len(self._nonzero))
         values = (self._counts[idx] / n).astype(np.float32)
         return idx, values
+
+    def shares(self) -> tuple[list[int], list[float]]:
+        """:meth:`sparse` as Python lists (the float32 shares as floats), with no NumPy call."""
+        n, nonzero = len(self._cells), self._nonzero
+        cells = sorted(nonzero)
+        k = len(cells)
+        packed = struct.pack(f'{k}f', *[nonzero[c] / n for c in cells])
+        return cells, list(struct.unpack(f'{k}f', packed))
 
     def image(self) -> NDArray[np.uint8]:
         """Render the window as 8-bit grey levels (rows y, columns x; depth summed)."""

@@ -7,13 +7,15 @@ right turns are found at once from a feature -> nodes index, and each tree is wa
 by turn (not node by node): from a node, the path follows left children (consecutive ids
 in pre-order) to the first right turn or the chain's leaf. ``moments`` forests first
 reduce the window to a few summary features (:mod:`.moments`: heatmap moments, then any
-eye-movement event columns) and walk the trees node by node. NumPy only.
+eye-movement event columns) and walk the trees node by node, in plain Python over one
+compact integer array (see :func:`order_keys`). NumPy and the standard library only.
 """
 
 from __future__ import annotations
 
 from array import array
 from bisect import bisect_left
+import struct
 from typing import Any
 
 from gaze_object_detector.core.predict.base import (as_rows, batch_rows, BatchOut, FloatArray,
@@ -24,6 +26,41 @@ from gaze_object_detector.core.predict.moments import (moment_list, moment_names
 from gaze_object_detector.core.sparse import Csr
 import numpy as np
 from numpy.typing import NDArray
+
+
+_INF_BITS = 0x7F800000        # float32 +inf; larger positive bits are NaN
+_NEG_NAN_BITS = -0x800000     # negative bits above this (sign set, magnitude > inf) are NaN
+_NAN_KEY = -(1 << 40)         # NaN compares false, so it always goes left: below every key
+
+
+def order_keys(x: list[float]) -> list[int]:
+    """Integers ordered as the float32 values of ``x`` (NaN: below every threshold's key).
+
+    The node-by-node walk compares integers: ``x > t`` for a float32 ``x`` and a float64
+    threshold ``t`` is ``order_keys([x]) > key`` of the largest float32 at or below ``t``
+    (no float32 lies between them), with -0.0 thresholds taken as +0.0. A value x is
+    rounded to float32 first (as NumPy's cast, inf past its range); NaN never goes right,
+    as in the float comparison.
+    """
+    n = len(x)
+    try:
+        bits = struct.unpack(f'{n}i', struct.pack(f'{n}f', *x))
+    except OverflowError:   # finite past float32's range: inf, as NumPy's cast gives
+        with np.errstate(over='ignore'):
+            bits = tuple(np.array(x, np.float32).view(np.int32).tolist())
+    return [b if 0 <= b <= _INF_BITS else (
+        _NAN_KEY if b > _INF_BITS or b > _NEG_NAN_BITS else -b - 2147483649) for b in bits]
+
+
+def _threshold_keys(threshold: NDArray[np.float64]) -> NDArray[np.int64]:
+    """:func:`order_keys` of the largest float32 at or below each (finite) threshold."""
+    with np.errstate(over='ignore'):
+        t = threshold.astype(np.float32)
+    above = t.astype(np.float64) > threshold
+    t[above] = np.nextafter(t[above], np.float32(-np.inf))
+    t[t == 0] = 0.0   # -0.0 -> +0.0
+    bits = t.view(np.int32).astype(np.int64)
+    return np.where(bits >= 0, bits, -bits - 2147483649)
 
 
 class LeanForest(LeanModel):
@@ -78,18 +115,32 @@ class LeanForest(LeanModel):
         self.f_ptr = np.searchsorted(self.feature[by_feature], np.arange(n_features + 1))
         neg = np.flatnonzero(internal & (self.threshold < 0))
         self.neg = neg if neg.size else None
-        self._values = [tuple(row) for row in self.value.tolist()] if self.moments else []
         self._end = self.chain_end.tolist()
         self._right = self.right.tolist()
         self._roots = self.roots.tolist()
-        # The node-by-node walk reads compact typed arrays (a few cache lines per window,
-        # where lists of Python objects spread over megabytes): feature (-1: leaf),
-        # threshold, right child.
-        self._walk = (array('h' if n_features < 2**15 else 'l', self.feature.tolist()),
-                      array('d', self.threshold.tolist()), array('l', self._right)) \
-            if self.moments else None
+        self._walk = self._packed() if self.moments else None
         self.nbytes = int(sum(x.nbytes for x in (self.left, self.right, self.feature,
                                                  self.threshold, self.value)))
+
+    def _packed(self) -> tuple[array[int], array[float], list[int]]:
+        """Build the node-by-node walk's arrays: few cache lines per window, no NumPy call.
+
+        At 200 Hz every window runs cold (the caches are others' between samples), so
+        what counts is how many memory lines a walk touches. Node ``i`` is three C ints
+        at ``3 i``: its threshold's order key (a leaf: its first value's offset), its
+        feature (-1: leaf) and ``3 x`` its right child; the left child is the next node
+        (pre-order), mostly on the same line. The leaves' values are one float64 array.
+        """
+        if 3 * len(self.left) >= 2**31 or self.value.size >= 2**31:
+            raise ValueError('too many tree nodes for the packed walk')
+        leaf = ~self.internal
+        nodes = np.empty((len(self.left), 3), np.int64)
+        nodes[:, 0] = np.where(leaf, (np.cumsum(leaf) - 1) * self.n_out,
+                               _threshold_keys(self.threshold))
+        nodes[:, 1] = np.where(leaf, -1, self.feature)
+        nodes[:, 2] = np.where(leaf, 0, 3 * self.right)
+        return (array('i', nodes.ravel().tolist()), array('d', self.value[leaf].ravel().tolist()),
+                [3 * r for r in self._roots])
 
     def _leaves_sparse(self, idx: NDArray[np.intp], val: NDArray[np.floating]) -> list[int]:
         pos, lens = gather(self.f_ptr, idx)
@@ -119,48 +170,49 @@ class LeanForest(LeanModel):
         out: FloatArray = total / self.counts
         return out
 
-    def moment_features(self, idx: NDArray[np.intp], val: FloatArray) -> list[float]:
-        """Return the float32-rounded moments of one window (for :meth:`predict_features`)."""
+    def moment_features(self, idx: NDArray[np.intp], val: FloatArray) -> list[int]:
+        """Return the :func:`order_keys` of one window's summary (for :meth:`predict_keys`)."""
         if not val.all():   # (NaN counts as non-zero, as in ``val != 0``)
             keep = val != 0
             idx, val = idx[keep], val[keep]
-        x: list[float] = window_summary(idx, val, self.shape, self.n_events).astype(
-            np.float32).tolist()
-        return x
+        return order_keys(window_summary(idx, val, self.shape, self.n_events).tolist())
 
-    def window_features(self, idx: NDArray[np.intp], val: NDArray[np.float32],
-                        events: list[float] | None) -> list[float]:
+    def window_features(self, idx: NDArray[np.integer] | list[int],
+                        val: NDArray[np.floating] | list[float],
+                        events: list[float] | None) -> list[int]:
         """:meth:`moment_features` of a window given apart: its cells and its event features.
 
-        ``idx`` sorted, ``val`` their non-zero shares (float32); ``events`` dense, the
-        ``n_events`` event columns (None or empty without). The same bits as
+        ``idx`` sorted, ``val`` their non-zero shares (float32, or as floats in a list);
+        ``events`` dense, the ``n_events`` event columns (None or empty without). The same keys as
         :meth:`moment_features` of the window's sparse row, without building it.
         """
         if len(events or ()) != self.n_events:
             raise ValueError(f'{len(events or ())} event features, the forest reads '
                              f'{self.n_events}')
-        row = moment_list(idx, val.astype(np.float64), self.shape)
-        x: list[float] = np.array(row + events if events else row, np.float32).tolist()
-        return x
+        row = moment_list(idx, val, self.shape)
+        return order_keys(row + events if events else row)
 
     def predict_features(self, x: list[float]) -> OneOut:
         """One window given by its moment features (a moments forest only)."""
-        assert self._walk is not None, 'predict_features needs a moments forest'
-        feature, threshold, right = self._walk
-        values = self._values
-        total = [0.0] * self.n_out
-        outputs = range(self.n_out)
-        for node in self._roots:  # pre-order: the left child is node + 1
-            f = feature[node]
+        return self.predict_keys(order_keys(x))
+
+    def predict_keys(self, keys: list[int]) -> OneOut:
+        """One window given by the :func:`order_keys` of its moment features."""
+        assert self._walk is not None, 'predict_keys needs a moments forest'
+        nodes, values, roots = self._walk
+        n_out = self.n_out
+        total = [0.0] * n_out
+        for node in roots:  # pre-order: the left child is the next node
+            f = nodes[node + 1]
             while f >= 0:
-                if x[f] > threshold[node]:
-                    node = right[node]
+                if keys[f] > nodes[node]:
+                    node = nodes[node + 2]
                 else:
-                    node += 1
-                f = feature[node]
-            row = values[node]
-            for j in outputs:  # sequential sums in tree order, as sklearn
-                total[j] += row[j]
+                    node += 3
+                f = nodes[node + 1]
+            k = nodes[node]
+            for j in range(n_out):  # sequential sums in tree order, as sklearn
+                total[j] += values[k + j]
         if self.classifier:
             p0, p1 = total[0] / self.n_trees, total[1] / self.n_trees
             return p1, p1 > p0
@@ -170,7 +222,7 @@ class LeanForest(LeanModel):
     def predict_sparse(self, idx: NDArray[np.intp], val: FloatArray) -> OneOut:
         """One window given by its non-zero cells (sorted indices)."""
         if self.moments:
-            return self.predict_features(self.moment_features(idx, val))
+            return self.predict_keys(self.moment_features(idx, val))
         leaves = self._leaves_sparse(idx, val.astype(np.float32))
         total = np.cumsum(self.value[leaves], axis=0)[-1]  # tree order, as scikit-learn
         out = self._finish(total)

@@ -39,17 +39,76 @@ def _moment_table(shape: tuple[int, ...]) -> FloatArray:
     return table
 
 
-def moment_list(idx: NDArray[np.integer], val: FloatArray, shape: tuple[int, ...]) -> list[float]:
-    """:func:`heatmap_moments` as a list (``val`` float64; the arithmetic of both)."""
+#: Windows with more occupied cells than this form their products in NumPy (one call for
+#: all of them); fewer, in plain Python (a NumPy call costs more than the loop when it runs
+#: cold, as at 200 Hz). Both give the same products, and the sums are exact either way.
+NUMPY_FROM_CELLS = 24
+
+_AXES: dict[tuple[int, ...], tuple[list[list[float]], list[list[float]]]] = {}
+
+
+def _axis_centres(shape: tuple[int, ...]) -> tuple[list[list[float]], list[list[float]]]:
+    """Per axis the cell centres in [0, 1] and their squares (the columns of the table)."""
+    axes = _AXES.get(shape)
+    if axes is None:
+        centres = [[(c + 0.5) / n for c in range(n)] for n in shape]
+        axes = _AXES[shape] = (centres, [[c * c for c in col] for col in centres])
+    return axes
+
+
+def _products(cells: list[int], shares: list[float], shape: tuple[int, ...]
+              ) -> list[list[float]]:
+    """Per table column the products ``share x column value`` of every cell."""
+    if len(cells) > NUMPY_FROM_CELLS:
+        prods: list[list[float]] = (np.array(shares)[:, None]
+                                    * _moment_table(shape)[cells]).T.tolist()
+        return prods
+    centres, squares = _axis_centres(shape)
     dims = len(shape)
-    if val.size == 0:
+    coords: list[list[int]] = [[] for _ in shape]
+    for cell in cells:   # C order: the last axis varies fastest
+        for a in range(dims - 1, 0, -1):
+            cell, c = divmod(cell, shape[a])
+            coords[a].append(c)
+        coords[0].append(cell)
+    return ([[v * col[c] for v, c in zip(shares, cs)] for col, cs in zip(centres, coords)]
+            + [[v * col[c] for v, c in zip(shares, cs)] for col, cs in zip(squares, coords)])
+
+
+def _log(v: float) -> float:
+    return math.log(v) if v > 0 else (-math.inf if v == 0 else math.nan)
+
+
+def _sum(values: list[float]) -> float:
+    """Return the exact sum rounded once; NaN for inf - inf, inf past float64 (as NumPy)."""
+    try:
+        return math.fsum(values)
+    except ValueError:      # -inf + inf
+        return math.nan
+    except OverflowError:   # finite terms whose sum passes float64's range
+        return float(np.sum(values))
+
+
+def moment_list(idx: NDArray[np.integer] | list[int], val: NDArray[np.floating] | list[float],
+                shape: tuple[int, ...]) -> list[float]:
+    """:func:`heatmap_moments` as a list: the arithmetic of both, training and predict.
+
+    Every sum is exact (``math.fsum``: one rounding, in no particular order), so the result
+    does not depend on how, or on which CPU, the products were formed.
+    """
+    dims = len(shape)
+    shares: list[float] = val.tolist() if isinstance(val, np.ndarray) else list(val)
+    if not shares:
         return [0.0] * (2 * dims + 4)
-    m: list[float] = (val @ _moment_table(shape)[idx]).tolist()
+    cells: list[int] = idx.tolist() if isinstance(idx, np.ndarray) else list(idx)
+    m = [_sum(col) for col in _products(cells, shares, shape)]
     mean = m[:dims]
-    # Elementwise IEEE operations and a correctly rounded sqrt: the same bits as NumPy's.
+    # Elementwise IEEE operations and a correctly rounded sqrt.
     sd = [math.sqrt(max(s2 - mu * mu, 0.0)) for s2, mu in zip(m[dims:], mean)]
-    return mean + sd + [float(val.size), float(val.max()), float(val @ val),
-                        -float(val @ np.log(val))]
+    concentration = _sum([v * v for v in shares])
+    peak = max(shares) if concentration == concentration else math.nan   # NaN: as NumPy's
+    return mean + sd + [float(len(shares)), peak, concentration,
+                        -_sum([v * _log(v) for v in shares])]
 
 
 def heatmap_moments(idx: NDArray[np.integer], val: ArrayLike, shape: tuple[int, ...],
