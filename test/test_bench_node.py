@@ -21,3 +21,19 @@ def test_fixation_stream_is_detected_online_as_offline(dims):
         if det is not None and i >= n:
             flags[i - n] = det.detected
     assert [flags[r] for r in sorted(flags)] == detected[sorted(flags)].tolist()
+
+
+def test_summary_pairs_each_round_with_its_own_echo():
+    from gaze_object_detector.bench.node_summary import paired_gaps, summary
+    from gaze_object_detector.bench.rates import RateResult
+
+    rows = []
+    for k, (echo, det) in enumerate([(1.2, 1.6), (2.0, 2.3), (1.4, 2.4)]):
+        rows += [RateResult('echo', 200.0, 600, 600, echo, 3.0, pass_=k),
+                 RateResult('detector', 200.0, 600, 600, det, 3.0, pass_=k),
+                 RateResult('detector', 1000.0, 600, 600, 9.0, 9.0, pass_=k)]
+    gaps = paired_gaps(rows)
+    assert gaps == pytest.approx([0.4, 0.3, 1.0])
+    text = '\n'.join(summary(rows))
+    # the medians' difference (2.3 - 1.4) and the paired median (0.4) both stand there
+    assert '+0.900 ms (goal <= +0.5)' in text and 'median +0.400 ms' in text

@@ -20,7 +20,7 @@ SPECIAL = [0.0, -0.0, 1.0, -1.0, np.inf, -np.inf, np.nan, -np.nan, 1e-45, -1e-45
 
 
 def _float32_greater(x: float, t: float) -> bool:
-    """What scikit-learn's trees do: the feature cast to float32, compared in float64."""
+    """Compare as scikit-learn's trees do: the feature cast to float32, then in float64."""
     with np.errstate(over='ignore'):
         return bool(np.float64(np.float32(x)) > t)
 

@@ -19,6 +19,14 @@ def _median(values: list[float]) -> float:
     return float(np.median(values)) if values else math.nan
 
 
+def paired_gaps(results: Sequence[RateResult], rate: float = 200.0) -> list[float]:
+    """Per round, the detector's p50 minus the echo floor's of the same round (ms)."""
+    p50 = {(r.target, r.pass_): r.p50_ms for r in results if r.rate == rate}
+    return [p50[('detector', k)] - p50[('echo', k)]
+            for k in sorted({k for _, k in p50})
+            if ('detector', k) in p50 and ('echo', k) in p50]
+
+
 def summary(results: Sequence[RateResult]) -> list[str]:
     """Compare the targets of ``bench node`` (a list of ``RateResult``).
 
@@ -47,6 +55,11 @@ def summary(results: Sequence[RateResult]) -> list[str]:
                       f'= echo floor {echo.p50_ms:.3f} ms {det.p50_ms - echo.p50_ms:+.3f} ms '
                       f'(goal <= +0.5), p99 {det.p99_ms:.3f} ms (goal < 5); CPU '
                       f'{100 * det.cpu_share:.1f}% vs {100 * echo.cpu_share:.1f}% of one core']
+        pairs = paired_gaps(results)
+        if len(pairs) > 1:
+            lines.append('  per round, detector - echo of the same round: ' + ', '.join(
+                f'{d:+.3f}' for d in pairs) + f' ms; median {_median(pairs):+.3f} ms (each '
+                'pair shares its load: the steadier figure on a shared machine)')
     plain, fast_top, fast = best(PLAIN), best('detector'), at(PLAIN, 200.0)
     if det and fast:
         rates = (f'{fast_top.rate / plain.rate - 1:+.0%} ({fast_top.rate:.0f} vs '

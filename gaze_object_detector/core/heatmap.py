@@ -23,7 +23,7 @@ from typing import Any
 from gaze_object_detector.core.errors import FeatureConfigError
 from gaze_object_detector.core.event_windows import stream_events
 from gaze_object_detector.core.events import event_names, EventConfig
-from gaze_object_detector.core.sparse import Csr
+from gaze_object_detector.core.sparse import append_columns, Csr
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -215,7 +215,12 @@ class SlidingHeatmap:
     def __init__(self, config: FeatureConfig) -> None:
         """Create an empty window for ``config``."""
         self.config = config
+        # The counts live in ``_nonzero`` (cell -> count); the NumPy array ``_counts`` is
+        # brought up to date only when read (a NumPy scalar update costs several us cold,
+        # at every sample), ``_counts_set`` its non-zero cells.
         self._counts = np.zeros(config.n_cells, dtype=np.int64)
+        self._counts_set: list[int] = []
+        self._counts_fresh = True
         self._nonzero: dict[int, int] = {}
         self._cells: deque[int] = deque()
         self._times: deque[int] = deque()
@@ -286,9 +291,9 @@ class SlidingHeatmap:
             if len(self._cells) > window:
                 evicted = self._evict()
                 if self._dense_n == window:
-                    counts, dense = self._counts, self._dense
-                    dense[cell] = int(counts[cell]) / window
-                    dense[evicted] = int(counts[evicted]) / window
+                    nonzero, dense = self._nonzero, self._dense
+                    dense[cell] = nonzero.get(cell, 0) / window
+                    dense[evicted] = nonzero.get(evicted, 0) / window
             else:
                 self._dense_n = -1
         else:
@@ -301,13 +306,13 @@ class SlidingHeatmap:
     def _add(self, cell: int, t_ns: int) -> None:
         self._cells.append(cell)
         self._times.append(t_ns)
-        self._counts[cell] += 1
+        self._counts_fresh = False
         self._nonzero[cell] = self._nonzero.get(cell, 0) + 1
 
     def _evict(self) -> int:
         cell = self._cells.popleft()
         self._times.popleft()
-        self._counts[cell] -= 1
+        self._counts_fresh = False
         left = self._nonzero[cell] - 1
         if left:
             self._nonzero[cell] = left
@@ -317,16 +322,26 @@ class SlidingHeatmap:
 
     def reset(self) -> None:
         """Empty the window (counters of invalid/pushed samples are kept)."""
-        for cell in self._nonzero:
-            self._counts[cell] = 0
+        self._counts_fresh = False
         self._nonzero.clear()
         self._cells.clear()
         self._times.clear()
         self._dense_n = -1
 
+    def _count_array(self) -> NDArray[np.int64]:
+        """Return the counts as the array ``_counts``, updated here (O(occupied cells))."""
+        counts = self._counts
+        if not self._counts_fresh:
+            nonzero = self._nonzero
+            counts[self._counts_set] = 0
+            self._counts_set = list(nonzero)
+            counts[self._counts_set] = list(nonzero.values())
+            self._counts_fresh = True
+        return counts
+
     def counts(self) -> NDArray[np.int64]:
         """Return a copy of the cell counts, int64, flattened."""
-        return self._counts.copy()
+        return self._count_array().copy()
 
     def features(self, out: NDArray[np.float32] | None = None) -> NDArray[np.float32]:
         """Normalised dense feature vector (float32); all zeros for an empty window.
@@ -343,13 +358,13 @@ class SlidingHeatmap:
             if n == 0:
                 out[:] = 0.0
             else:
-                np.divide(self._counts, n, out=out, casting='unsafe')
+                np.divide(self._count_array(), n, out=out, casting='unsafe')
             return out
         if self._dense_n != n:
             if n == 0:
                 self._dense[:] = 0.0
             else:
-                np.divide(self._counts, n, out=self._dense, casting='unsafe')
+                np.divide(self._count_array(), n, out=self._dense, casting='unsafe')
             self._dense_n = n
         return self._dense
 
@@ -359,7 +374,7 @@ class SlidingHeatmap:
         if not n:
             return np.zeros(0, np.int64), np.zeros(0, np.float32)
         idx = np.fromiter(sorted(self._nonzero), dtype=np.int64, count=len(self._nonzero))
-        values = (self._counts[idx] / n).astype(np.float32)
+        values = (self._count_array()[idx] / n).astype(np.float32)
         return idx, values
 
     def shares(self) -> tuple[list[int], list[float]]:
@@ -372,7 +387,7 @@ class SlidingHeatmap:
 
     def image(self) -> NDArray[np.uint8]:
         """Render the window as 8-bit grey levels (rows y, columns x; depth summed)."""
-        grid = self._counts.reshape(self.config.shape)
+        grid = self._count_array().reshape(self.config.shape)
         if self.config.dims == 3:
             grid = grid.sum(axis=2)
         peak = grid.max()
@@ -428,16 +443,3 @@ def featurize_arrays(gaze_t: np.ndarray, gaze_xyz: np.ndarray, frame_t: np.ndarr
         events = stream_events(gaze_t, gaze_xyz, valid, ev_start, end, ev, config.dims)
         X = append_columns(X, events.astype(np.float32))
     return X, v_t[start], frames, v_t[end - 1]
-
-
-def append_columns(X: Csr, dense: np.ndarray) -> Csr:
-    """Return ``X`` with the non-zero entries of ``dense`` (one row per row) as new columns."""
-    n, width = X.shape
-    e_rows, e_cols = np.nonzero(dense)
-    rows = np.concatenate([np.repeat(np.arange(n), np.diff(X.indptr)), e_rows])
-    order = np.argsort(rows, kind='stable')   # per row: the cells, then the new columns
-    indices = np.concatenate([X.indices.astype(np.int32), (e_cols + width).astype(np.int32)])
-    data = np.concatenate([X.data, dense[e_rows, e_cols].astype(X.data.dtype)])
-    indptr = np.zeros(n + 1, np.int64)
-    np.cumsum(np.bincount(rows, minlength=n), out=indptr[1:])
-    return Csr(indptr, indices[order], data[order], (n, width + dense.shape[1]))

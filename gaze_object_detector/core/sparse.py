@@ -231,3 +231,16 @@ class Csr:
         return Csr(indptr, np.concatenate([p.indices for p in parts]),
                    np.concatenate([p.data for p in parts]),
                    (sum(p.shape[0] for p in parts), cols))
+
+
+def append_columns(X: Csr, dense: NDArray[np.generic]) -> Csr:
+    """Return ``X`` with the non-zero entries of ``dense`` (one row per row) as new columns."""
+    n, width = X.shape
+    e_rows, e_cols = np.nonzero(dense)
+    rows = np.concatenate([np.repeat(np.arange(n), np.diff(X.indptr)), e_rows])
+    order = np.argsort(rows, kind='stable')   # per row: the cells, then the new columns
+    indices = np.concatenate([X.indices.astype(np.int32), (e_cols + width).astype(np.int32)])
+    data = np.concatenate([X.data, dense[e_rows, e_cols].astype(X.data.dtype)])
+    indptr = np.zeros(n + 1, np.int64)
+    np.cumsum(np.bincount(rows, minlength=n), out=indptr[1:])
+    return Csr(indptr, indices[order], data[order], (n, width + dense.shape[1]))
