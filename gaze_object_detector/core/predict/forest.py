@@ -127,17 +127,17 @@ class LeanForest(LeanModel):
 
         At 200 Hz every window runs cold (the caches are others' between samples), so
         what counts is how many memory lines a walk touches. Node ``i`` is three C ints
-        at ``3 i``: its threshold's order key (a leaf: its first value's offset), its
-        feature (-1: leaf) and ``3 x`` its right child; the left child is the next node
+        at ``3 i``: its feature (-1: leaf), its threshold's order key (a leaf: its first
+        value's offset) and ``3 x`` its right child; the left child is the next node
         (pre-order), mostly on the same line. The leaves' values are one float64 array.
         """
         if 3 * len(self.left) >= 2**31 or self.value.size >= 2**31:
             raise ValueError('too many tree nodes for the packed walk')
         leaf = ~self.internal
         nodes = np.empty((len(self.left), 3), np.int64)
-        nodes[:, 0] = np.where(leaf, (np.cumsum(leaf) - 1) * self.n_out,
+        nodes[:, 0] = np.where(leaf, -1, self.feature)
+        nodes[:, 1] = np.where(leaf, (np.cumsum(leaf) - 1) * self.n_out,
                                _threshold_keys(self.threshold))
-        nodes[:, 1] = np.where(leaf, -1, self.feature)
         nodes[:, 2] = np.where(leaf, 0, 3 * self.right)
         return (array('i', nodes.ravel().tolist()), array('d', self.value[leaf].ravel().tolist()),
                 [3 * r for r in self._roots])
@@ -200,19 +200,36 @@ class LeanForest(LeanModel):
         """One window given by the :func:`order_keys` of its moment features."""
         assert self._walk is not None, 'predict_keys needs a moments forest'
         nodes, values, roots = self._walk
-        n_out = self.n_out
-        total = [0.0] * n_out
+        leaves = []
         for node in roots:  # pre-order: the left child is the next node
-            f = nodes[node + 1]
+            f = nodes[node]
             while f >= 0:
-                if keys[f] > nodes[node]:
+                if keys[f] > nodes[node + 1]:
                     node = nodes[node + 2]
                 else:
                     node += 3
-                f = nodes[node + 1]
-            k = nodes[node]
-            for j in range(n_out):  # sequential sums in tree order, as sklearn
-                total[j] += values[k + j]
+                f = nodes[node]
+            leaves.append(nodes[node + 1])
+        # Sequential sums in tree order, as scikit-learn (not sum(): 3.12 compensates).
+        if self.n_out == 2:
+            t0 = t1 = 0.0
+            for k in leaves:
+                t0 += values[k]
+                t1 += values[k + 1]
+            total = [t0, t1]
+        elif self.n_out == 4:
+            t0 = t1 = t2 = t3 = 0.0
+            for k in leaves:
+                t0 += values[k]
+                t1 += values[k + 1]
+                t2 += values[k + 2]
+                t3 += values[k + 3]
+            total = [t0, t1, t2, t3]
+        else:
+            total = [0.0] * self.n_out
+            for j in range(self.n_out):
+                for k in leaves:
+                    total[j] += values[k + j]
         if self.classifier:
             p0, p1 = total[0] / self.n_trees, total[1] / self.n_trees
             return p1, p1 > p0
