@@ -122,8 +122,8 @@ def test_overlay_draws_gaze_and_box_on_bridged_frames(kind: str) -> None:
         for k in range(40):        # then a fixation up to and past the frame
             _gaze(fake, ts - 0.15 + k * 0.005, 80.0, 60.0)
         fake.send_frame(ts, _grey_jpeg(), W, H)
-        wait_until(lambda: got['overlay'] and got['compressed'] and got['raw'],
-                   what='the overlay image')
+        wait_until(lambda: got['overlay'] and got['compressed'] and got['raw']
+                   and got['overlay_jpeg'], what='the overlay image, raw and compressed')
         frame = got['compressed'][-1]
         assert frame.format == 'jpeg' and abs(_stamp(frame) - t_ros) < 2 * MS
         raw = got['raw'][-1]
