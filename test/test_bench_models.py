@@ -8,9 +8,9 @@ import re
 from gaze_object_detector.bench.models import _BundleTiming, bench_bundle, bench_bundles
 from gaze_object_detector.resources import default_bundle_path
 
-LINE = (r'(\d+) windows, fastest of 2 interleaved passes: features \(sparse\) ([\d.]+) us \+ '
-        r'classifier and regressor ([\d.]+) us = ([\d.]+) us per window wall clock.*, '
-        r'([\d.]+) us CPU time')
+LINE = (r'(\d+) windows, fastest of 2 interleaved passes: features \(cells, events\) '
+        r'([\d.]+) us \+ classifier and regressor ([\d.]+) us = ([\d.]+) us per window '
+        r'wall clock.*, ([\d.]+) us CPU time')
 
 
 def test_bench_bundle_reports_features_models_and_their_sum() -> None:

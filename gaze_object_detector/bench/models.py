@@ -1,6 +1,7 @@
 """``bench models``: the paper's resource table, scikit-learn vs the lean predict.
 
-Also times the shipped bundles online (``SlidingHeatmap.sparse()`` + lean predict).
+Also times the shipped bundles online: one window as the node's ``OnlineDetector.evaluate``
+takes it (the heatmap's cells and the event features, then ``Bundle.predict_window``).
 """
 
 from __future__ import annotations
@@ -8,6 +9,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 import time
+from typing import Any
 
 from gaze_object_detector.core.heatmap import FeatureConfig
 from gaze_object_detector.core.labels import labelled_windows
@@ -90,7 +92,7 @@ def bench_bundle(path: Path | str, n_windows: int = 2000, seed: int = 0,
 
 def bench_bundles(paths: list[Path | str] | list[Path], n_windows: int = 2000, seed: int = 0,
                   repeats: int = 5) -> list[str]:
-    """Time one window of each bundle online: ``SlidingHeatmap.sparse()`` + lean predict.
+    """Time one window of each bundle online, as ``OnlineDetector.evaluate`` runs it.
 
     The windows are those of a simulated recording fed sample by sample; the budget line
     compares with 0.1 ms per window (200 Hz leaves 5 ms per sample). Each timed loop
@@ -106,12 +108,16 @@ def bench_bundles(paths: list[Path | str] | list[Path], n_windows: int = 2000, s
     return [timing.line(max(1, repeats)) for timing in timings]
 
 
+def _always(flag: bool, score: float) -> bool:
+    return True
+
+
 class _BundleTiming:
     """The windows of one bundle and the fastest pass of its two timed loops so far."""
 
     def __init__(self, path: Path | str, n_windows: int, seed: int) -> None:
         from gaze_object_detector.core.bundle import load_bundle
-        from gaze_object_detector.core.events import SlidingEvents, with_events
+        from gaze_object_detector.core.events import SlidingEvents
         from gaze_object_detector.core.heatmap import SlidingHeatmap
         from gaze_object_detector.data.simulate.dataset import simulate_recordings
 
@@ -121,8 +127,7 @@ class _BundleTiming:
         hm = self.hm = SlidingHeatmap(cfg)
         ev = self.ev = None if cfg.events is None else SlidingEvents(
             cfg.events, cfg.window, cfg.window_s, cfg.dims == 3)
-        self.with_events = with_events
-        self.windows = []
+        self.windows: list[tuple[Any, Any, list[float] | None]] = []
         step = max(1, len(rec.gaze_t) // n_windows)
         t_push = 0.0
         for i, (t, (x, y, z)) in enumerate(zip(rec.gaze_t.tolist(), rec.gaze_xyz.tolist())):
@@ -131,23 +136,25 @@ class _BundleTiming:
                 ev.push(int(t), x, y, z)
                 t_push += time.perf_counter() - t0
             if hm.full and i % step == 0:
-                self.windows.append(hm.sparse() if ev is None else
-                                    with_events(*hm.sparse(), cfg.n_cells, ev.features()))
+                self.windows.append((*self._cells(), None if ev is None else ev.features()))
         self.t_push = t_push / len(rec.gaze_t)
         self.best = [math.inf] * 4   # features wall, CPU; models wall, CPU (s per window)
 
+    def _cells(self) -> tuple[Any, Any]:
+        """Return the window's cells as ``OnlineDetector.evaluate`` takes them."""
+        return self.hm.shares() if self.bundle.reads_summary else self.hm.sparse()
+
     def _features(self) -> None:
-        hm, ev, n_cells, with_events = self.hm, self.ev, self.config.n_cells, self.with_events
+        cells, ev = self._cells, self.ev
         for _ in self.windows:
-            if ev is None:
-                hm.sparse()
-            else:
-                with_events(*hm.sparse(), n_cells, ev.features())
+            cells()
+            if ev is not None:
+                ev.features()
 
     def _models(self) -> None:
-        predict = self.bundle.predict_sparse_one
-        for idx, val in self.windows:
-            predict(idx, val)
+        predict = self.bundle.predict_window
+        for idx, val, events in self.windows:   # the box too, as for a detected window
+            predict(idx, val, events, None, _always)
 
     def one_pass(self) -> None:
         """Time each loop once; keep the fastest."""
@@ -165,7 +172,7 @@ class _BundleTiming:
         events = ('' if self.ev is None else "; plus the events' update per sample "
                   f'{self.t_push * 1e6:.1f} us (every sample, evaluated or not)')
         return (f'bundle {self.path}: {self.config.describe()}; {len(self.windows)} windows, '
-                f'fastest of {repeats} interleaved passes: features (sparse) '
+                f'fastest of {repeats} interleaved passes: features (cells, events) '
                 f'{t_feat * 1e6:.1f} us + classifier and regressor {t_pred * 1e6:.1f} us '
                 f'= {total:.1f} us per window wall clock ({total / 100:.2f} x the 0.1 ms '
                 f'budget), {cpu:.1f} us CPU time ({cpu / 100:.2f} x){events}')
