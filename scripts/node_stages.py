@@ -8,9 +8,13 @@ its event features, then
 the regressor). With ``--gap-ms`` (default 5) the process sleeps between samples, as the
 node does between messages at 200 Hz: the code then runs cold, which is what the node's
 latency sees (several times the cost of a tight loop, ``--gap-ms 0``). Prints the median
-per stage in microseconds.
+per stage in microseconds, then the median of ``OnlineDetector.push`` as a whole (the
+node's call: the stages plus the schedule, the result and its box), timed in a run of
+its own. ``--whole-only`` times only that (it needs nothing newer than ``push`` returning
+what happened, so it also runs against an older checkout on ``PYTHONPATH``).
 
     python scripts/node_stages.py [--model BUNDLE.npz] [--samples 1500] [--gap-ms 5]
+                                  [--whole-only]
 """
 
 from __future__ import annotations
@@ -66,18 +70,46 @@ def stage_times(model: str, samples: int, gap_s: float) -> dict[str, float]:
     return {name: float(np.median(v)) / 1e3 for name, v in times.items()}
 
 
+def push_time(model: str, samples: int, gap_s: float) -> float:
+    """Return the median time (us) of ``OnlineDetector.push`` of an evaluated sample."""
+    bundle = load_bundle(model)
+    xyz, _, _ = fixation_stream(bundle)
+    online = OnlineDetector(bundle)
+    clock = time.perf_counter_ns
+    times = []
+    warm = bundle.config.window + 100
+    for i in range(samples + warm):
+        if gap_s and i >= warm:
+            time.sleep(gap_s)
+        x, y, z = (float(v) for v in xyz[i % len(xyz)])
+        start = clock()
+        pushed = online.push(10**12 + i * 5_000_000, x, y, z)
+        took = clock() - start
+        if i >= warm and pushed.detection is not None:
+            times.append(took)
+    return float(np.median(times)) / 1e3
+
+
 def main() -> None:
     """Print the stage medians."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('--model', default=str(default_bundle_path()))
     parser.add_argument('--samples', type=int, default=1500)
     parser.add_argument('--gap-ms', type=float, default=5.0)
+    parser.add_argument('--whole-only', action='store_true')
     args = parser.parse_args()
+    if args.whole_only:
+        whole = push_time(args.model, args.samples, args.gap_ms / 1e3)
+        print(f'{args.samples} samples, {args.gap_ms:g} ms apart: OnlineDetector.push '
+              f'{whole:.1f} us (median)')
+        return
     medians = stage_times(args.model, args.samples, args.gap_ms / 1e3)
     print(f'{args.samples} samples, {args.gap_ms:g} ms apart, median us per stage:')
     for name, value in medians.items():
         print(f'  {name:22s} {value:8.1f}')
     print(f'  {"total":22s} {sum(medians.values()):8.1f}')
+    whole = push_time(args.model, args.samples, args.gap_ms / 1e3)
+    print(f'OnlineDetector.push as a whole (a run of its own): {whole:8.1f}')
 
 
 if __name__ == '__main__':

@@ -81,6 +81,7 @@ def _node_stages(tmp_path, datasets):
     for stage in ('heatmap push', 'events push', 'summary + classifier', 'regressor',
                   'total'):
         assert f'  {stage} ' in out, out
+    assert 'OnlineDetector.push as a whole (a run of its own): ' in out, out
 
 
 def _fixation_prior(tmp_path, datasets):
