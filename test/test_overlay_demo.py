@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 
 from gaze_object_detector.bags import format as bag
 from gaze_object_detector.cli.main import main
+from gaze_object_detector.core.errors import OutputError
 from gaze_object_detector.data.simulate.scene import OBJECT_FILL
 from gaze_object_detector.data.simulate.simulation import simulate_recording
 from gaze_object_detector.render.overlay import BOX, GAZE, TRAIL
@@ -88,6 +90,12 @@ def test_demo_overlay_frames_follow_the_published_detections(bags, tmp_path) -> 
                if t < t_still]
     assert not any(_near(f, BOX, 0).sum() > 10 and _near(f, OBJECT_FILL, 20).sum() > 10
                    and _near(f, GAZE, 40).sum() > 10 for f in earlier)
+    # With no published box anywhere, no frame is complete: one clear error, no file.
+    nothing = dataclasses.replace(result, eval_detected=np.zeros_like(result.eval_detected))
+    with pytest.raises(OutputError, match='no scene frame with the gaze, a published box and '
+                                          'the object in view to draw in'):
+        write_overlay(nothing, tmp_path / 'none.png', scale=1.0)
+    assert not list(tmp_path.glob('*none*'))
     mp4 = write_overlay(result, tmp_path / 'overlay.mp4', seconds=2.0)
     av = pytest.importorskip('av')
     with av.open(str(mp4)) as container:
