@@ -28,7 +28,7 @@ import sys
 import tempfile
 
 from gaze_object_detector.cli.main import main as cli
-from gaze_object_detector.core.bundle import load_bundle
+from gaze_object_detector.core.bundle import load_bundle, save_bundle
 from gaze_object_detector.core.labels import labelled_windows
 from gaze_object_detector.data.simulate.dataset import simulate_recordings
 import numpy as np
@@ -79,7 +79,21 @@ def train(name: str, data: Path, out: Path, cv: int) -> Path:
     print('$ gaze-object-detector ' + ' '.join(args), flush=True)
     if cli(args) != 0:
         raise SystemExit(f'make_models: train failed for {name}')
-    return out / f'{name}.npz'
+    return stamp(out / f'{name}.npz', name)
+
+
+def stamp(path: Path, name: str) -> Path:
+    """Store in the bundle the command that makes it again (``made_by``); return its path.
+
+    Its ``command`` is the ``train`` run on this script's temporary data folders; this one
+    re-simulates them and can be run as it stands.
+    """
+    bundle = load_bundle(path)
+    bundle.metadata['made_by'] = (f'python scripts/make_models.py --only {name} (simulated '
+                                  f'{CAMERAS[name.rsplit("_", 1)[0]]} data: walk seed '
+                                  f'{SCENARIOS["walk"]}, tabletop seed '
+                                  f'{SCENARIOS["tabletop"]})')
+    return save_bundle(bundle, path)
 
 
 def compare(shipped: Path, fresh: Path) -> list[str]:

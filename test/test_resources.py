@@ -116,3 +116,16 @@ def test_predict_refuses_another_resolution_unless_allowed(models_dir, tmp_path,
                                    atol=1e-6)
     with pytest.raises(FeatureConfigError, match='1280x720'):   # the library call too
         predict_csv(bundle, data, tmp_path / 'q.csv')
+
+
+def test_every_shipped_bundle_names_the_command_that_makes_it_again(capsys):
+    paths = sorted(default_bundle_path(3).parent.glob('*.npz'))
+    assert len(paths) == 6
+    for path in paths:
+        meta = load_bundle(path).metadata
+        assert meta['training']['simulated'] is True
+        made_by = meta['made_by']
+        assert made_by.startswith(f'python scripts/make_models.py --only {path.stem} '
+                                  '(simulated '), made_by
+        assert main(['bundle', str(path)]) == 0
+        assert f'made by: {made_by}' in capsys.readouterr().out

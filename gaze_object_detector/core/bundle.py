@@ -154,10 +154,9 @@ class Bundle:
 
         The numbers of :meth:`predict_sparse_one` on the window's row (its cells, then its
         non-zero event features, float32), without building that row when both models read
-        the window summary. ``idx``, ``val``: ``SlidingHeatmap.sparse()`` (plain lists of
-        ``shares()`` if :attr:`reads_summary`); ``events``: ``SlidingEvents.features()``
-        (None without); ``decide(raw flag, score)`` gives the flag to publish (the flag
-        filter). The box (normalised ``cx, cy, w, h``) is None when the flag is off.
+        the window summary. ``idx``, ``val``: ``SlidingHeatmap.sparse()`` (``shares()`` if
+        :attr:`reads_summary`); ``events``: ``SlidingEvents.features()`` (None without);
+        ``decide(raw flag, score)``: the flag to publish; the box is None when it is off.
         """
         if self._moments is not None:
             x = self._moments[0].window_features(idx, val, events)
@@ -218,8 +217,9 @@ class Bundle:
             lines.append(f'trained on: {len(train.get("recordings", []))} recordings, '
                          f'{train.get("windows")} windows ({train.get("positive")} with an '
                          f'object), simulated={train.get("simulated")}')
-        if meta.get('command'):
-            lines.append(f'command: {meta["command"]}')
+        for key in ('made_by', 'command'):   # made_by: scripts/make_models.py's bundles
+            if meta.get(key):
+                lines.append(f'{key.replace("_", " ")}: {meta[key]}')
         lines.append(f'operating point: detected = score > {self._threshold:.4g}'
                      if self._threshold is not None else
                      "operating point: the classifier's own rule (score > 0.5)")
