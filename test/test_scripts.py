@@ -84,6 +84,15 @@ def _node_stages(tmp_path, datasets):
     assert 'OnlineDetector.push as a whole (a run of its own): ' in out, out
 
 
+def _probe_motion_direction(tmp_path, datasets):
+    out = _run([sys.executable, SCRIPTS / 'probe_motion_direction.py', '--recordings', '2',
+                '--minutes', '0.5'])
+    for dims in ('2D', '3D'):
+        assert f'{dims} walk, each feature alone: radial_speed ' in out, out
+        assert f'{dims} with direction: frame AUC within walk ' in out, out
+        assert 'tabletop -> walk' in out, out
+
+
 def _fixation_prior(tmp_path, datasets):
     out = _run([sys.executable, SCRIPTS / 'fixation_prior.py', datasets['walk'],
                 datasets['tabletop'], '--stride', '8'])
@@ -94,6 +103,7 @@ def _fixation_prior(tmp_path, datasets):
 
 CASES = {'eval_events.py': _eval_events, 'fixation_prior.py': _fixation_prior,
          'probe_feature_sets.py': _probe_feature_sets, 'node_stages.py': _node_stages,
+         'probe_motion_direction.py': _probe_motion_direction,
          'cluster_bench.py': _cluster_bench, 'feature_subsets.py': _feature_subsets,
          'paper_grid.sh': _paper_grid}
 
