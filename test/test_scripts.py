@@ -93,6 +93,15 @@ def _probe_motion_direction(tmp_path, datasets):
         assert 'tabletop -> walk' in out, out
 
 
+def _probe_capacity(tmp_path, datasets):
+    out = _run([sys.executable, SCRIPTS / 'probe_capacity.py', '--recordings', '2',
+                '--minutes', '0.5', '--dims', '2', '--folds', '2'])
+    assert '2D: 19 summary columns' in out, out
+    for name in ('(shipped)', 'forest 200 trees, leaf 20', 'gradient boosting (defaults)'):
+        assert f'{name}: frame AUC within walk ' in out, out
+    assert out.count('tabletop -> walk') == 5, out
+
+
 def _fixation_prior(tmp_path, datasets):
     out = _run([sys.executable, SCRIPTS / 'fixation_prior.py', datasets['walk'],
                 datasets['tabletop'], '--stride', '8'])
@@ -104,6 +113,7 @@ def _fixation_prior(tmp_path, datasets):
 CASES = {'eval_events.py': _eval_events, 'fixation_prior.py': _fixation_prior,
          'probe_feature_sets.py': _probe_feature_sets, 'node_stages.py': _node_stages,
          'probe_motion_direction.py': _probe_motion_direction,
+         'probe_capacity.py': _probe_capacity,
          'cluster_bench.py': _cluster_bench, 'feature_subsets.py': _feature_subsets,
          'paper_grid.sh': _paper_grid}
 

@@ -306,14 +306,16 @@ def _run_learning_curve(args: argparse.Namespace) -> int:
 
 
 def _run_predict(args: argparse.Namespace) -> int:
+    from gaze_object_detector.learning.scoring import summary_lines
     from gaze_object_detector.learning.training import predict_csv
 
-    n = predict_csv(args.bundle, args.dataset, args.out,
+    pred = predict_csv(args.bundle, args.dataset, args.out,
                     max_bytes=int(args.max_bundle_mb * 1e6), force=args.force,
                     threshold=args.threshold,
                     allow_resolution_mismatch=args.allow_resolution_mismatch,
                     warn=lambda line: print(f'warning: {line}', file=sys.stderr))
-    print(f'predict: {n} windows -> {args.out}')
+    print(f'predict: {len(pred)} windows -> {args.out}')
+    print('\n'.join(summary_lines(pred)))
     return 0
 
 

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 from collections.abc import Callable
 import csv
-import dataclasses
 from pathlib import Path
 import time
 from typing import Any, TYPE_CHECKING
@@ -24,6 +23,7 @@ from gaze_object_detector.learning.methods import (check, describe_estimator, ex
 from gaze_object_detector.learning.operating import (choose_operating, CLASSIFIER_METRICS,
                                                      classifier_scores, fold_metrics)
 from gaze_object_detector.learning.prior import prior_recipe
+from gaze_object_detector.learning.scoring import predict_recording, Predictions
 from gaze_object_detector.learning.sparse import to_scipy
 import numpy as np
 
@@ -243,31 +243,30 @@ def train_bundle(dataset: Path | str | list[Path],
     return bundle
 
 
-def _prediction_rows(rec: Recording, bundle: Bundle,
-                     threshold: float | None) -> list[list[object]]:
-    # At the recording's own size: the same as the bundle's, or an allowed mismatch.
-    config = dataclasses.replace(bundle.config, width=rec.width, height=rec.height)
-    win = labelled_windows([rec], config)
-    if not len(win):
-        return []
-    score, detected, norm = bundle.predict(win.X, threshold=threshold)
-    scale = np.array([rec.width, rec.height, rec.width, rec.height], np.float64)
-    px, truth = norm * scale, win.box * scale
-    return [[rec.recording_id, int(win.t_end[i]), f'{score[i]:.6f}', int(detected[i]),
-             *(f'{v:.2f}' for v in px[i]), int(win.label[i]),
-             *('' if not np.isfinite(v) else f'{v:.2f}' for v in truth[i])]
-            for i in range(len(win))]
+def _prediction_rows(p: Predictions, width: int, height: int) -> list[list[object]]:
+    scale = np.array([width, height, width, height], np.float64)
+    px, truth = p.box * scale, p.true_box * scale
+    return [[p.recording[i], int(p.t_end[i]), f'{p.score[i]:.6f}', int(p.detected[i]),
+             *(f'{v:.2f}' for v in px[i]), int(p.label[i]),
+             *('' if not np.isfinite(v) else f'{v:.2f}' for v in truth[i]),
+             int(p.frame_label[i]), int(p.flag[i]), int(p.protocol[i])]
+            for i in range(len(p))]
 
 
 def predict_csv(bundle_path: Path | str, dataset: Path | str, out: Path | str,
                 max_bytes: int | None = None, force: bool = False,
                 threshold: float | None = None, allow_resolution_mismatch: bool = False,
-                warn: Callable[[str], None] | None = None) -> int:
+                warn: Callable[[str], None] | None = None) -> Predictions:
     """Predict every window of a dataset with a bundle; write one CSV row per window.
 
     Columns: recording, t_end (ns), score, detected, cx, cy, w, h (pixels), then the
-    ground truth (true_label, true_cx .. true_h; empty where no box). ``detected`` is
+    ground truth (true_label, true_cx .. true_h; empty where no box), then
+    true_frame_label (the newest scene frame has a box), flag (what the node publishes:
+    ``detected`` through the bundle's flag filter, each recording in time order) and
+    protocol (1: the window overlaps a calibration/validation phase). ``detected`` is
     ``score > threshold`` (``threshold``, else the bundle's, else the classifier's rule).
+    Returns the predictions (:mod:`~gaze_object_detector.learning.scoring`), whose
+    ``summary_lines`` ``predict`` prints.
 
     A recording at another resolution than the bundle's is refused unless
     ``allow_resolution_mismatch``: then its gaze is binned relative to its own size (the
@@ -290,6 +289,7 @@ def predict_csv(bundle_path: Path | str, dataset: Path | str, out: Path | str,
     bundle = load_bundle(bundle_path, max_bytes=max_bytes or DEFAULT_MAX_BYTES)
     trained = f'{bundle.config.width}x{bundle.config.height}'
     rows: list[list[Any]] = []
+    parts: list[Predictions] = []
     mismatched: list[str] = []
     for rec in read_dataset(dataset):
         if f'{rec.width}x{rec.height}' != trained:
@@ -299,7 +299,10 @@ def predict_csv(bundle_path: Path | str, dataset: Path | str, out: Path | str,
                     f'{bundle_path} was trained on {trained}; use a bundle of this camera, or '
                     '--allow-resolution-mismatch (gaze binned relative to the recording)')
             mismatched.append(f'{rec.recording_id} ({rec.width}x{rec.height})')
-        rows += _prediction_rows(rec, bundle, threshold)
+        part = predict_recording(rec, bundle, threshold)
+        if len(part):
+            parts.append(part)
+            rows += _prediction_rows(part, rec.width, rec.height)
     if mismatched:
         (warn or warnings.warn)(
             f'resolution mismatch allowed: bundle {bundle_path} was trained on {trained}; '
@@ -312,6 +315,7 @@ def predict_csv(bundle_path: Path | str, dataset: Path | str, out: Path | str,
     with atomic_file(Path(out), 'w', newline='') as fh:
         w = csv.writer(fh)
         w.writerow(['recording', 't_end', 'score', 'detected', 'cx', 'cy', 'w', 'h',
-                    'true_label', 'true_cx', 'true_cy', 'true_w', 'true_h'])
+                    'true_label', 'true_cx', 'true_cy', 'true_w', 'true_h',
+                    'true_frame_label', 'flag', 'protocol'])
         w.writerows(rows)
-    return len(rows)
+    return Predictions.concat(parts)

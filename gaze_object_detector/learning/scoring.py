@@ -1,0 +1,138 @@
+"""A bundle's answers on labelled recordings, and the summary ``predict`` prints of them.
+
+Per window (one per scene frame, as the node evaluates): the score, the raw flag
+``score > threshold``, the flag the node publishes (the bundle's flag filter run over each
+recording in time order), both labels and whether the window overlaps a protocol phase
+(calibration / validation, ``recording.json`` ``protocol``). The summary judges the
+published flag against the frame label ("looking at an object now", what the node
+answers) and the raw flag against the paper's window label, each beside its majority
+baseline, balanced accuracy and ROC AUC. No ROS.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import TYPE_CHECKING
+
+from gaze_object_detector.core.flag_filter import FlagFilter
+from gaze_object_detector.core.labels import labelled_windows, outside_intervals, \
+    protocol_intervals
+from gaze_object_detector.core.metrics import binary_metrics, pooled_flips_per_minute
+from gaze_object_detector.learning.operating import filter_flags
+import numpy as np
+from numpy.typing import NDArray
+
+if TYPE_CHECKING:
+    from gaze_object_detector.core.bundle import Bundle
+    from gaze_object_detector.data.recording import Recording
+
+
+@dataclasses.dataclass
+class Predictions:
+    """Per-window answers and truth of one or more recordings (equal-length arrays)."""
+
+    recording: NDArray[np.str_]
+    t_end: NDArray[np.int64]
+    score: NDArray[np.float64]
+    detected: NDArray[np.bool_]      # score > threshold (the raw flag)
+    flag: NDArray[np.bool_]          # after the bundle's flag filter: what the node publishes
+    box: NDArray[np.float64]         # normalised cx, cy, w, h
+    label: NDArray[np.int8]          # the paper's window label
+    frame_label: NDArray[np.int8]    # the newest scene frame has a box
+    true_box: NDArray[np.float64]    # normalised; NaN where the window has none
+    protocol: NDArray[np.bool_]      # the window overlaps a protocol phase
+
+    def __len__(self) -> int:
+        """Return the number of windows."""
+        return len(self.t_end)
+
+    @classmethod
+    def concat(cls, parts: list[Predictions]) -> Predictions:
+        """Return the windows of several recordings joined, in order."""
+        fields = [f.name for f in dataclasses.fields(cls)]
+        return cls(**{f: np.concatenate([getattr(p, f) for p in parts]) for f in fields})
+
+    def take(self, rows: NDArray[np.bool_]) -> Predictions:
+        """Return the windows where ``rows`` is True."""
+        return Predictions(**{f.name: getattr(self, f.name)[rows]
+                              for f in dataclasses.fields(self)})
+
+
+def predict_recording(rec: Recording, bundle: Bundle,
+                      threshold: float | None = None) -> Predictions:
+    """Score every window of ``rec`` (binned at the recording's own size) with ``bundle``.
+
+    ``threshold``: as :meth:`Bundle.predict` (None: the bundle's). The published flag runs
+    the bundle's flag filter on ``score`` at that threshold; a bundle without a threshold
+    publishes the classifier's own answer (its filter, if any, then has no threshold to
+    smooth around and is not run).
+    """
+    config = dataclasses.replace(bundle.config, width=rec.width, height=rec.height)
+    win = labelled_windows([rec], config)
+    if not len(win):
+        none = np.zeros(0, bool)
+        return Predictions(win.recording, win.t_end, np.zeros(0), none, none,
+                           np.zeros((0, 4)), win.label, win.frame_label, np.zeros((0, 4)), none)
+    score, detected, norm = bundle.predict(win.X, threshold=threshold)
+    cut = bundle.threshold if threshold is None else threshold
+    if cut is None:
+        flag = np.asarray(detected, bool)
+    else:
+        flag = filter_flags(win.recording, win.t_end, np.asarray(score, np.float64), cut,
+                            FlagFilter(**bundle.flag_filter))
+    intervals = protocol_intervals(rec)
+    protocol = (~outside_intervals(win.t_first, win.t_end, intervals) if intervals
+                else np.zeros(len(win), bool))
+    return Predictions(win.recording, win.t_end, np.asarray(score, np.float64),
+                       np.asarray(detected, bool), flag, np.asarray(norm, np.float64),
+                       win.label, win.frame_label, np.asarray(win.box, np.float64), protocol)
+
+
+def _fmt(value: float) -> str:
+    return 'n/a' if math.isnan(value) else f'{value:.3f}'
+
+
+def _flips(p: Predictions, values: NDArray[np.bool_]) -> str:
+    rate = pooled_flips_per_minute([(p.t_end[p.recording == r], values[p.recording == r])
+                                    for r in dict.fromkeys(p.recording.tolist())])
+    return 'n/a' if math.isnan(rate) else f'{rate:.1f}'
+
+
+def _block(p: Predictions) -> list[str]:
+    frame = binary_metrics(p.frame_label, p.flag, p.score)
+    raw = binary_metrics(p.frame_label, p.detected, p.score)
+    window = binary_metrics(p.label, p.detected, p.score)
+    one_class = ' (one class only: AUC undefined)' if len(set(p.frame_label.tolist())) < 2 \
+        else ''
+    return [
+        f'  per scene frame ({int(p.frame_label.sum())} of {len(p)} with an object): '
+        f'ROC AUC {_fmt(frame["roc_auc"])}{one_class}',
+        f'    published flag: accuracy {_fmt(frame["accuracy"])} (majority baseline '
+        f'{_fmt(frame["majority"])})   balanced accuracy {_fmt(frame["balanced_accuracy"])}'
+        f'   precision {_fmt(frame["precision"])}   recall {_fmt(frame["recall"])}',
+        f'    raw flag (score > threshold): accuracy {_fmt(raw["accuracy"])}   balanced '
+        f'accuracy {_fmt(raw["balanced_accuracy"])}',
+        f'    flips per minute: published {_flips(p, p.flag)}, raw {_flips(p, p.detected)}, '
+        f'truth {_flips(p, p.frame_label.astype(bool))}',
+        f"  per window, the paper's label ({int(p.label.sum())} with an object): ROC AUC "
+        f'{_fmt(window["roc_auc"])}   raw flag: accuracy {_fmt(window["accuracy"])} '
+        f'(majority baseline {_fmt(window["majority"])})   balanced accuracy '
+        f'{_fmt(window["balanced_accuracy"])}',
+    ]
+
+
+def summary_lines(p: Predictions) -> list[str]:
+    """Return the figures ``predict`` prints: outside the protocol phases first, then all."""
+    lines: list[str] = []
+    n_rec = len(set(p.recording.tolist()))
+    if p.protocol.any():
+        outside = p.take(~p.protocol)
+        lines.append(f'outside the calibration/validation phases (what a deployment sees; '
+                     f'{len(outside)} of {len(p)} windows):')
+        lines += _block(outside) if len(outside) else ['  no window']
+        lines.append('all windows (the protocol phases are labelled "no object" although '
+                     'the wearer fixates a marker there):')
+    else:
+        lines.append(f'all {len(p)} windows of {n_rec} recording(s):')
+    return lines + _block(p)
