@@ -6,6 +6,7 @@ what it prints. A new script without a case fails :func:`test_every_script_is_ru
 """
 
 from pathlib import Path
+import re
 import subprocess
 import sys
 
@@ -102,6 +103,16 @@ def _probe_capacity(tmp_path, datasets):
     assert out.count('tabletop -> walk') == 5, out
 
 
+def _real_fixation_probe(tmp_path, datasets):
+    out = _run([sys.executable, SCRIPTS / 'real_fixation_probe.py', '--bundles',
+                REPO / 'models' / 'gaze_2d.npz'])
+    assert 'pupil_invisible_example: 3385 gaze samples, 516 scene frames' in out, out
+    for group in ('in a fixation >= 0.5 s old', 'in a fixation < 0.5 s old',
+                  'outside fixations'):
+        assert re.search(rf'\| `gaze_2d.npz`, {group} \| [1-9][0-9]* \| [0-9]+% \| [0-9]+% \|',
+                         out), out
+
+
 def _fixation_prior(tmp_path, datasets):
     out = _run([sys.executable, SCRIPTS / 'fixation_prior.py', datasets['walk'],
                 datasets['tabletop'], '--stride', '8'])
@@ -114,6 +125,7 @@ CASES = {'eval_events.py': _eval_events, 'fixation_prior.py': _fixation_prior,
          'probe_feature_sets.py': _probe_feature_sets, 'node_stages.py': _node_stages,
          'probe_motion_direction.py': _probe_motion_direction,
          'probe_capacity.py': _probe_capacity,
+         'real_fixation_probe.py': _real_fixation_probe,
          'cluster_bench.py': _cluster_bench, 'feature_subsets.py': _feature_subsets,
          'paper_grid.sh': _paper_grid}
 

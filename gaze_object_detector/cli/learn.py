@@ -310,10 +310,10 @@ def _run_predict(args: argparse.Namespace) -> int:
     from gaze_object_detector.learning.training import predict_csv
 
     pred = predict_csv(args.bundle, args.dataset, args.out,
-                    max_bytes=int(args.max_bundle_mb * 1e6), force=args.force,
-                    threshold=args.threshold,
-                    allow_resolution_mismatch=args.allow_resolution_mismatch,
-                    warn=lambda line: print(f'warning: {line}', file=sys.stderr))
+                       max_bytes=int(args.max_bundle_mb * 1e6), force=args.force,
+                       threshold=args.threshold,
+                       allow_resolution_mismatch=args.allow_resolution_mismatch,
+                       warn=lambda line: print(f'warning: {line}', file=sys.stderr))
     print(f'predict: {len(pred)} windows -> {args.out}')
     print('\n'.join(summary_lines(pred)))
     return 0

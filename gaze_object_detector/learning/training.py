@@ -243,6 +243,12 @@ def train_bundle(dataset: Path | str | list[Path],
     return bundle
 
 
+#: The columns of ``predict``'s CSV (:func:`predict_csv`).
+PREDICT_COLUMNS = ('recording', 't_end', 'score', 'detected', 'cx', 'cy', 'w', 'h',
+                   'true_label', 'true_cx', 'true_cy', 'true_w', 'true_h',
+                   'true_frame_label', 'flag', 'protocol')
+
+
 def _prediction_rows(p: Predictions, width: int, height: int) -> list[list[object]]:
     scale = np.array([width, height, width, height], np.float64)
     px, truth = p.box * scale, p.true_box * scale
@@ -259,14 +265,11 @@ def predict_csv(bundle_path: Path | str, dataset: Path | str, out: Path | str,
                 warn: Callable[[str], None] | None = None) -> Predictions:
     """Predict every window of a dataset with a bundle; write one CSV row per window.
 
-    Columns: recording, t_end (ns), score, detected, cx, cy, w, h (pixels), then the
-    ground truth (true_label, true_cx .. true_h; empty where no box), then
-    true_frame_label (the newest scene frame has a box), flag (what the node publishes:
-    ``detected`` through the bundle's flag filter, each recording in time order) and
-    protocol (1: the window overlaps a calibration/validation phase). ``detected`` is
-    ``score > threshold`` (``threshold``, else the bundle's, else the classifier's rule).
-    Returns the predictions (:mod:`~gaze_object_detector.learning.scoring`), whose
-    ``summary_lines`` ``predict`` prints.
+    Columns :data:`PREDICT_COLUMNS`: boxes in pixels (true_*: empty where none); flag is
+    what the node publishes (``detected`` through the bundle's flag filter); protocol 1:
+    the window overlaps a calibration/validation phase. ``detected`` is ``score >
+    threshold`` (``threshold``, else the bundle's, else the classifier's rule). Returns
+    the predictions (``learning.scoring``; ``predict`` prints their summary).
 
     A recording at another resolution than the bundle's is refused unless
     ``allow_resolution_mismatch``: then its gaze is binned relative to its own size (the
@@ -299,10 +302,8 @@ def predict_csv(bundle_path: Path | str, dataset: Path | str, out: Path | str,
                     f'{bundle_path} was trained on {trained}; use a bundle of this camera, or '
                     '--allow-resolution-mismatch (gaze binned relative to the recording)')
             mismatched.append(f'{rec.recording_id} ({rec.width}x{rec.height})')
-        part = predict_recording(rec, bundle, threshold)
-        if len(part):
-            parts.append(part)
-            rows += _prediction_rows(part, rec.width, rec.height)
+        parts.append(predict_recording(rec, bundle, threshold))
+        rows += _prediction_rows(parts[-1], rec.width, rec.height)
     if mismatched:
         (warn or warnings.warn)(
             f'resolution mismatch allowed: bundle {bundle_path} was trained on {trained}; '
@@ -314,8 +315,6 @@ def predict_csv(bundle_path: Path | str, dataset: Path | str, out: Path | str,
                              f'nothing to predict, {out} not written')
     with atomic_file(Path(out), 'w', newline='') as fh:
         w = csv.writer(fh)
-        w.writerow(['recording', 't_end', 'score', 'detected', 'cx', 'cy', 'w', 'h',
-                    'true_label', 'true_cx', 'true_cy', 'true_w', 'true_h',
-                    'true_frame_label', 'flag', 'protocol'])
+        w.writerow(PREDICT_COLUMNS)
         w.writerows(rows)
     return Predictions.concat(parts)
