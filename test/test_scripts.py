@@ -113,6 +113,14 @@ def _real_fixation_probe(tmp_path, datasets):
                          out), out
 
 
+def _probe_fixation_map(tmp_path, datasets):
+    out = _run([sys.executable, SCRIPTS / 'probe_fixation_map.py', REPO / 'models' / 'gaze_3d.npz',
+                REPO / 'models' / 'gaze_2d.npz', '--depths', '1.5'])
+    for head in ('gaze_3d.npz 1.5 m: probe point ', 'gaze_2d.npz no depth: probe point '):
+        line = next(x for x in out.splitlines() if x.startswith(head))
+        assert re.fullmatch(r'.*: probe point \d+%; map( +\d+%){3}( /( +\d+%){3}){2}', line), line
+
+
 def _fixation_prior(tmp_path, datasets):
     out = _run([sys.executable, SCRIPTS / 'fixation_prior.py', datasets['walk'],
                 datasets['tabletop'], '--stride', '8'])
@@ -125,6 +133,7 @@ CASES = {'eval_events.py': _eval_events, 'fixation_prior.py': _fixation_prior,
          'probe_feature_sets.py': _probe_feature_sets, 'node_stages.py': _node_stages,
          'probe_motion_direction.py': _probe_motion_direction,
          'probe_capacity.py': _probe_capacity,
+         'probe_fixation_map.py': _probe_fixation_map,
          'real_fixation_probe.py': _real_fixation_probe,
          'cluster_bench.py': _cluster_bench, 'feature_subsets.py': _feature_subsets,
          'paper_grid.sh': _paper_grid}

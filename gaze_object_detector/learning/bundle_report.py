@@ -9,6 +9,7 @@ point (its threshold and flag filter: the detector node's defaults). No ROS, no 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 from gaze_object_detector.core.bundle import Bundle
 from gaze_object_detector.core.detector import OnlineDetector
@@ -68,15 +69,15 @@ def card(bundles: dict[Path, Bundle]) -> str:
                      + [card_row(p, b) for p, b in bundles.items()])
 
 
-def object_share(bundle: Bundle, kind: str, raw: bool = False) -> float:
+def object_share(bundle: Bundle, kind: str, raw: bool = False, **where: Any) -> float:
     """Share of the evaluations of the probe stream ``kind`` whose flag reads "object".
 
     The bundle's threshold and flag filter (``raw``: no filter); every sample is evaluated
-    once the first window is full.
+    once the first window is full. ``where``: ``at`` / ``depth_m`` of :func:`probe.stream`.
     """
     config = bundle.config
     t, xyz = probe.stream(kind, np.random.default_rng(probe.SEED), config.width,
-                          config.height)
+                          config.height, **where)
     detector = OnlineDetector(bundle)   # no filter: the raw flag at the bundle's threshold
     if not raw:   # the node's defaults: the bundle's whole filter
         detector.set_operating(-1.0, bundle.flag_filter['min_on_s'],

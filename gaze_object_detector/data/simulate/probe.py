@@ -39,22 +39,34 @@ def _px_per_deg(width: int, height: int) -> float:
     return camera(name).px_per_deg
 
 
+#: Where the fixation is, as shares of the image width and height (500, 520 px of 1088 x 1080).
+FIXATION_AT = (500.0 / 1088.0, 520.0 / 1080.0)
+#: How far away it is (m); its depth noise is 0.02 m at 1.5 m, proportional to the depth.
+FIXATION_DEPTH_M = 1.5
+
+
 def stream(kind: str, rng: np.random.Generator, width: int = PUPIL_INVISIBLE.width,
-           height: int = PUPIL_INVISIBLE.height, seconds: float = 3.0
+           height: int = PUPIL_INVISIBLE.height, seconds: float = 3.0,
+           at: tuple[float, float] = FIXATION_AT, depth_m: float = FIXATION_DEPTH_M
            ) -> tuple[np.ndarray, np.ndarray]:
     """Return the probe's stamps (int64 ns) and gaze x, y (px), z (m) of ``kind``.
 
+    ``at`` and ``depth_m`` move the fixation (the defaults are the probe's); the scan
+    ignores them.
+
     Raises:
-        SimulationError: ``kind`` is not one of :data:`KINDS`.
+        SimulationError: ``kind`` is not one of :data:`KINDS`, or ``depth_m`` <= 0.
     """
     n = int(seconds * RATE_HZ)
     t = START_NS + (1_000_000_000 // RATE_HZ) * np.arange(n, dtype=np.int64)
     noise = 0.3 * _px_per_deg(width, height)
     if kind == 'fixation':
-        centre = np.array([500.0 * width / PUPIL_INVISIBLE.width,
-                           520.0 * height / PUPIL_INVISIBLE.height])
+        if not depth_m > 0:
+            raise SimulationError(f'probe: depth_m must be > 0, got {depth_m!r}')
+        centre = np.array([at[0] * width, at[1] * height])
         xy = centre + rng.normal(0.0, noise, (n, 2))
-        return t, np.column_stack([xy, 1.5 + rng.normal(0.0, 0.02, n)])
+        depth_sd = 0.02 * depth_m / FIXATION_DEPTH_M
+        return t, np.column_stack([xy, depth_m + rng.normal(0.0, depth_sd, n)])
     if kind != 'scan':
         raise SimulationError(f'probe: unknown stream {kind!r}; known: {KINDS}')
     k = np.arange(n) // int(0.2 * RATE_HZ)
