@@ -79,11 +79,32 @@ def test_predict_columns_and_summary_against_references(dataset, tmp_path, capsy
                - roc_auc_score(col['true_label'], col['score'])) <= PRINTED
 
 
-def test_summary_of_one_class_and_of_no_protocol(dataset) -> None:
+def test_summary_of_one_class_of_no_box_and_of_no_protocol(dataset) -> None:
     bundle = load_bundle(default_bundle_path())
     pred = predict_recording(read_dataset(dataset)[0], bundle)
-    negatives = pred.take((pred.frame_label == 0) & (pred.label == 0) & ~pred.protocol)
-    text = '\n'.join(summary_lines(negatives))
-    assert text.startswith(f'all {len(negatives)} windows of 1 recording(s):'), text
+    no_frame = pred.take((pred.frame_label == 0) & ~pred.protocol)
+    assert no_frame.label.any()   # window-label positives remain: the figures are printed
+    text = '\n'.join(summary_lines(no_frame))
+    assert text.startswith(f'all {len(no_frame)} windows of 1 recording(s):'), text
     assert 'ROC AUC n/a (one class only: AUC undefined)' in text, text
     assert 'recall n/a' in text, text
+    none = pred.take((pred.frame_label == 0) & (pred.label == 0))
+    (line,) = summary_lines(none)
+    assert line.startswith('no annotated box in these 1 recording(s), so nothing to score '
+                           f'against: of {len(none)} scene frames the published flag reads '
+                           f'"object" in {none.flag.mean():.1%}'), line
+
+
+def test_predict_names_missing_depth(tmp_path, capsys) -> None:
+    """A 3D bundle on a tracker without depth: one error line naming both, no file."""
+    from gaze_object_detector.data.importers.pupil_cloud import import_pupil_cloud
+    from gaze_object_detector.data.recording import write_recording
+
+    data = tmp_path / 'real'
+    write_recording(import_pupil_cloud(Path(__file__).parent / 'data' /
+                                       'pupil_invisible_example'), data)
+    out = tmp_path / 'p.csv'
+    assert main(['predict', str(default_bundle_path()), str(data), '--out', str(out)]) == 1
+    err = capsys.readouterr().err
+    assert 'the recordings have no depth (z) but bundle' in err and 'is 3D' in err, err
+    assert not out.exists()

@@ -126,6 +126,11 @@ def summary_lines(p: Predictions) -> list[str]:
     """Return the figures ``predict`` prints: outside the protocol phases first, then all."""
     lines: list[str] = []
     n_rec = len(set(p.recording.tolist()))
+    if len(p) and not p.label.any() and not p.frame_label.any():
+        return [f'no annotated box in these {n_rec} recording(s), so nothing to score '
+                f'against: of {len(p)} scene frames the published flag reads "object" in '
+                f'{p.flag.mean():.1%} (raw flag {p.detected.mean():.1%}); median score '
+                f'{np.median(p.score):.3f}']
     if p.protocol.any():
         outside = p.take(~p.protocol)
         lines.append(f'outside the calibration/validation phases (what a deployment sees; '

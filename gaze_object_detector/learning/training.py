@@ -259,6 +259,18 @@ def _prediction_rows(p: Predictions, width: int, height: int) -> list[list[objec
             for i in range(len(p))]
 
 
+def _check_depth(bundle: Bundle, recs: list[Recording], dataset: str, bundle_path: str,
+                 out: str) -> None:
+    """Raise FeatureConfigError when a 3D bundle meets recordings without any depth."""
+    from gaze_object_detector.core.errors import FeatureConfigError
+
+    if bundle.config.dims == 3 and recs and all(
+            not np.isfinite(r.gaze_xyz[:, 2]).any() for r in recs):
+        raise FeatureConfigError(
+            f'{dataset}: the recordings have no depth (z) but bundle {bundle_path} is 3D; '
+            f'use a 2D bundle (e.g. models/gaze_2d.npz); nothing to predict, {out} not written')
+
+
 def predict_csv(bundle_path: Path | str, dataset: Path | str, out: Path | str,
                 max_bytes: int | None = None, force: bool = False,
                 threshold: float | None = None, allow_resolution_mismatch: bool = False,
@@ -277,11 +289,10 @@ def predict_csv(bundle_path: Path | str, dataset: Path | str, out: Path | str,
     (default: :func:`warnings.warn`) is called once with the mismatched recordings.
 
     Raises:
-        OutputError: ``out`` exists (without ``force``) or equals/contains/lies inside an
-            input.
+        OutputError: ``out`` exists (without ``force``) or equals, contains or is in an input.
         RecordingError: no recording has a full window (nothing to write; no file is made).
         FeatureConfigError: a recording's resolution differs from the bundle's (without
-            ``allow_resolution_mismatch``).
+            ``allow_resolution_mismatch``), or the bundle is 3D and no recording has depth.
     """
     from gaze_object_detector._fs import check_output
     from gaze_object_detector.core.bundle import DEFAULT_MAX_BYTES, load_bundle
@@ -294,7 +305,8 @@ def predict_csv(bundle_path: Path | str, dataset: Path | str, out: Path | str,
     rows: list[list[Any]] = []
     parts: list[Predictions] = []
     mismatched: list[str] = []
-    for rec in read_dataset(dataset):
+    recs = read_dataset(dataset)
+    for rec in recs:
         if f'{rec.width}x{rec.height}' != trained:
             if not allow_resolution_mismatch:
                 raise FeatureConfigError(
@@ -310,6 +322,7 @@ def predict_csv(bundle_path: Path | str, dataset: Path | str, out: Path | str,
             f'{len(mismatched)} recording(s) binned relative to their own size: '
             f'{", ".join(mismatched[:5])}{" ..." if len(mismatched) > 5 else ""}')
     if not rows:
+        _check_depth(bundle, recs, f'{dataset}', f'{bundle_path}', f'{out}')
         raise RecordingError(f'{dataset}: no scene frame has a full window of '
                              f'{bundle.config.window} samples ({bundle.config.describe()}); '
                              f'nothing to predict, {out} not written')
