@@ -121,6 +121,15 @@ def _probe_fixation_map(tmp_path, datasets):
         assert re.fullmatch(r'.*: probe point \d+%; map( +\d+%){3}( /( +\d+%){3}){2}', line), line
 
 
+def _probe_recent_samples(tmp_path, datasets):
+    out = _run([sys.executable, SCRIPTS / 'probe_recent_samples.py', '--recordings', '2',
+                '--minutes', '0.5', '--dims', '2'])
+    for what in ('summary', 'with recent samples'):
+        assert re.search(rf'2D {what}: frame AUC within walk 0\.\d{{3}}, within tabletop '
+                         r'0\.\d{3}, walk -> tabletop 0\.\d{3}, tabletop -> walk 0\.\d{3}',
+                         out), out
+
+
 def _fixation_prior(tmp_path, datasets):
     out = _run([sys.executable, SCRIPTS / 'fixation_prior.py', datasets['walk'],
                 datasets['tabletop'], '--stride', '8'])
@@ -134,6 +143,7 @@ CASES = {'eval_events.py': _eval_events, 'fixation_prior.py': _fixation_prior,
          'probe_motion_direction.py': _probe_motion_direction,
          'probe_capacity.py': _probe_capacity,
          'probe_fixation_map.py': _probe_fixation_map,
+         'probe_recent_samples.py': _probe_recent_samples,
          'real_fixation_probe.py': _real_fixation_probe,
          'cluster_bench.py': _cluster_bench, 'feature_subsets.py': _feature_subsets,
          'paper_grid.sh': _paper_grid}
