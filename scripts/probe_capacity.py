@@ -26,13 +26,11 @@ from gaze_object_detector.core.events import EventConfig
 from gaze_object_detector.core.heatmap import FeatureConfig
 from gaze_object_detector.core.labels import labelled_windows
 from gaze_object_detector.data.simulate.dataset import simulate_recordings
-from gaze_object_detector.learning.cv import folds
+from gaze_object_detector.learning.cv import auc_cells, scenario_aucs
 from gaze_object_detector.learning.methods import make_classifier
 from gaze_object_detector.learning.sparse import to_scipy
-import numpy as np
 from sklearn.ensemble import (ExtraTreesClassifier, HistGradientBoostingClassifier,
                               RandomForestClassifier)
-from sklearn.metrics import roc_auc_score
 
 #: Name -> a fresh learner. The first is the shipped forest's settings.
 LEARNERS: dict[str, Callable[[], Any]] = {
@@ -71,19 +69,10 @@ def main() -> None:
         y = {sc: v.frame_label for sc, v in win.items()}
         print(f'{dims}D: {X["walk"].shape[1]} summary columns; windows walk {len(y["walk"])}, '
               f'tabletop {len(y["tabletop"])}', flush=True)
+        sets = {sc: (X[sc], y[sc], win[sc].recording) for sc in win}
         for name, make in LEARNERS.items():
             t0 = time.perf_counter()
-            within = {}
-            for sc, v in win.items():
-                aucs = [roc_auc_score(y[sc][te], make().fit(X[sc][tr], y[sc][tr])
-                                      .predict_proba(X[sc][te])[:, 1])
-                        for tr, te in folds(len(v), v.recording, 'recording', a.folds)]
-                within[sc] = float(np.mean(aucs))
-            across = {f'{s} -> {t}': roc_auc_score(
-                y[t], make().fit(X[s], y[s]).predict_proba(X[t])[:, 1])
-                for s, t in (('walk', 'tabletop'), ('tabletop', 'walk'))}
-            cells = ', '.join([f'within {sc} {v:.3f}' for sc, v in within.items()]
-                              + [f'{k} {v:.3f}' for k, v in across.items()])
+            cells = auc_cells(scenario_aucs(sets, make, a.folds))
             print(f'{dims}D {name}: frame AUC {cells} ({time.perf_counter() - t0:.0f} s)',
                   flush=True)
 

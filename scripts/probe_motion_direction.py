@@ -26,10 +26,9 @@ from gaze_object_detector.core.labels import labelled_windows
 from gaze_object_detector.core.predict.moments import moments_of
 from gaze_object_detector.data.recording import Recording
 from gaze_object_detector.data.simulate.dataset import simulate_recordings
-from gaze_object_detector.learning.cv import folds
-from gaze_object_detector.learning.methods.moments import PARAMS
+from gaze_object_detector.learning.cv import auc_cells, scenario_aucs
+from gaze_object_detector.learning.methods.moments import summary_classifier
 import numpy as np
-from sklearn.ensemble import RandomForestClassifier
 from sklearn.metrics import roc_auc_score
 
 NAMES = ('radial_speed', 'radial_share', 'consistency', 'radial_drift', 'eccentricity')
@@ -59,13 +58,6 @@ def direction_features(rec: Recording, t_first: np.ndarray, t_last: np.ndarray,
     return out
 
 
-def forest_auc(x_train: np.ndarray, y_train: np.ndarray, x_test: np.ndarray,
-               y_test: np.ndarray) -> float:
-    """Frame AUC of a forest with the shipped ``moments`` classifier parameters."""
-    forest = RandomForestClassifier(random_state=0, **PARAMS['tuned']['classifier'])
-    return float(roc_auc_score(y_test, forest.fit(x_train, y_train).predict_proba(x_test)[:, 1]))
-
-
 def main() -> None:
     """Print the per-feature AUCs and the forests' AUCs with and without the features."""
     p = argparse.ArgumentParser(description=__doc__.split('\n')[0])
@@ -93,16 +85,9 @@ def main() -> None:
             print(f'{dims}D {sc}, each feature alone: ' + ', '.join(
                 f'{n} {roc_auc_score(y, direction[:, j]):.3f}' for j, n in enumerate(NAMES)))
         for what in ('summary', 'with direction'):
-            cells = []
-            for sc, s in sets.items():
-                aucs = [forest_auc(s[what][tr], s['y'][tr], s[what][te], s['y'][te])
-                        for tr, te in folds(len(s['y']), s['group'], 'recording', 5)]
-                cells.append(f'within {sc} {np.mean(aucs):.3f}')
-            for src, dst in (('walk', 'tabletop'), ('tabletop', 'walk')):
-                auc = forest_auc(sets[src][what], sets[src]['y'], sets[dst][what],
-                                 sets[dst]['y'])
-                cells.append(f'{src} -> {dst} {auc:.3f}')
-            print(f'{dims}D {what}: frame AUC ' + ', '.join(cells), flush=True)
+            aucs = scenario_aucs({sc: (s[what], s['y'], s['group']) for sc, s in sets.items()},
+                                 summary_classifier)
+            print(f'{dims}D {what}: frame AUC {auc_cells(aucs)}', flush=True)
 
 
 if __name__ == '__main__':

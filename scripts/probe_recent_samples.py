@@ -24,13 +24,11 @@ from gaze_object_detector.core.heatmap import FeatureConfig
 from gaze_object_detector.core.labels import labelled_windows
 from gaze_object_detector.data.recording import Recording
 from gaze_object_detector.data.simulate.dataset import simulate_recordings
-from gaze_object_detector.learning.cv import folds
+from gaze_object_detector.learning.cv import auc_cells, scenario_aucs
 from gaze_object_detector.learning.methods import make_classifier
-from gaze_object_detector.learning.methods.moments import PARAMS
+from gaze_object_detector.learning.methods.moments import summary_classifier
 from gaze_object_detector.learning.sparse import to_scipy
 import numpy as np
-from sklearn.ensemble import RandomForestClassifier
-from sklearn.metrics import roc_auc_score
 
 
 def recent_features(rec: Recording, t_first: np.ndarray, t_end: np.ndarray, dims: int,
@@ -51,13 +49,6 @@ def recent_features(rec: Recording, t_first: np.ndarray, t_end: np.ndarray, dims
     return out
 
 
-def forest_auc(x_train: np.ndarray, y_train: np.ndarray, x_test: np.ndarray,
-               y_test: np.ndarray) -> float:
-    """Frame AUC of a forest with the shipped classifier parameters."""
-    forest = RandomForestClassifier(random_state=0, **PARAMS['tuned']['classifier'])
-    return float(roc_auc_score(y_test, forest.fit(x_train, y_train).predict_proba(x_test)[:, 1]))
-
-
 def main() -> None:
     """Print the forests' AUCs with and without the recent-sample features."""
     p = argparse.ArgumentParser(description=__doc__.split('\n')[0])
@@ -74,7 +65,7 @@ def main() -> None:
                             height=h, events=EventConfig.for_camera(w, h))
         summary = make_classifier('events_moments', 'tuned', cfg.n_features,
                                   shape=cfg.shape).named_steps['moments']
-        sets = {}
+        sets, labels = {}, {}
         for sc, recs in data.items():
             win = labelled_windows(recs, cfg, 'drop').take(slice(None, None, 3))
             recent = np.concatenate([
@@ -82,18 +73,12 @@ def main() -> None:
                                 win.t_end[win.recording == rec.recording_id], dims, a.last)
                 for rec in recs])
             base = summary.transform(to_scipy(win.X))
-            sets[sc] = {'summary': base, 'with recent samples': np.hstack([base, recent]),
-                        'y': win.frame_label, 'group': win.recording}
+            sets[sc] = {'summary': base, 'with recent samples': np.hstack([base, recent])}
+            labels[sc] = (win.frame_label, win.recording)
         for what in ('summary', 'with recent samples'):
-            cells = []
-            for sc, s in sets.items():
-                aucs = [forest_auc(s[what][tr], s['y'][tr], s[what][te], s['y'][te])
-                        for tr, te in folds(len(s['y']), s['group'], 'recording', 5)]
-                cells.append(f'within {sc} {np.mean(aucs):.3f}')
-            for src, dst in (('walk', 'tabletop'), ('tabletop', 'walk')):
-                cells.append(f'{src} -> {dst} ' + format(forest_auc(
-                    sets[src][what], sets[src]['y'], sets[dst][what], sets[dst]['y']), '.3f'))
-            print(f'{dims}D {what}: frame AUC ' + ', '.join(cells), flush=True)
+            aucs = scenario_aucs({sc: (v[what], *labels[sc]) for sc, v in sets.items()},
+                                 summary_classifier)
+            print(f'{dims}D {what}: frame AUC {auc_cells(aucs)}', flush=True)
 
 
 if __name__ == '__main__':

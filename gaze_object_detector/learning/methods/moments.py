@@ -34,6 +34,13 @@ EVENT_PARAMS: dict[str, dict[str, dict[str, Any]]] = {
              for role in ROLES} for preset in ('paper', 'tuned')}
 
 
+def summary_classifier(random_state: int = 0) -> Any:
+    """Return an unfitted forest with the shipped classifier's parameters (for summaries)."""
+    from sklearn.ensemble import RandomForestClassifier
+
+    return RandomForestClassifier(random_state=random_state, **_BEST['classifier'])
+
+
 def cube(n_features: int) -> tuple[int, ...]:
     """Return the grid shape of a cubic 3D or square 2D heatmap of ``n_features`` cells."""
     for dims in (3, 2):
