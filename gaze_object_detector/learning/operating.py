@@ -51,14 +51,14 @@ def classifier_scores(est: Any, X: Any) -> np.ndarray:
     return 1.0 / (1.0 + np.exp(-dec))
 
 
-def _segments(win: LabelledWindows, values: np.ndarray) -> list[tuple[np.ndarray, Any]]:
-    """Per recording, (t_end, values) in time order."""
-    out = []
-    for rid in np.unique(win.recording):
-        rows = np.flatnonzero(win.recording == rid)
-        rows = rows[np.argsort(win.t_end[rows], kind='stable')]
-        out.append((win.t_end[rows], values[rows]))
-    return out
+def recording_flips(recording: np.ndarray, t_end: np.ndarray, values: np.ndarray) -> float:
+    """Flips per minute of ``values``, each recording in time order, pooled."""
+    segments = []
+    for rid in np.unique(recording):
+        rows = np.flatnonzero(recording == rid)
+        rows = rows[np.argsort(t_end[rows], kind='stable')]
+        segments.append((t_end[rows], values[rows]))
+    return pooled_flips_per_minute(segments)
 
 
 def fold_metrics(win: LabelledWindows, score: np.ndarray, detected: np.ndarray,
@@ -72,8 +72,8 @@ def fold_metrics(win: LabelledWindows, score: np.ndarray, detected: np.ndarray,
     per_frame = binary_metrics(win.frame_label, detected, score)
     flips = truth = math.nan
     if temporal:
-        flips = pooled_flips_per_minute(_segments(win, np.asarray(detected, bool)))
-        truth = pooled_flips_per_minute(_segments(win, win.frame_label.astype(bool)))
+        flips = recording_flips(win.recording, win.t_end, np.asarray(detected, bool))
+        truth = recording_flips(win.recording, win.t_end, win.frame_label.astype(bool))
     return ([per_window[m] for m in METRICS] + [per_frame[m] for m in METRICS]
             + [flips, truth])
 
@@ -211,7 +211,7 @@ def choose_operating(win: LabelledWindows, score: np.ndarray,
     threshold = best_threshold(win.target(label), score, DEFAULT_THRESHOLD)
     detected = score > threshold
     truth = win.frame_label.astype(bool)
-    truth_flips = pooled_flips_per_minute(_segments(win, truth))
+    truth_flips = recording_flips(win.recording, win.t_end, truth)
     _, _, spec = pick_filter(_candidates(win, score, threshold, truth), truth_flips)
     flags = filter_flags(win.recording, win.t_end, score, threshold,
                          FlagFilter.from_dict(spec))
@@ -219,7 +219,7 @@ def choose_operating(win: LabelledWindows, score: np.ndarray,
             'flag_filter': {k: float(v) for k, v in spec.items()},
             'chosen_on': {'windows': int(len(win)),
                           'frame_balanced_accuracy': _frame_balanced(truth, flags),
-                          'flips_per_min': pooled_flips_per_minute(_segments(win, flags)),
+                          'flips_per_min': recording_flips(win.recording, win.t_end, flags),
                           'truth_flips_per_min': float(truth_flips),
                           'flip_ratio': FLIP_RATIO,
                           # The unfiltered flag at the threshold, on the same scores.

@@ -18,8 +18,8 @@ from typing import TYPE_CHECKING
 from gaze_object_detector.core.flag_filter import FlagFilter
 from gaze_object_detector.core.labels import labelled_windows, outside_intervals, \
     protocol_intervals
-from gaze_object_detector.core.metrics import binary_metrics, pooled_flips_per_minute
-from gaze_object_detector.learning.operating import filter_flags
+from gaze_object_detector.core.metrics import binary_metrics
+from gaze_object_detector.learning.operating import filter_flags, recording_flips
 import numpy as np
 from numpy.typing import NDArray
 
@@ -94,8 +94,7 @@ def _fmt(value: float) -> str:
 
 
 def _flips(p: Predictions, values: NDArray[np.bool_]) -> str:
-    rate = pooled_flips_per_minute([(p.t_end[p.recording == r], values[p.recording == r])
-                                    for r in dict.fromkeys(p.recording.tolist())])
+    rate = recording_flips(p.recording, p.t_end, values)
     return 'n/a' if math.isnan(rate) else f'{rate:.1f}'
 
 
