@@ -106,5 +106,6 @@ def test_predict_names_missing_depth(tmp_path, capsys) -> None:
     out = tmp_path / 'p.csv'
     assert main(['predict', str(default_bundle_path()), str(data), '--out', str(out)]) == 1
     err = capsys.readouterr().err
+    assert err.count('\n') == 1 and err.startswith('error: ') and 'Traceback' not in err, err
     assert 'the recordings have no depth (z) but bundle' in err and 'is 3D' in err, err
     assert not out.exists()
