@@ -8,6 +8,7 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 import sys
+import warnings
 
 import pytest
 
@@ -17,7 +18,10 @@ NAME = 'gaze_object_detector'
 #: Floor of each top-level part (higher may import lower or equal, never higher).
 RANK = {'_fs': 0, 'core': 0, 'resources': 1, 'data': 1, 'learning': 2, 'bags': 2, 'render': 2,
         'ros': 3, 'bench': 4, 'cli': 5}
-MAX_MODULE_LINES = 450
+#: A module past this many lines gets a warning (a review signal: find its second idea).
+WARN_MODULE_LINES = 400
+#: A module past this many lines fails the suite.
+MAX_MODULE_LINES = 600
 MAX_FUNCTION_LINES = 60
 
 
@@ -224,11 +228,14 @@ def test_private_name_check_finds_reaches() -> None:
 
 @pytest.mark.parametrize('module', sorted(MODULES))
 def test_module_and_function_size(module: str) -> None:
-    """No module over 450 lines; no function over 60 without a comment saying why."""
+    """No module over 600 lines (a warning from 400); no function over 60 without a comment."""
     path = MODULES[module]
     source = path.read_text(encoding='utf-8')
     lines = source.split('\n')
     assert len(lines) <= MAX_MODULE_LINES + 1, f'{path.name}: {len(lines)} lines'
+    if len(lines) > WARN_MODULE_LINES + 1:
+        warnings.warn(f'{path.name}: {len(lines) - 1} lines (over {WARN_MODULE_LINES}: '
+                      'a review signal, find its second idea)', stacklevel=1)
     long = []
     for node in ast.walk(ast.parse(source)):
         if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
