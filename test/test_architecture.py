@@ -1,23 +1,24 @@
-"""The layers of docs/architecture.md, checked from the source: imports point down, no circle.
+"""The layers of docs/architecture.md, checked from the source.
 
-Every ``import`` counts, also those inside functions (a lazy import is still a dependency).
+import-linter states the layers and the absence of import circles as contracts
+(``.importlinter``); what it cannot state is checked here: ``core/`` imports only NumPy and
+the standard library, no module reaches into another's private names, and the size of
+modules and functions. Every ``import`` counts, also those inside functions.
 """
 
 from __future__ import annotations
 
 import ast
 from pathlib import Path
+import subprocess
 import sys
 import warnings
 
 import pytest
 
-PKG = Path(__file__).resolve().parents[1] / 'gaze_object_detector'
+ROOT = Path(__file__).resolve().parents[1]
+PKG = ROOT / 'gaze_object_detector'
 NAME = 'gaze_object_detector'
-
-#: Floor of each top-level part (higher may import lower or equal, never higher).
-RANK = {'_fs': 0, 'core': 0, 'resources': 1, 'data': 1, 'learning': 2, 'bags': 2, 'render': 2,
-        'ros': 3, 'bench': 4, 'cli': 5}
 #: A module past this many lines gets a warning (a review signal: find its second idea).
 WARN_MODULE_LINES = 400
 #: A module past this many lines fails the suite.
@@ -60,59 +61,17 @@ def _imports(path: Path, module: str) -> list[str]:
     return names
 
 
-def _internal(names: list[str]) -> set[str]:
-    out = set()
-    for name in names:
-        while name and name not in MODULES:
-            name = name.rpartition('.')[0]
-        if name and name != NAME:
-            out.add(name)
-    return out
-
-
-GRAPH = {m: _internal(_imports(p, m)) for m, p in MODULES.items()}
-
-
 def _part(module: str) -> str:
     parts = module.split('.')
     return parts[1] if len(parts) > 1 else ''
 
 
-def test_imports_point_down() -> None:
-    """No module imports a layer above its own."""
-    wrong = []
-    for module, deps in GRAPH.items():
-        if module == NAME:
-            continue
-        for dep in deps:
-            if RANK[_part(dep)] > RANK[_part(module)]:
-                wrong.append(f'{module} -> {dep}')
-    assert not wrong, 'imports pointing up:\n' + '\n'.join(sorted(wrong))
-
-
-def test_no_import_circle() -> None:
-    """The module import graph is acyclic (lazy imports included)."""
-    state: dict[str, int] = {}
-    stack: list[str] = []
-    cycles = []
-
-    def visit(m: str) -> None:
-        state[m] = 1
-        stack.append(m)
-        for d in sorted(GRAPH.get(m, ())):
-            if d == m or d == NAME:
-                continue
-            if state.get(d) == 1:
-                cycles.append(' -> '.join(stack[stack.index(d):] + [d]))
-            elif d not in state:
-                visit(d)
-        stack.pop()
-        state[m] = 2
-
-    for m in sorted(GRAPH):
-        if m not in state:
-            visit(m)
-    assert not cycles, 'import circles:\n' + '\n'.join(cycles)
+def test_layer_contracts() -> None:
+    """import-linter's contracts (.importlinter): imports point down, no import circle."""
+    lint = Path(sys.executable).with_name('lint-imports')
+    done = subprocess.run([str(lint), '--config', str(ROOT / '.importlinter'), '--no-cache'],
+                          cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stdout[-4000:] + done.stderr[-2000:]
 
 
 def test_core_imports_only_numpy_and_the_standard_library() -> None:
