@@ -86,10 +86,24 @@ def _run_import(args: argparse.Namespace) -> int:
     return 0
 
 
+def _depth_model(text: str) -> str:
+    """Argparse type of ``--depth-model``: ``camera`` or a depth model's name."""
+    from gaze_object_detector.data.simulate.depth import check_depth_model
+
+    if text == 'camera':
+        return text
+    try:
+        return check_depth_model(text)
+    except GazeDetectorError as err:
+        raise argparse.ArgumentTypeError(str(err)) from err
+
+
 def _add_simulate_commands(sub: argparse._SubParsersAction) -> None:
     from gaze_object_detector.data.simulate.camera import CAMERAS, DEFAULT_CAMERA
+    from gaze_object_detector.data.simulate.depth import CAMERA_DEFAULT_DEPTH
     from gaze_object_detector.data.simulate.scenarios import SCENARIOS
 
+    trackers = ', '.join(f'{k}: {v}' for k, v in CAMERA_DEFAULT_DEPTH.items())
     p = sub.add_parser('simulate', help='write a simulated dataset (native layout): subjects '
                                         'walking freely or seated at a table with a robot')
     p.add_argument('--out', type=Path, required=True, help='dataset folder to create')
@@ -99,6 +113,12 @@ def _add_simulate_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument('--camera', choices=list(CAMERAS), default=DEFAULT_CAMERA,
                    help='scene camera: resolution and field of view (default '
                         f'{DEFAULT_CAMERA})')
+    p.add_argument('--depth-model', type=_depth_model, default='camera',
+                   metavar='{camera,clean,vergence,constant,none,lognormal:SD}',
+                   help="the depth the tracker reports (docs/simulator.md): camera = the "
+                        f"camera's tracker's ({trackers}); clean = the old 7%% noise; "
+                        'lognormal:SD = heavy-tailed noise with sd SD of log depth '
+                        '(default camera)')
     p.add_argument('--recordings', type=positive_int, default=15,
                    help='number of recordings (15, as in the paper)')
     p.add_argument('--minutes', type=MINUTES, default=5.0,
@@ -134,15 +154,17 @@ def _run_simulate(args: argparse.Namespace) -> int:
     import time
 
     from gaze_object_detector.data.simulate.dataset import simulate_dataset
+    from gaze_object_detector.data.simulate.depth import resolve_depth_model
 
     start = time.perf_counter()
     paths = simulate_dataset(args.out, recordings=args.recordings, minutes=args.minutes,
                              subjects=args.subjects, seed=args.seed,
                              object_share=args.object_share, force=args.force,
                              protocol=args.protocol, scenario=args.scenario,
-                             camera=args.camera)
+                             camera=args.camera, depth_model=args.depth_model)
+    depth = resolve_depth_model(args.depth_model, args.camera)
     print(f'simulate: {len(paths)} simulated recordings ({args.scenario}, {args.camera}, '
-          f'{args.minutes:g} min, '
+          f'depth {depth}, {args.minutes:g} min, '
           f'{args.subjects} subjects, seed {args.seed}) -> {args.out} '
           f'in {time.perf_counter() - start:.1f} s')
     return 0

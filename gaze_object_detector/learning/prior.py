@@ -2,7 +2,9 @@
 
 ``train`` stores, in the bundle's ``prior`` metadata, the simulation parameters of every
 training recording when all of them were simulated (``recording.json`` of a simulated
-recording holds its seed, population seed, minutes, object share, scenario and camera).
+recording holds its seed, population seed, minutes, object share, scenario, camera and
+depth model; a recording or entry without ``depth_model`` was simulated with ``clean``, the
+only depth there was before the depth models).
 :func:`simulate_entry` makes the same recordings again; :func:`prior_windows` cuts them
 and cuts them into windows (:func:`simulated_windows`, in parallel processes). No ROS.
 """
@@ -25,6 +27,9 @@ PRIOR_FORMAT = 1
 #: Per simulated recording: the ``recording.json`` keys that fix it (with its id, subject).
 _SIM_KEYS = ('seed', 'population_seed', 'minutes', 'object_share', 'scenario', 'camera')
 
+#: The depth model of a recording or prior entry that names none (made before depth models).
+LEGACY_DEPTH_MODEL = 'clean'
+
 #: The ``simulate`` seeds of models/README.md per scenario (bundles shipped before ``train``
 #: stored their prior: 15 x 5 min, 5 subjects, the scenario's seed).
 DOCUMENTED_SEEDS = {'walk': 0, 'tabletop': 1}
@@ -41,6 +46,7 @@ def prior_recipe(recordings: Sequence[Recording]) -> dict[str, Any] | None:
         versions.add(meta.get('simulator_version'))
         entries.append({'id': rec.recording_id, 'subject': rec.subject,
                         'protocol': bool(meta.get('protocol')),
+                        'depth_model': str(meta.get('depth_model', LEGACY_DEPTH_MODEL)),
                         **{k: meta[k] for k in _SIM_KEYS}})
     if not entries or len(versions) != 1:
         return None
@@ -118,7 +124,8 @@ def simulate_entry(entry: dict[str, Any]) -> Recording:
         str(entry['id']), str(entry['subject']), int(entry['seed']),
         minutes=float(entry['minutes']), object_share=float(entry['object_share']),
         population_seed=int(entry['population_seed']), scenario=str(entry['scenario']),
-        camera=str(entry['camera']), protocol=bool(entry.get('protocol', True)))
+        camera=str(entry['camera']), protocol=bool(entry.get('protocol', True)),
+        depth_model=str(entry.get('depth_model', LEGACY_DEPTH_MODEL)))
 
 
 def _entry_windows(entry: dict[str, Any], config: FeatureConfig,

@@ -9,8 +9,8 @@ this module turns that into gaze samples the way every eye tracker of the simula
 - fixations (log-normal durations, scaled per episode kind by the scenario) and saccades
   (main sequence ``21 ms + 2.2 ms/deg``, minimum-jerk profile, landing error 5% of the
   amplitude); a fixated point moves with the scene (pursuit / VOR inside a fixation);
-- tracker error: a per-recording calibration offset, a slow smooth drift, white noise, and
-  multiplicative depth noise (about 7%);
+- tracker error: a per-recording calibration offset, a slow smooth drift and white noise
+  (the depth the tracker reports is the depth model's, :mod:`.depth`);
 - blinks (Poisson, log-normal duration) and tracking drop-outs, whose samples are NaN.
 """
 
@@ -218,7 +218,9 @@ def fill(motion: Motion, fix: dict[str, np.ndarray], ts: np.ndarray) -> np.ndarr
 
 def tracker_error(rng: np.random.Generator, xyz: np.ndarray, profile: SubjectProfile,
                   scale: float = 1.0) -> np.ndarray:
-    """Add calibration offset, drift and noise to ``xyz`` in place; return the offset.
+    """Add calibration offset, drift and noise to x, y of ``xyz`` in place; return the offset.
+
+    The depth (``xyz[:, 2]``) is the depth model's (:mod:`.depth`), applied after this.
 
     The profile's pixels are the reference camera's; ``scale`` (``Camera.scale``) turns them
     into the simulated camera's, so the error is the same visual angle on every camera.
@@ -229,7 +231,6 @@ def tracker_error(rng: np.random.Generator, xyz: np.ndarray, profile: SubjectPro
     for axis in (0, 1):
         xyz[:, axis] += offset[axis] + lowpass(rng, n, 0.005, 1.5, profile.drift_px * scale, 2)
     xyz[:, :2] += rng.normal(0, profile.noise_px * scale, (n, 2))
-    xyz[:, 2] *= np.exp(lowpass(rng, n, 0.005, 0.5, 0.06) + rng.normal(0, 0.03, n))
     return offset
 
 

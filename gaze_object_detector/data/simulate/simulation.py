@@ -1,9 +1,14 @@
 """One simulated recording with its ground truth: :func:`simulate`.
 
 Ties a scenario (:mod:`.scenarios`), a camera (:mod:`.camera`), a subject
-(:mod:`.subjects`) and the gaze dynamics (:mod:`.gaze`) together. All randomness of a
-recording comes from one ``numpy.random.Generator`` seeded by the recording's seed, drawn in
-a fixed order, so a seed gives the same recording byte for byte.
+(:mod:`.subjects`), the gaze dynamics (:mod:`.gaze`) and the tracker's depth
+(:mod:`.depth`) together. All randomness of a recording comes from one
+``numpy.random.Generator`` seeded by the recording's seed, drawn in a fixed order, so a seed
+gives the same recording byte for byte. The depth model (other than ``clean``) draws from a
+second generator of its own (:data:`DEPTH_STREAM` of the same seed), and the main one makes
+the ``clean`` model's draws whatever the model, so x, y, blinks, scene frames and boxes are
+the same for every depth model and ``clean`` gives the recordings made before depth models
+existed.
 """
 
 from __future__ import annotations
@@ -16,12 +21,16 @@ from gaze_object_detector.core.errors import SimulationError
 from gaze_object_detector.data.recording import Recording
 from gaze_object_detector.data.simulate import gaze
 from gaze_object_detector.data.simulate.camera import Camera, camera, DEFAULT_CAMERA
+from gaze_object_detector.data.simulate.depth import apply_depth_model, resolve_depth_model
 from gaze_object_detector.data.simulate.scenarios import SCENARIOS
 from gaze_object_detector.data.simulate.subjects import check_seed, subject_profile
 from gaze_object_detector.data.simulate.subjects import SubjectProfile
 import numpy as np
 
 SIMULATOR_VERSION = 1
+
+#: Spawn key of the depth model's generator: ``SeedSequence(seed, spawn_key=(DEPTH_STREAM,))``.
+DEPTH_STREAM = 0x6465707468          # 'depth'
 
 #: Defaults of the options of :func:`simulate` (documented in docs/simulator.md).
 DEFAULT_OPTIONS: dict[str, Any] = {
@@ -34,6 +43,7 @@ DEFAULT_OPTIONS: dict[str, Any] = {
     'outdoor_fraction': 0.4,     # fraction of the free time spent outdoors
     'scenario': 'walk',          # see scenarios.SCENARIOS
     'camera': DEFAULT_CAMERA,    # see camera.CAMERAS
+    'depth_model': 'clean',      # see depth.DEPTH_MODELS; 'camera': the camera's tracker's
 }
 
 
@@ -79,6 +89,7 @@ def check_parameters(minutes: Any, object_share: Any, options: dict[str, Any]) -
         raise SimulationError(f"unknown scenario {merged['scenario']!r}; known: "
                               f'{sorted(SCENARIOS)}')
     camera(merged['camera'])
+    merged['depth_model'] = resolve_depth_model(merged['depth_model'], merged['camera'])
     check_seed(merged['population_seed'], 'population_seed')
     check_seed(merged['start_ns'], 'start_ns')
     if not 0.0 <= float(merged['outdoor_fraction']) <= 1.0:
@@ -97,13 +108,24 @@ def check_parameters(minutes: Any, object_share: Any, options: dict[str, Any]) -
 
 
 def _gaze(rng: np.random.Generator, motion: Any, fix: dict[str, np.ndarray],
-          profile: SubjectProfile, start_ns: int,
-          seconds: float, cam: Camera) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Sample times, noisy gaze (n, 3) and the calibration offset."""
+          profile: SubjectProfile, start_ns: int, seconds: float, cam: Camera,
+          depth: tuple[str, int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Sample times, noisy gaze (n, 3) and the calibration offset.
+
+    ``depth`` is (depth model, seed): the main generator draws the ``clean`` model's noise
+    whatever the model (so every later draw is the same); another model draws from its own.
+    """
     gaze_t = gaze.gaze_times(rng, start_ns, seconds)
     ts = (gaze_t - start_ns) / 1e9
     xyz = gaze.fill(motion, fix, ts)
     offset = gaze.tracker_error(rng, xyz, profile, cam.scale)
+    model, seed = depth
+    clean = apply_depth_model('clean', rng, xyz[:, 2], ts)
+    if model == 'clean':
+        xyz[:, 2] = clean
+    else:
+        own = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(DEPTH_STREAM,)))
+        xyz[:, 2] = apply_depth_model(model, own, xyz[:, 2], ts)
     return gaze_t, xyz, offset
 
 
@@ -137,6 +159,7 @@ def _meta(seed: int, opts: dict[str, Any], minutes: float, object_share: float,
             'object_share': float(object_share), 'protocol': protocol,
             'calibration_offset_px': [round(float(v), 3) for v in offset],
             'focal_px': cam.focal_px, 'scenario': opts['scenario'], 'camera': cam.name,
+            'depth_model': opts['depth_model'],
             'note': 'simulated by gaze_object_detector.simulate, not a real recording'}
 
 
@@ -151,7 +174,8 @@ def simulate(recording_id: str, subject: str, seed: int, minutes: float = 5.0,
         minutes: Length in minutes (at least 0.1).
         object_share: Fraction of scene frames with an annotated object, in [0, 1].
         **options: See ``DEFAULT_OPTIONS`` (protocol, population_seed, start_ns, scenario,
-            camera...).
+            camera, depth_model...). ``depth_model='camera'`` is the camera's tracker's
+            (``depth.CAMERA_DEFAULT_DEPTH``); the recording's metadata names the model used.
 
     Raises:
         SimulationError: invalid parameters.
@@ -167,7 +191,8 @@ def simulate(recording_id: str, subject: str, seed: int, minutes: float = 5.0,
     fix = gaze.eye_movements(rng, episodes, motion, profile, scenario.target,
                              scenario.FIX_FACTOR, cam)
     start_ns = int(opts['start_ns'])
-    gaze_t, xyz, offset = _gaze(rng, motion, fix, profile, start_ns, seconds, cam)
+    gaze_t, xyz, offset = _gaze(rng, motion, fix, profile, start_ns, seconds, cam,
+                                (opts['depth_model'], seed))
     ts = (gaze_t - start_ns) / 1e9
     outdoor = np.zeros(len(ts), bool)
     for ep in episodes:
