@@ -91,7 +91,9 @@ def test_cli_simulate_and_refusal(tmp_path, capsys):
     assert '2 simulated recordings' in capsys.readouterr().out
     recs = read_dataset(out)
     assert all(r.meta['protocol'] == {} for r in recs)
-    assert same(recs[1], simulate_recordings(2, 0.2, 2, seed=3, protocol=False)[1])
+    assert {r.meta['depth_model'] for r in recs} == {'none'}   # the Invisible's: no depth
+    assert same(recs[1], simulate_recordings(2, 0.2, 2, seed=3, protocol=False,
+                                             depth_model='camera')[1])
     assert cli.main(args) == 1
     assert 'not empty' in capsys.readouterr().err
     assert cli.main([*args, '--force', '--object-share', '0.95']) == 0

@@ -67,7 +67,15 @@ def read_walk_reference(path=WALK_REFERENCE):
 
 
 def test_walk_is_unchanged():
-    fresh, pinned = _walk_recordings(), read_walk_reference()
+    """The library's default depth model, ``clean``, is the pinned run's depth to the bit.
+
+    The reference was made before depth models existed: its ``recording.json`` names none,
+    which means ``clean`` (``learning.prior.LEGACY_DEPTH_MODEL``); that one key is added.
+    """
+    fresh = _walk_recordings()
+    pinned = [dataclasses.replace(rec, meta={**rec.meta, 'depth_model': 'clean'})
+              for rec in read_walk_reference()]
+    assert all('depth_model' not in rec.meta for rec in read_walk_reference())
     assert len(fresh) == len(pinned) == WALK_ARGS[0]
     for rec in fresh:
         assert (rec.meta['scenario'], rec.meta['camera']) == ('walk', 'pupil-invisible')

@@ -11,13 +11,15 @@ import argparse
 from typing import Any
 
 from gaze_object_detector.core.errors import RecordingError
-from gaze_object_detector.data.importers import (box_tracks, pupil_cloud, pupil_cloud_face_mapper,
+from gaze_object_detector.data.importers import (box_tracks, neon_recording, pupil_cloud,
+                                                 pupil_cloud_face_mapper,
                                                  pupil_cloud_marker_mapper, pupil_core,
                                                  pupil_player_surface)
 from gaze_object_detector.data.importers.base import Importer
 
 _MODULES: tuple[Importer, ...] = (pupil_cloud, pupil_core, pupil_player_surface,
-                                  pupil_cloud_marker_mapper, pupil_cloud_face_mapper, box_tracks)
+                                  pupil_cloud_marker_mapper, pupil_cloud_face_mapper, box_tracks,
+                                  neon_recording)
 IMPORTERS: dict[str, Importer] = {module.FORMAT: module for module in _MODULES}
 
 
