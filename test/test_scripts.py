@@ -138,7 +138,20 @@ def _fixation_prior(tmp_path, datasets):
     assert out.count('fix_age >= 0.5 s:') == 3, out
 
 
-CASES = {'eval_events.py': _eval_events, 'fixation_prior.py': _fixation_prior,
+def _calibrate_vergence(tmp_path, datasets):
+    out = _run([sys.executable, SCRIPTS / 'calibrate_vergence.py', '--repeats', '5'])
+    assert 'neon_demo_recording: 23 fixations, median vergence depth within them' in out, out
+    row = re.search(r'\| sd of the angle within a fixation, median \(deg\) \| ([0-9.]+) \| '
+                    r'([0-9.]+) \|', out)
+    assert row, out
+    real, simulated = float(row[1]), float(row[2])
+    assert 0.5 < real < 0.9, out             # the figure: 0.72 deg over 22 fixations
+    assert abs(simulated - real) < 0.2, out  # the model is calibrated on it
+    for d in ('0.5', '0.8', '1.5', '3'):
+        assert f'| depth error at {d} m, sd(angle)/vergence |' in out, out
+
+
+CASES = {'calibrate_vergence.py': _calibrate_vergence, 'eval_events.py': _eval_events, 'fixation_prior.py': _fixation_prior,
          'probe_feature_sets.py': _probe_feature_sets, 'node_stages.py': _node_stages,
          'probe_motion_direction.py': _probe_motion_direction,
          'probe_capacity.py': _probe_capacity,

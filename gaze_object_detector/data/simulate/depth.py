@@ -39,16 +39,28 @@ CAMERA_DEFAULT_DEPTH: dict[str, str] = {'pupil-invisible': 'none', 'neon': 'verg
 LOGNORMAL_PREFIX = 'lognormal:'
 
 # --- vergence: calibrated on the real Neon recording (scripts/calibrate_vergence.py) -----
+# The real recording's horizontal vergence angle within its 23 fixations: about 35-50 % of
+# its variance is white (the autocorrelation is 0.48 at one 5 ms sample, 0.30 at 5, 0.18 at
+# 10); within a fixation it is Gaussian (excess kurtosis 0.00 once scaled by the fixation's
+# own sd), but that sd differs between fixations (0.51-1.31 deg), which makes the pooled
+# noise heavy-tailed (excess kurtosis 0.78). The model: white plus Ornstein-Uhlenbeck noise
+# times a slowly varying log-normal scale (a scale mixture of Gaussians: heavy-tailed and
+# correlated). The constants below were chosen on a small grid so that the script's
+# statistics of the model match the real ones (docs/simulator.md has the table); the p90 of
+# the per-fixation sd stays lower than the real one (1.0 against 1.19 deg): a wider scale
+# would overshoot the kurtosis.
 #: Inter-eye distance of the model wearer (mm): the recording's ``wearer_ied``.
 WEARER_IED_MM = 63.0
-#: White (sample to sample) part of the vergence-angle noise, degrees (sd).
-VERGENCE_WHITE_SD_DEG = 0.42
-#: Slow, correlated part of the vergence-angle noise, degrees (stationary sd).
-VERGENCE_SLOW_SD_DEG = 0.58
-#: Time constant of the slow part (s).
-VERGENCE_SLOW_TAU_S = 0.2
-#: Degrees of freedom of the Student-t white part (its heavy tail).
-VERGENCE_NU = 4.0
+#: Stationary sd of the vergence-angle noise (degrees).
+VERGENCE_SD_DEG = 0.95
+#: Share of its variance that is white (sample to sample); the rest is correlated.
+VERGENCE_WHITE_SHARE = 0.35
+#: Time constant of the correlated part (s).
+VERGENCE_TAU_S = 0.1
+#: sd of the log of the noise scale (its spread between fixations; the heavy tail).
+VERGENCE_SCALE_SD = 0.2
+#: Time constant of the noise scale (s): it holds over several fixations.
+VERGENCE_SCALE_TAU_S = 2.0
 
 # --- constant: Pupil Core's monocular mapper (a real recording, 534-633 mm p5-p95) ------
 #: Median of the per-recording distance (m): the middle of the real recording's range.
@@ -150,9 +162,12 @@ def vergence_depth(depth: np.ndarray, noise_deg: np.ndarray,
 
 
 def vergence_noise(rng: np.random.Generator, t_s: np.ndarray) -> np.ndarray:
-    """Vergence-angle noise (degrees) at ``t_s``: a slow correlated part plus a t tail."""
-    slow = ou(rng, t_s, VERGENCE_SLOW_TAU_S, VERGENCE_SLOW_SD_DEG)
-    return slow + student_t(rng, len(t_s), VERGENCE_NU, VERGENCE_WHITE_SD_DEG)
+    """Vergence-angle noise (degrees) at ``t_s``: white plus correlated, a varying scale."""
+    white = rng.standard_normal(len(t_s)) * math.sqrt(VERGENCE_WHITE_SHARE)
+    slow = ou(rng, t_s, VERGENCE_TAU_S, math.sqrt(1.0 - VERGENCE_WHITE_SHARE))
+    lam = VERGENCE_SCALE_SD
+    scale = np.exp(ou(rng, t_s, VERGENCE_SCALE_TAU_S, lam) - lam * lam)   # E[scale^2] = 1
+    return VERGENCE_SD_DEG * scale * (white + slow)
 
 
 def _constant(rng: np.random.Generator, depth: np.ndarray, t_s: np.ndarray) -> np.ndarray:
