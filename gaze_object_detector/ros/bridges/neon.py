@@ -7,8 +7,12 @@ mDNS when ``discover`` is true), takes the scene camera size from the hardware (
 to the ROS clock with the library's time echo (``TimeOffsetEstimator``; of its round trips
 the shortest is kept, again every ``clock_period_s``) and streams the gaze sensor's RTSP
 stream with ``RTSPGazeStreamer``. Every datum becomes a PointStamped: x, y are already scene
-pixels (origin top-left), z is NaN (the Real-Time API gives no gaze depth), and a datum with
-``worn == False`` is all NaN. With ``publish_scene_video`` the scene camera's frames (decoded
+pixels (origin top-left); z is the vergence depth of the eye state when the Companion
+streams it (``EyestateGazeData`` and the other eye-state classes: eyeball centres and
+optical axes, turned into visual axes and their closest approach by
+``core.vergence.vergence_z_one``, with ``math`` only), NaN otherwise (plain ``GazeData`` has
+no depth); ``/diagnostics`` says which (``depth``). A datum with ``worn == False`` is all
+NaN. With ``publish_scene_video`` the scene camera's frames (decoded
 by the library from the device's video stream) are encoded as JPEG in a worker thread and go
 to ``scene_image/compressed``, and with ``scene_video_raw`` also to ``scene_image``
 (sensor_msgs/Image, bgr8), stamped with the frame's own time on the gaze clock mapping
@@ -24,6 +28,7 @@ import math
 import sys
 from typing import Any, AsyncIterator
 
+from gaze_object_detector.core.vergence import vergence_z_one
 from gaze_object_detector.render.codec import ImageError
 from gaze_object_detector.ros.bridges.base import (BridgeError, BridgeNode, NAN, pip_hint,
                                                    TrackerUnavailable)
@@ -36,6 +41,8 @@ NODE_NAME = 'neon_bridge'
 #: Scene camera size by the Real-Time API's ``Hardware.version``.
 SCENE_SIZE = {'1': ('Pupil Invisible', 1088, 1080), '2': ('Neon', 1600, 1200)}
 _MS = 1_000_000
+#: The ``depth`` diagnostic by whether the last datum carried the eye state.
+DEPTH_SOURCE = {True: 'eye-state vergence', False: 'none (no eye state streamed)'}
 
 
 def _library() -> Any:
@@ -81,8 +88,26 @@ def device_info(status: Any) -> DeviceInfo:
                       status.phone.time_echo_port)
 
 
+def has_eye_state(datum: Any) -> bool:
+    """Return whether a library gaze datum carries the eye state (centres, optical axes)."""
+    return hasattr(datum, 'optical_axis_right_z')
+
+
+def eye_state_z(datum: Any) -> float:
+    """Return the vergence depth (m) of a library eye-state datum (NaN: none valid)."""
+    return vergence_z_one(
+        (float(datum.eyeball_center_left_x), float(datum.eyeball_center_left_y),
+         float(datum.eyeball_center_left_z)),
+        (float(datum.optical_axis_left_x), float(datum.optical_axis_left_y),
+         float(datum.optical_axis_left_z)),
+        (float(datum.eyeball_center_right_x), float(datum.eyeball_center_right_y),
+         float(datum.eyeball_center_right_z)),
+        (float(datum.optical_axis_right_x), float(datum.optical_axis_right_y),
+         float(datum.optical_axis_right_z)))
+
+
 def gaze_sample(datum: Any, estimate: ClockEstimate) -> tuple[int, float, float, float]:
-    """Map one library gaze datum to (stamp ns on the ROS clock, x px, y px, z NaN)."""
+    """Map one library gaze datum to (stamp ns on the ROS clock, x px, y px, z m or NaN)."""
     t_ns = estimate.to_ros(int(round(float(datum.timestamp_unix_seconds) * 1e9)))
     if not datum.worn:
         return t_ns, NAN, NAN, NAN
@@ -93,7 +118,7 @@ def gaze_sample(datum: Any, estimate: ClockEstimate) -> tuple[int, float, float,
         y = (float(datum.left.y) + float(datum.right.y)) / 2.0
     if not (math.isfinite(x) and math.isfinite(y)):
         return t_ns, NAN, NAN, NAN
-    return t_ns, x, y, NAN
+    return t_ns, x, y, eye_state_z(datum) if has_eye_state(datum) else NAN
 
 
 def estimate_from_echoes(estimates: Any, measured_at_ns: int) -> ClockEstimate:
@@ -138,6 +163,7 @@ class NeonBridge(BridgeNode):
         self.info: DeviceInfo | None = None
         self._last_t = -1
         self._last_frame_t = -1
+        self.eye_state = False     # whether the last gaze datum carried the eye state
 
     # ------------------------------------------------------------------ reader thread
 
@@ -228,6 +254,7 @@ class NeonBridge(BridgeNode):
                 self.stats.duplicates += 1
                 continue
             self._last_t = t_ns
+            self.eye_state = has_eye_state(datum)
             self.publish_gaze(t_ns, x, y, z)
 
     async def _stream_scene(self, url: str) -> None:
@@ -264,7 +291,8 @@ class NeonBridge(BridgeNode):
         info = self.info
         values = {'device': f'{self.address or "(mDNS)"}:{self.port}',
                   'model': info.model if info else 'unknown',
-                  'image size': f'{info.width}x{info.height}' if info else 'unknown'}
+                  'image size': f'{info.width}x{info.height}' if info else 'unknown',
+                  'depth': DEPTH_SOURCE[self.eye_state]}
         if self.scene is not None:
             values['scene frames published'] = self.scene.published
             values['scene frames skipped (encoder busy)'] = self.stats.scene_skipped
