@@ -68,16 +68,23 @@ def rtp_packet(seq: int, rtp_ts: int, payload: bytes) -> bytes:
     return struct.pack('!BBHII', 0x80, PT, seq & 0xffff, rtp_ts & 0xffffffff, 0x1234) + payload
 
 
-def payload(x: float, y: float, worn: bool, eyestate: bool) -> bytes:
-    """Build a gaze payload as the device sends it: !ffB (9 bytes) or with eye state (65)."""
+#: An eye state whose two axes are parallel (no depth): pupil, centre, axis per eye.
+PARALLEL_EYES = tuple([3.5] + [1.0] * 6 + [3.4] + [1.0] * 6)
+
+
+def payload(x: float, y: float, worn: bool, eyestate: bool | tuple[float, ...]) -> bytes:
+    """Build a gaze payload as the device sends it: !ffB (9 bytes) or with eye state (65).
+
+    ``eyestate`` True sends :data:`PARALLEL_EYES`; a tuple of 14 floats sends those.
+    """
     raw = struct.pack('!ffB', x, y, 255 if worn else 0)
     if eyestate:
-        raw += struct.pack('!14f', *([3.5] + [1.0] * 6 + [3.4] + [1.0] * 6))
+        raw += struct.pack('!14f', *(PARALLEL_EYES if eyestate is True else eyestate))
     return raw
 
 
-def library_stream(samples: list[tuple[float, float, bool, bool]], t0_s: float,
-                   step_s: float) -> RTSPGazeStreamer:
+def library_stream(samples: list[tuple[float, float, bool, bool | tuple[float, ...]]],
+                   t0_s: float, step_s: float) -> RTSPGazeStreamer:
     """Feed the library's gaze streamer the bytes of an SR and one RTP packet per sample."""
     streamer = RTSPGazeStreamer('rtsp://127.0.0.1:9/?camera=gaze')   # never connected
     reader = streamer.reader
@@ -170,6 +177,57 @@ def test_library_decoded_gaze_over_dds(refused_port: int) -> None:
         # The same stream again: every sample is a repeat and is dropped.
         asyncio.run(h.bridge.consume(library_stream(samples, t0, step).receive(), clock))
         assert h.bridge.stats.duplicates == len(samples)
+    finally:
+        h.close()
+
+
+def test_eye_state_depth_is_the_importers(refused_port: int) -> None:
+    """The real Neon recording's eye state, streamed: z = import neon-recording's within 1 mm.
+
+    The first 80 samples of test/data/neon_demo_recording (worn, before its first blink) go
+    through the library's payload decoding (``EyestateGazeData``) and the bridge's per-sample
+    path; the importer computes the same depth with the batch path. Without the eye state z
+    is NaN, and ``/diagnostics`` names the depth source either way.
+    """
+    from pathlib import Path
+
+    import pupil_labs.neon_recording as nr
+    from gaze_object_detector.data.importers.neon_recording import read_neon_recording
+
+    folder = Path(__file__).parent / 'data' / 'neon_demo_recording'
+    imported = read_neon_recording(folder).recordings[0]
+    eye = nr.open(folder).eyeball
+    n = 80
+    states = [tuple(float(v) for v in (3.0, *eye.center_left[i], *eye.optical_axis_left[i],
+                                       3.0, *eye.center_right[i], *eye.optical_axis_right[i]))
+              for i in range(n)]
+    samples = [(*map(float, imported.gaze_xyz[i, :2]), True, states[i]) for i in range(n)]
+    clock = ClockOffsetEstimator()
+    clock.adopt(ClockEstimate(offset_ns=0, uncertainty_ns=1, rtt_ns=2, round_trips=1,
+                              measured_at_ns=0))
+    h = Harness(refused_port)
+    try:
+        assert h.bridge.diagnostic_values()['depth'] == 'none (no eye state streamed)'
+        asyncio.run(h.bridge.consume(library_stream(samples, 1_700_000_000.0, 0.005).receive(),
+                                     clock))
+        end = time.monotonic() + 20
+        while len(h.got) < n:
+            assert time.monotonic() < end, f'{len(h.got)} of {n} arrived'
+            time.sleep(0.01)
+        z = np.array([m.point.z for m in h.got])
+        want = imported.gaze_xyz[:n, 2]
+        assert np.isfinite(want).all() and np.isfinite(z).all()
+        assert np.abs(z - want).max() < 1e-3          # metres: within 1 mm
+        assert 0.2 < np.median(z) < 2.0
+        assert h.bridge.diagnostic_values()['depth'] == 'eye-state vergence'
+        plain = [(100.0, 200.0, True, False)] * 3
+        asyncio.run(h.bridge.consume(library_stream(plain, 1_700_000_001.0, 0.005).receive(),
+                                     clock))
+        while len(h.got) < n + 3:
+            assert time.monotonic() < end, f'{len(h.got)} of {n + 3} arrived'
+            time.sleep(0.01)
+        assert all(math.isnan(m.point.z) for m in h.got[n:])
+        assert h.bridge.diagnostic_values()['depth'] == 'none (no eye state streamed)'
     finally:
         h.close()
 
