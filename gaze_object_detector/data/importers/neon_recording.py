@@ -6,7 +6,7 @@ Reads the recording folder through Pupil Labs' ``pupil_labs.neon_recording`` lib
 blinks and the scene frame times. ``z`` is the depth of the two visual axes' closest
 approach (:mod:`gaze_object_detector.core.vergence`), NaN where the eye state gives none.
 Samples with ``worn`` 0 or inside a blink are invalid (NaN), and counted. A plain Neon
-recording has no labels: the imported recording has no boxes (``--box-csv`` adds some).
+recording has no labels: the imported recording has no boxes (``--boxes FILE`` adds some).
 """
 
 from __future__ import annotations
