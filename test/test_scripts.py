@@ -151,7 +151,8 @@ def _calibrate_vergence(tmp_path, datasets):
         assert f'| depth error at {d} m, sd(angle)/vergence |' in out, out
 
 
-CASES = {'calibrate_vergence.py': _calibrate_vergence, 'eval_events.py': _eval_events, 'fixation_prior.py': _fixation_prior,
+CASES = {'calibrate_vergence.py': _calibrate_vergence, 'eval_events.py': _eval_events,
+         'fixation_prior.py': _fixation_prior,
          'probe_feature_sets.py': _probe_feature_sets, 'node_stages.py': _node_stages,
          'probe_motion_direction.py': _probe_motion_direction,
          'probe_capacity.py': _probe_capacity,

@@ -21,7 +21,7 @@ FOLDER = Path(__file__).parent / 'data' / 'neon_demo_recording'
 
 @pytest.fixture(scope='module')
 def eye():
-    """The real recording's eye state, as the library reads it."""
+    """Give the real recording's eye state, as the library reads it."""
     return nr.open(FOLDER).eyeball
 
 
@@ -38,7 +38,7 @@ def _yaw(deg: float) -> np.ndarray:
 
 
 def least_squares_z(cl, al, cr, ar, kappa=KAPPA_DEG) -> np.ndarray:
-    """The point nearest to both visual-axis lines by least squares (another formulation).
+    """Return the z of the point nearest to both visual-axis lines, by least squares.
 
     Minimises the summed squared distance to the two lines: sum_i (I - d_i d_i^T) (X - p_i)
     = 0; for two lines that is the midpoint of their common perpendicular. Returns its z in
@@ -118,7 +118,7 @@ def test_geometry_of_a_known_target():
 
 
 def test_importer_reads_the_real_recording(eye, tmp_path, capsys):
-    """z from the eye state (= vergence_z within 1 mm), blinks invalid, no boxes, frames."""
+    """Depth from the eye state (= vergence_z within 1 mm), blinks invalid, no boxes."""
     result = read_neon_recording(FOLDER)
     rec = result.recordings[0]
     assert (rec.width, rec.height, rec.subject) == (1600, 1200, 'dom')

@@ -115,7 +115,7 @@ def _add_simulate_commands(sub: argparse._SubParsersAction) -> None:
                         f'{DEFAULT_CAMERA})')
     p.add_argument('--depth-model', type=_depth_model, default='camera',
                    metavar='{camera,clean,vergence,constant,none,lognormal:SD}',
-                   help="the depth the tracker reports (docs/simulator.md): camera = the "
+                   help='the depth the tracker reports (docs/simulator.md): camera = the '
                         f"camera's tracker's ({trackers}); clean = the old 7%% noise; "
                         'lognormal:SD = heavy-tailed noise with sd SD of log depth '
                         '(default camera)')

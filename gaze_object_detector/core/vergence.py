@@ -53,7 +53,8 @@ def visual_axis(axis: np.ndarray, left: bool, kappa_deg: float = KAPPA_DEG) -> n
     x, y, z = a[..., 0], a[..., 1], a[..., 2]
     out = np.stack([c * x + s * z, y, c * z - s * x], axis=-1)
     with np.errstate(divide='ignore', invalid='ignore'):
-        return out / np.linalg.norm(out, axis=-1, keepdims=True)
+        unit: np.ndarray = out / np.linalg.norm(out, axis=-1, keepdims=True)
+    return unit
 
 
 def vergence_z(centre_left: np.ndarray, axis_left: np.ndarray, centre_right: np.ndarray,
@@ -130,4 +131,5 @@ def horizontal_vergence_deg(axis_left: np.ndarray, axis_right: np.ndarray,
     """Horizontal angle (degrees) between the visual axes in the x-z plane; > 0 converging."""
     d1 = visual_axis(axis_left, True, kappa_deg)
     d2 = visual_axis(axis_right, False, kappa_deg)
-    return np.degrees(np.arctan2(d1[:, 0], d1[:, 2]) - np.arctan2(d2[:, 0], d2[:, 2]))
+    angle: np.ndarray = np.degrees(np.arctan2(d1[:, 0], d1[:, 2]) - np.arctan2(d2[:, 0], d2[:, 2]))
+    return angle
