@@ -57,7 +57,7 @@ def _library() -> Any:
     except ImportError as err:
         raise RecordingError(
             'import neon-recording needs the pupil-labs-neon-recording package (pinned in '
-            'requirements.txt; pip install -r requirements.txt)') from err
+            'requirements-neon.txt): bash scripts/setup.sh --neon') from err
     return nr
 
 
