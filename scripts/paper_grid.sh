@@ -24,7 +24,8 @@ DATASET="${3:-/tmp/sim_paper}"
 STRIDE="${STRIDE:-12}"
 GOD=.venv/bin/gaze-object-detector
 if [[ ! -d "$DATASET" ]]; then
-  "$GOD" simulate --out "$DATASET"
+  # clean: the depth of the documented run (the Invisible camera's own gives none)
+  "$GOD" simulate --out "$DATASET" --depth-model clean
 fi
 exec "$GOD" evaluate "$DATASET" --methods knn tree svm gpr moments \
   --windows 100 200 300 400 500 --grids 5 10 20 30 40 50 --dims 2 3 --cv 5 \

@@ -34,7 +34,7 @@ def _tmpfs(folder: Path, size: str = '32k', read_only: bool = False) -> Iterator
 def dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp('ds') / 'ds'
     assert main(['simulate', '--out', str(out), '--recordings', '1', '--minutes', '0.5',
-                 '--subjects', '1']) == 0
+                 '--subjects', '1', '--depth-model', 'clean']) == 0   # 3D features need z
     return out
 
 

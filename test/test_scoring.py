@@ -26,8 +26,9 @@ PRINTED = 5e-4 + 1e-9
 def dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp('scoring') / 'ds'
     # New subjects (seed 4242): not the shipped bundle's training data.
+    # --depth-model clean: the depth the shipped 3D bundle was trained on.
     assert main(['simulate', '--out', str(out), '--recordings', '2', '--minutes', '1',
-                 '--seed', '4242']) == 0
+                 '--seed', '4242', '--depth-model', 'clean']) == 0
     return out
 
 
