@@ -99,11 +99,11 @@ class DepthWatch:
     count as lost depth), NaN or <= 0 meaning no depth, in O(1) with floats only. It
     keeps the share of recent samples with depth (horizon :data:`SHARE_HORIZON`) and the
     exponentially weighted mean and variance of log depth over the samples with depth
-    (horizon :data:`SPREAD_HORIZON`; a running mean until that many samples have come). The depth becomes usable when at least
-    :data:`MIN_DEPTH_SAMPLES` samples had depth, the share is at least
-    :data:`MIN_SHARE_ON` and the spread above :data:`SPREAD_ON`; it stops being usable
-    when the share falls below :data:`MIN_SHARE_OFF` or the spread below
-    :data:`SPREAD_OFF`.
+    (horizon :data:`SPREAD_HORIZON`; a running mean until that many samples have come).
+    The depth becomes usable when at least :data:`MIN_DEPTH_SAMPLES` samples had depth,
+    the share is at least :data:`MIN_SHARE_ON` and the spread above :data:`SPREAD_ON`; it
+    stops being usable when the share falls below :data:`MIN_SHARE_OFF` or the spread
+    below :data:`SPREAD_OFF`.
 
     Attributes:
         usable: The current answer (starts False: nothing is known yet).
