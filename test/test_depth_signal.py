@@ -85,7 +85,10 @@ def test_watch_switches_off_when_depth_goes_and_back_when_it_returns(scene_depth
     off = usable.index(False, n)
     assert n < off < n + 200            # lost depth noticed within a window
     back = usable.index(True, off)
-    assert n + 1000 + 400 < back < n + 1000 + 1000   # the 3D window refilled first
+    # the depth that comes back is judged afresh: as a cold start on it (the share of
+    # samples with depth had decayed to about 1 %, so a few samples later at most)
+    cold = _watch(scene_depth[:3000])[1].index(True)
+    assert n + 1000 + 400 < back and abs(back - (n + 1000 + cold)) <= 5
     const = usable.index(False, n + 4000)
     assert const < n + 4000 + 8000       # constant depth noticed within the mapper stretch
     assert usable[-1]

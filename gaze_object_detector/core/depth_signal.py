@@ -103,7 +103,9 @@ class DepthWatch:
     The depth becomes usable when at least :data:`MIN_DEPTH_SAMPLES` samples had depth,
     the share is at least :data:`MIN_SHARE_ON` and the spread above :data:`SPREAD_ON`; it
     stops being usable when the share falls below :data:`MIN_SHARE_OFF` or the spread
-    below :data:`SPREAD_OFF`.
+    below :data:`SPREAD_OFF`. When the share falls below :data:`MIN_SHARE_OFF` the depth
+    statistics start over: depth that comes back may be another source's (Neon's eye
+    state stopped, a mapper instead), and it is judged on its own.
 
     Attributes:
         usable: The current answer (starts False: nothing is known yet).
@@ -136,6 +138,9 @@ class DepthWatch:
             self._var = (1.0 - alpha) * (self._var + alpha * delta * delta)
         else:
             self._share -= self._share / SHARE_HORIZON
+            if self._share < MIN_SHARE_OFF and self._n:   # depth gone: when it comes back,
+                self._n = 0                                # it may be another source's
+                self._mean = self._var = 0.0
         usable = self.usable
         if usable:
             if self._share < MIN_SHARE_OFF or self._var < SPREAD_OFF * SPREAD_OFF:

@@ -15,6 +15,7 @@ import dataclasses
 import math
 from typing import TYPE_CHECKING
 
+from gaze_object_detector.core.depth_fallback import usable_mask
 from gaze_object_detector.core.flag_filter import FlagFilter
 from gaze_object_detector.core.labels import labelled_windows, outside_intervals, \
     protocol_intervals
@@ -42,6 +43,7 @@ class Predictions:
     frame_label: NDArray[np.int8]    # the newest scene frame has a box
     true_box: NDArray[np.float64]    # normalised; NaN where the window has none
     protocol: NDArray[np.bool_]      # the window overlaps a protocol phase
+    fallback: NDArray[np.bool_]      # answered by the 2D fallback of a 3D bundle
 
     def __len__(self) -> int:
         """Return the number of windows."""
@@ -59,21 +61,52 @@ class Predictions:
                               for f in dataclasses.fields(self)})
 
 
-def predict_recording(rec: Recording, bundle: Bundle,
-                      threshold: float | None = None) -> Predictions:
+def predict_recording(rec: Recording, bundle: Bundle, threshold: float | None = None,
+                      fallback: Bundle | None = None) -> Predictions:
     """Score every window of ``rec`` (binned at the recording's own size) with ``bundle``.
 
     ``threshold``: as :meth:`Bundle.predict` (None: the bundle's). The published flag runs
     the bundle's flag filter on ``score`` at that threshold; a bundle without a threshold
     publishes the classifier's own answer (its filter, if any, then has no threshold to
     smooth around and is not run).
+
+    ``fallback`` (a 2D bundle, with a 3D ``bundle``): the node's depth fallback offline.
+    Each scene frame is answered by the bundle the node would use at the window's newest
+    sample (:func:`~gaze_object_detector.core.depth_fallback.usable_mask`): the 2D one
+    while the depth is not usable, else the 3D one; each bundle's flag is its own filter's
+    (the node restarts the filter at a switch, so a frame or two after one can differ).
     """
+    if fallback is None or bundle.config.dims != 3:
+        return _predict_bundle(rec, bundle, threshold)[0]
+    p3, last3 = _predict_bundle(rec, bundle, threshold)
+    p2, last2 = _predict_bundle(rec, fallback, threshold)
+    usable = usable_mask(rec.gaze_xyz)
+
+    def used(t_last: NDArray[np.int64]) -> NDArray[np.bool_]:
+        index = np.searchsorted(rec.gaze_t, t_last, side='right') - 1
+        return usable[np.clip(index, 0, None)] & (index >= 0)
+
+    rows3 = dict(zip(p3.t_end[used(last3)].tolist(), np.flatnonzero(used(last3)).tolist()))
+    on_2d = ~used(last2)
+    parts = [p2.take(on_2d)]
+    parts[0].fallback[:] = True
+    want3 = [rows3[t] for t in p2.t_end[~on_2d].tolist() if t in rows3]
+    parts.append(p3.take(np.asarray(want3, dtype=np.int64)))
+    merged = Predictions.concat(parts)
+    order = np.argsort(merged.t_end, kind='stable')
+    return merged.take(order)
+
+
+def _predict_bundle(rec: Recording, bundle: Bundle, threshold: float | None
+                    ) -> tuple[Predictions, NDArray[np.int64]]:
+    """Return ``bundle``'s predictions of ``rec`` and each window's newest sample time."""
     config = dataclasses.replace(bundle.config, width=rec.width, height=rec.height)
     win = labelled_windows([rec], config)
     if not len(win):
         none = np.zeros(0, bool)
         return Predictions(win.recording, win.t_end, np.zeros(0), none, none,
-                           np.zeros((0, 4)), win.label, win.frame_label, np.zeros((0, 4)), none)
+                           np.zeros((0, 4)), win.label, win.frame_label, np.zeros((0, 4)),
+                           none, none), win.t_last
     score, detected, norm = bundle.predict(win.X, threshold=threshold)
     cut = bundle.threshold if threshold is None else threshold
     if cut is None:
@@ -86,7 +119,8 @@ def predict_recording(rec: Recording, bundle: Bundle,
                 else np.zeros(len(win), bool))
     return Predictions(win.recording, win.t_end, np.asarray(score, np.float64),
                        np.asarray(detected, bool), flag, np.asarray(norm, np.float64),
-                       win.label, win.frame_label, np.asarray(win.box, np.float64), protocol)
+                       win.label, win.frame_label, np.asarray(win.box, np.float64),
+                       protocol, np.zeros(len(win), bool)), win.t_last
 
 
 def _fmt(value: float) -> str:
