@@ -51,8 +51,10 @@ class Harness:
 
     ``params`` are the detector's parameter overrides; the harness adds reliable, deep gaze
     QoS (``gaze_qos``: policies for rclpy's QoS overrides; None: none) and, unless given,
-    ``qos_depth`` 5000 for the publishers and ``publish_legacy`` on (the tests read them).
-    A parameter given as None is left at the node's default.
+    ``qos_depth`` 5000 for the publishers and ``publish_legacy`` on (the tests read them),
+    and ``fallback_model_path`` 'none': the tests of a 3D bundle test that bundle; the 2D
+    fallback's own tests (test_node_fallback.py) pass it. A parameter given as None is
+    left at the node's default.
     """
 
     def __init__(self, factory: Callable[..., object] = GazeObjectDetector,
@@ -62,7 +64,8 @@ class Harness:
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=(os.getpid() * 7 + k) % 90 + 1)
         qos = {} if gaze_qos is None else gaze_qos_overrides(self.namespace, **gaze_qos)
-        overrides = {**qos, 'qos_depth': DEPTH, 'publish_legacy': True, **params}
+        overrides = {**qos, 'qos_depth': DEPTH, 'publish_legacy': True,
+                     'fallback_model_path': 'none', **params}
         try:
             self.detector = factory(
                 context=self.context, namespace=self.namespace,

@@ -34,7 +34,7 @@ def pair():
 
 @pytest.fixture(scope='module')
 def rec():
-    """A 1.2 min walk: depth varying, missing, constant (+-8 %), varying again."""
+    """Simulate a 1.2 min walk: depth varying, missing, constant (+-8 %), varying again."""
     base = simulate_recording('fb', 's2', seed=11, minutes=1.2)
     xyz = base.gaze_xyz.copy()
     n = len(xyz)

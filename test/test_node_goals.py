@@ -106,9 +106,12 @@ def test_model_path_empty_picks_the_cameras_bundle(harness, models_dir):
     h = harness(model_path='', models_dir=str(models_dir), model_dims=2)
     assert h.detector.model_path == str(models_dir / 'gaze_2d.npz')
     assert h.detector.get_parameter('image_width').value == 1088
-    h = harness(model_path='')
+    h = harness(model_path='', fallback_model_path=None)   # Pupil Invisible: no depth, 2D
+    assert h.detector.model_path == str(default_bundle_path()) == str(default_bundle_path(2))
+    assert h.detector.bundle.config.dims == 2 and h.detector.fallback is None
+    h = harness(model_path='', fallback_model_path=None, model_dims=3)   # forced 3D
     assert h.detector.model_path == str(default_bundle_path(3))
-    assert h.detector.bundle.config.dims == 3
+    assert h.detector.fallback_path == str(default_bundle_path(2))
 
 
 def test_unknown_camera_or_missing_bundle_stops_startup(models_dir):
@@ -121,7 +124,9 @@ def test_unknown_camera_or_missing_bundle_stops_startup(models_dir):
                        image_height=1200, model_dims=3)   # only 2D bundles in that folder
     assert isinstance(err, BundleError) and 'neon_3d.npz' in str(err)
     err = _start_fails(model_path='', model_dims=4)
-    assert 'model_dims' in str(err) and '[2, 3]' in str(err)
+    assert 'model_dims' in str(err) and '[0, 3]' in str(err)
+    err = _start_fails(model_path='', model_dims=1)
+    assert 'dims=1' in str(err) and "0 (the camera's tracker" in str(err)
 
 
 def test_resolution_mismatch_is_refused_unless_allowed(harness, models_dir):

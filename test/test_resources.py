@@ -19,8 +19,8 @@ from gaze_object_detector.data.recording import read_dataset
 from gaze_object_detector.data.simulate.camera import CAMERAS
 from gaze_object_detector.data.simulate.dataset import simulate_dataset, simulate_recordings
 from gaze_object_detector.learning.training import fit_bundle, predict_csv
-from gaze_object_detector.resources import (bundle_for, CAMERA_BUNDLES, default_bundle_path,
-                                            DEFAULT_RESOLUTION)
+from gaze_object_detector.resources import (bundle_for, CAMERA_BUNDLES, CAMERA_DIMS,
+                                            default_bundle_path, DEFAULT_RESOLUTION)
 import numpy as np
 import pytest
 
@@ -65,7 +65,11 @@ def test_default_bundle_is_the_default_cameras():
         assert path.name == f'gaze_{dims}d.npz' and path.is_file()
         cfg = load_bundle(path).config
         assert (cfg.width, cfg.height, cfg.dims) == (*DEFAULT_RESOLUTION, dims)
-    assert default_bundle_path(models_dir='/x') == Path('/x/gaze_3d.npz')
+    # dims 0 (the default): what the camera's tracker gives; Pupil Invisible has no depth
+    assert default_bundle_path(models_dir='/x') == Path('/x/gaze_2d.npz')
+    assert [bundle_for(w, h, models_dir='/x').name for (w, h) in CAMERA_DIMS] == [
+        'gaze_2d.npz', 'neon_3d.npz', 'pupil_core_3d.npz']
+    assert set(CAMERA_DIMS) == set(CAMERA_BUNDLES)
 
 
 def test_unknown_resolution_or_dims_is_one_clear_error():
@@ -79,7 +83,7 @@ def test_unknown_resolution_or_dims_is_one_clear_error():
     for dims in (1, 4, True):
         with pytest.raises(BundleError, match=f'dims={dims!r}'):
             bundle_for(1088, 1080, dims=dims)
-        with pytest.raises(BundleError, match='use 2 or 3'):
+        with pytest.raises(BundleError, match='use 2, 3 or 0'):
             default_bundle_path(dims)
 
 

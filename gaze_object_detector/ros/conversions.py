@@ -147,9 +147,12 @@ class LegacyMessages:
             point.y = y
         return roi, polygon
 
-    def fill_image(self, data: bytes, stamp: Time, frame_id: str) -> Image:
-        """Fill the mono8 heatmap image; return it."""
+    def fill_image(self, data: bytes, stamp: Time, frame_id: str,
+                   grid: int | None = None) -> Image:
+        """Fill the mono8 heatmap image (``grid``: its side now, if it changed); return it."""
         image = self.image
+        if grid is not None:
+            image.height = image.width = image.step = grid
         image.header.stamp = stamp
         image.header.frame_id = frame_id
         image.data = data

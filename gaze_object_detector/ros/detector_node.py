@@ -22,6 +22,7 @@ import time
 from typing import Any
 
 from gaze_object_detector.core.bundle import Bundle, load_bundle
+from gaze_object_detector.core.depth_fallback import DepthFallback, load_fallback
 from gaze_object_detector.core.detection import Outcome
 from gaze_object_detector.core.detector import (check_resolution, DEFAULT_RATE_HZ,
                                                 DENSE_MAX_CELLS, Detection, MAX_RATE_HZ,
@@ -29,7 +30,8 @@ from gaze_object_detector.core.detector import (check_resolution, DEFAULT_RATE_H
                                                 OPERATING, schedule_problem)
 from gaze_object_detector.core.errors import GazeDetectorError
 from gaze_object_detector.core.strings import frame_id_problem, MAX_FRAME_ID_CHARS
-from gaze_object_detector.resources import bundle_for, DEFAULT_RESOLUTION
+from gaze_object_detector.resources import (bundle_for, DEFAULT_RESOLUTION, fallback_bundle_for,
+                                            NO_FALLBACK, TRACKER_DIMS)
 from gaze_object_detector.ros import conversions
 from gaze_object_detector.ros.conversions import LegacyMessages, stamp_ns
 from gaze_object_detector.ros.diagnostics import DetectorDiagnostics, NodeStats, Timeline
@@ -65,7 +67,9 @@ class DetectorLogic:
     """
 
     bundle: Bundle | None
-    online: OnlineDetector | None
+    online: OnlineDetector | DepthFallback | None
+    #: The 3D bundle's detector with its 2D sibling's (None: a 2D bundle, or no fallback).
+    fallback: DepthFallback | None = None
 
     # ------------------------------------------------------------------ parameters
 
@@ -121,8 +125,14 @@ class DetectorLogic:
         self._path = self._declare('model_path', '', "bundle (.npz); '' = the shipped bundle "
                                    'of the camera (image_width x image_height, model_dims)',
                                    True)
-        self._dims = self._declare('model_dims', 3, "with model_path '': 3 (gaze with depth) "
-                                   'or 2', True, 2, 3)
+        self._dims = self._declare('model_dims', TRACKER_DIMS, "with model_path '': 0 = what "
+                                   "the camera's tracker gives (Pupil Invisible 2D; Neon, "
+                                   'Pupil Core 3D), 2 or 3 forces', True, 0, 3)
+        self._fallback_path = self._declare(
+            'fallback_model_path', '', 'with a 3D bundle: the 2D bundle that answers while the '
+            "gaze has no usable depth (none, or constant); '' = the shipped 2D bundle of the "
+            f"3D bundle's camera, '{NO_FALLBACK}' = no fallback (samples without depth are "
+            'dropped)', True)
         self._models_dir = self._declare('models_dir', '', "with model_path '': folder of "
                                          "the camera bundles ('' = shipped)", True)
         self._allow = self._declare('allow_resolution_mismatch', False, 'accept a bundle of '
@@ -158,24 +168,37 @@ class DetectorLogic:
                                       'flag must hold True to turn the flag on', False, 0, 3600)
         self.min_off_s = self._declare('min_off_s', flt['min_off_s'], 'flag filter: s the raw '
                                        'flag must hold False to turn it off', False, 0, 3600)
-        online = OnlineDetector(
-            bundle, width=self.width, height=self.height, eval_rate_hz=self.eval_rate_hz,
-            min_fill=self.min_fill, reset_gap_s=self.reset_gap_s,
-            dense_max_cells=DENSE_MAX_CELLS, expected_rate_hz=self.expected_rate_hz)
+        online: OnlineDetector | DepthFallback = self._detector(bundle)
+        fallback_path = None if bundle.config.dims == 2 else fallback_bundle_for(
+            self._fallback_path, bundle.config.width, bundle.config.height,
+            self._models_dir or None)
+        fallback = load_fallback(bundle, fallback_path)
+        if fallback is not None:
+            online = DepthFallback(online, self._detector(fallback))
+            self.fallback_path = str(fallback_path)
         online.set_operating(self.threshold, self.min_on_s, self.min_off_s)
         online.enabled = self.enabled
         if mismatch:
             self.get_logger().warning(mismatch)
         self.bundle, self.online = bundle, online
+        self.fallback = online if isinstance(online, DepthFallback) else None
+        self._switches = 0
         self.config, self.heatmap = online.config, online.heatmap
         meta = bundle.metadata
         methods = '+'.join(str(meta.get(role, {}).get('method', '?'))
                            for role in ('classifier', 'regressor'))
         self.model_summary = f'{methods}, {bundle.config.describe()}'
 
+    def _detector(self, bundle: Bundle) -> OnlineDetector:
+        """Return an online detector of ``bundle`` on the node's image size and schedule."""
+        return OnlineDetector(
+            bundle, width=self.width, height=self.height, eval_rate_hz=self.eval_rate_hz,
+            min_fill=self.min_fill, reset_gap_s=self.reset_gap_s,
+            dense_max_cells=DENSE_MAX_CELLS, expected_rate_hz=self.expected_rate_hz)
+
     def _unload(self) -> None:
         """Free the bundle and the online detector (the parameters stay declared)."""
-        self.bundle = self.online = None
+        self.bundle = self.online = self.fallback = None
         self.heatmap = None
 
     # ------------------------------------------------------------------ interfaces
@@ -268,6 +291,11 @@ class DetectorLogic:
         self.get_logger().info(
             f'model {self.model_path} ({self.model_summary}); gaze QoS '
             f'{qos.reliability.name.lower()}, depth {qos.depth}')
+        if self.fallback is not None:
+            self.get_logger().info(
+                f'the model is 3D: while the gaze has no usable depth (none, or a constant '
+                f'one) the 2D bundle {self.fallback_path} answers; now: '
+                f'{self.fallback.watch.reason}')
 
     def _unsubscribe(self) -> None:
         self.destroy_subscription(self._gaze_sub)
@@ -343,11 +371,14 @@ class DetectorLogic:
             self._timeline.add(t, online.gap_ns)
             if pushed.jump_ns:
                 self._log_reset(pushed.jump_ns)
+            if self.fallback is not None and self.fallback.watch.switches != self._switches:
+                self._log_switch()
             if detection is None:
-                if pushed.outcome is Outcome.NO_DEPTH:
+                if pushed.outcome is Outcome.NO_DEPTH and self.fallback is None:
                     self.get_logger().warning(
-                        'gaze without depth (z NaN) is dropped: the model is 3D; for a tracker '
-                        'without depth use a 2D bundle (model_dims:=2, or model_path:=)',
+                        'gaze without depth (z NaN) is dropped: the model is 3D and '
+                        f"fallback_model_path is '{NO_FALLBACK}'; for a tracker without depth "
+                        "use a 2D bundle (model_dims:=2) or fallback_model_path:=''",
                         throttle_duration_sec=30.0)
                 return
             self._frame_id = header.frame_id
@@ -360,6 +391,16 @@ class DetectorLogic:
             self.get_logger().error(
                 f'gaze sample not processed: {type(err).__name__}: {err}',
                 throttle_duration_sec=5.0)
+
+    def _log_switch(self) -> None:
+        """Say once per switch which bundle answers now, and why."""
+        fallback = self.fallback
+        assert fallback is not None
+        self._switches = fallback.watch.switches
+        which = (f'the 2D bundle {self.fallback_path} answers' if fallback.using_fallback
+                 else f'the 3D bundle {self.model_path} answers again')
+        self.get_logger().info(f'{which}: {fallback.watch.reason} ({fallback.fallback_windows} '
+                               'windows answered by the 2D fallback so far)')
 
     def _count_unstamped(self) -> None:
         self.stats.unstamped += 1
@@ -396,16 +437,25 @@ class DetectorLogic:
             self._legacy_out.publish(detection, stamp, frame_id)
         image = self._pub_image
         if image is not None:
-            image.publish(self._legacy.fill_image(self.heatmap.image().tobytes(), stamp,
-                                                  frame_id))
+            heatmap = self.online.heatmap   # the window in use (3D, or the 2D fallback's)
+            image.publish(self._legacy.fill_image(heatmap.image().tobytes(), stamp, frame_id,
+                                                  heatmap.config.grid))
+
+    def _fallback_info(self) -> dict[str, str]:
+        """Return the depth fallback's diagnostics: the bundle in use, why, and its count."""
+        if self.fallback is None:
+            return {'depth fallback': 'off (a 2D bundle)' if self.bundle is None or
+                    self.bundle.config.dims == 2 else f"off (fallback_model_path '{NO_FALLBACK}')"}
+        return {'fallback model': self.fallback_path, **self.fallback.fallback_values()}
 
     def _publish_diagnostics(self) -> None:
         """Publish rates, drops, latency and the model on /diagnostics (steady timer)."""
         online = self.online
         if online is None:
             return
-        info = {'window fill': f'{self.heatmap.fill:.3f}', 'model': self.model_path,
+        info = {'window fill': f'{online.heatmap.fill:.3f}', 'model': self.model_path,
                 'model features': self.model_summary, 'enabled': self.enabled,
+                **self._fallback_info(),
                 'detections topic': 'on' if self._pub_detections is not None else
                                     'off (vision_msgs not installed)',
                 **online.operating_values()}
