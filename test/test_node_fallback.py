@@ -34,7 +34,7 @@ PATH3, PATH2 = bundle_for(1088, 1080, dims=3), bundle_for(1088, 1080, dims=2)
 
 @pytest.fixture(scope='module')
 def walk():
-    """Simulate 40 s of a walk (Pupil Invisible's camera) with its depth."""
+    """Simulate 40 s of the walk scenario on Pupil Invisible's camera, with depth."""
     rec = simulate_recording('nodefb', 's4', seed=21, minutes=40 / 60)
     return rec.gaze_t, rec.gaze_xyz
 
