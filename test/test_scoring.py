@@ -95,17 +95,50 @@ def test_summary_of_one_class_of_no_box_and_of_no_protocol(dataset) -> None:
                            f'"object" in {none.flag.mean():.1%}'), line
 
 
-def test_predict_names_missing_depth(tmp_path, capsys) -> None:
-    """A 3D bundle on a tracker without depth: one error line naming both, no file."""
+def _invisible_example(tmp_path: Path) -> Path:
     from gaze_object_detector.data.importers.pupil_cloud import import_pupil_cloud
     from gaze_object_detector.data.recording import write_recording
 
     data = tmp_path / 'real'
     write_recording(import_pupil_cloud(Path(__file__).parent / 'data' /
                                        'pupil_invisible_example'), data)
+    return data
+
+
+def test_predict_names_missing_depth(tmp_path, capsys) -> None:
+    """A 3D bundle without its fallback on a tracker without depth: one error line, no file."""
+    data = _invisible_example(tmp_path)
     out = tmp_path / 'p.csv'
-    assert main(['predict', str(default_bundle_path()), str(data), '--out', str(out)]) == 1
+    assert main(['predict', str(default_bundle_path(3)), str(data), '--out', str(out),
+                 '--fallback-bundle', 'none']) == 1
     err = capsys.readouterr().err
     assert err.count('\n') == 1 and err.startswith('error: ') and 'Traceback' not in err, err
     assert 'the recordings have no depth (z) but bundle' in err and 'is 3D' in err, err
+    assert '--fallback-bundle' in err
     assert not out.exists()
+
+
+def test_predict_a_3d_bundle_without_depth_answers_with_its_2d_sibling(tmp_path, capsys):
+    """The real Invisible example has no depth: the 3D bundle's 2D sibling answers it all.
+
+    The CSV equals the 2D bundle's own; stderr says so once (how many windows, which kind
+    of depth); a fallback of another camera is one error line.
+    """
+    data = _invisible_example(tmp_path)
+    out3, out2 = tmp_path / 'p3.csv', tmp_path / 'p2.csv'
+    assert main(['predict', str(default_bundle_path(3)), str(data), '--out', str(out3)]) == 0
+    err = capsys.readouterr().err
+    assert main(['predict', str(default_bundle_path(2)), str(data), '--out', str(out2)]) == 0
+    assert capsys.readouterr().err == ''
+    assert out3.read_text() == out2.read_text()
+    n = len(out2.read_text().splitlines()) - 1
+    assert n > 100 and err.count('\n') == 1 and err.startswith('warning: bundle '), err
+    assert f'its 2D fallback (the shipped one) answered {n} of {n} windows' in err, err
+    assert '(none)' in err, err
+    from gaze_object_detector.resources import bundle_for
+
+    bad = tmp_path / 'bad.csv'
+    assert main(['predict', str(default_bundle_path(3)), str(data), '--out', str(bad),
+                 '--fallback-bundle', str(bundle_for(1600, 1200, dims=2))]) == 1
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and 'same camera' in err and not bad.exists(), err

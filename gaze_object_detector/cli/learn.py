@@ -91,6 +91,11 @@ def _add_train_predict_bundle(sub: argparse._SubParsersAction) -> None:
     p.add_argument('--allow-resolution-mismatch', action='store_true',
                    help="accept recordings at another resolution than the bundle's: their "
                         'gaze is binned relative to their own size (warns once)')
+    p.add_argument('--fallback-bundle', default='', metavar='PATH',
+                   help="with a 3D bundle: the 2D bundle that answers while a recording's "
+                        "gaze has no usable depth (none, or constant), as the node does; "
+                        "default: the shipped 2D bundle of the bundle's camera; 'none': no "
+                        'fallback')
     _add_max_bundle_mb(p)
     p.set_defaults(func=_run_predict)
 
@@ -313,7 +318,8 @@ def _run_predict(args: argparse.Namespace) -> int:
                        max_bytes=int(args.max_bundle_mb * 1e6), force=args.force,
                        threshold=args.threshold,
                        allow_resolution_mismatch=args.allow_resolution_mismatch,
-                       warn=lambda line: print(f'warning: {line}', file=sys.stderr))
+                       warn=lambda line: print(f'warning: {line}', file=sys.stderr),
+                       fallback=args.fallback_bundle)
     print(f'predict: {len(pred)} windows -> {args.out}')
     print('\n'.join(summary_lines(pred)))
     return 0

@@ -268,13 +268,43 @@ def _check_depth(bundle: Bundle, recs: list[Recording], dataset: str, bundle_pat
             not np.isfinite(r.gaze_xyz[:, 2]).any() for r in recs):
         raise FeatureConfigError(
             f'{dataset}: the recordings have no depth (z) but bundle {bundle_path} is 3D; '
-            f'use a 2D bundle (e.g. models/gaze_2d.npz); nothing to predict, {out} not written')
+            f"use a 2D bundle (e.g. models/gaze_2d.npz) or its fallback (--fallback-bundle '' "
+            f"or a path, not 'none'); nothing to predict, {out} not written")
+
+
+def _fallback_bundle(bundle: Bundle, setting: str, max_bytes: int | None) -> Bundle | None:
+    """Return the 2D bundle that answers for a 3D ``bundle`` without usable depth (or None)."""
+    from gaze_object_detector.core.depth_fallback import load_fallback
+    from gaze_object_detector.resources import fallback_bundle_for
+
+    if bundle.config.dims != 3:
+        return None
+    cfg = bundle.config
+    return load_fallback(bundle, fallback_bundle_for(setting, cfg.width, cfg.height), max_bytes)
+
+
+def _note_fallback(parts: list[Predictions], recs: list[Recording], bundle_path: Path | str,
+                   setting: str, warn: Callable[[str], None]) -> None:
+    """Say once how many windows the 2D fallback answered, and which depth each recording has."""
+    from gaze_object_detector.core.depth_signal import depth_kind
+
+    answered = sum(int(p.fallback.sum()) for p in parts)
+    total = sum(len(p) for p in parts)
+    if not answered:
+        return
+    kinds = [f'{r.recording_id} ({depth_kind(r.gaze_xyz[:, 2])})'
+             for r, p in zip(recs, parts) if p.fallback.any()]
+    warn(f'bundle {bundle_path} is 3D: its 2D fallback ({setting or "the shipped one"}) '
+         f'answered {answered} of {total} windows, where the gaze had no usable depth '
+         f'(none, constant, or the first seconds): {", ".join(kinds[:5])}'
+         f'{" ..." if len(kinds) > 5 else ""}')
 
 
 def predict_csv(bundle_path: Path | str, dataset: Path | str, out: Path | str,
                 max_bytes: int | None = None, force: bool = False,
                 threshold: float | None = None, allow_resolution_mismatch: bool = False,
-                warn: Callable[[str], None] | None = None) -> Predictions:
+                warn: Callable[[str], None] | None = None,
+                fallback: str = '') -> Predictions:
     """Predict every window of a dataset with a bundle; write one CSV row per window.
 
     Columns :data:`PREDICT_COLUMNS`: boxes in pixels (true_*: empty where none); flag is
@@ -288,11 +318,18 @@ def predict_csv(bundle_path: Path | str, dataset: Path | str, out: Path | str,
     model sees the same normalised positions) and boxes are scaled to it, and ``warn``
     (default: :func:`warnings.warn`) is called once with the mismatched recordings.
 
+    A 3D bundle answers as the node does: while a recording's gaze has no usable depth
+    (none, or constant) its 2D sibling answers (``fallback``: a 2D bundle's path, '' = the
+    shipped one of the bundle's camera, 'none' = no fallback); ``warn`` is then called
+    once with the share of windows it answered and each such recording's kind of depth.
+
     Raises:
         OutputError: ``out`` exists (without ``force``) or equals, contains or is in an input.
         RecordingError: no recording has a full window (nothing to write; no file is made).
         FeatureConfigError: a recording's resolution differs from the bundle's (without
-            ``allow_resolution_mismatch``), or the bundle is 3D and no recording has depth.
+            ``allow_resolution_mismatch``), or the bundle is 3D, no recording has depth
+            and ``fallback`` is 'none'.
+        BundleError: the fallback bundle is missing, not 2D or of another camera.
     """
     from gaze_object_detector._fs import check_output
     from gaze_object_detector.core.bundle import DEFAULT_MAX_BYTES, load_bundle
@@ -301,6 +338,7 @@ def predict_csv(bundle_path: Path | str, dataset: Path | str, out: Path | str,
 
     check_output(out, [dataset, bundle_path], force, what='output')
     bundle = load_bundle(bundle_path, max_bytes=max_bytes or DEFAULT_MAX_BYTES)
+    second = _fallback_bundle(bundle, fallback, max_bytes)
     trained = f'{bundle.config.width}x{bundle.config.height}'
     rows: list[list[Any]] = []
     parts: list[Predictions] = []
@@ -314,13 +352,15 @@ def predict_csv(bundle_path: Path | str, dataset: Path | str, out: Path | str,
                     f'{bundle_path} was trained on {trained}; use a bundle of this camera, or '
                     '--allow-resolution-mismatch (gaze binned relative to the recording)')
             mismatched.append(f'{rec.recording_id} ({rec.width}x{rec.height})')
-        parts.append(predict_recording(rec, bundle, threshold))
+        parts.append(predict_recording(rec, bundle, threshold, second))
         rows += _prediction_rows(parts[-1], rec.width, rec.height)
     if mismatched:
         (warn or warnings.warn)(
             f'resolution mismatch allowed: bundle {bundle_path} was trained on {trained}; '
             f'{len(mismatched)} recording(s) binned relative to their own size: '
             f'{", ".join(mismatched[:5])}{" ..." if len(mismatched) > 5 else ""}')
+    if second is not None:
+        _note_fallback(parts, recs, bundle_path, fallback, warn or warnings.warn)
     if not rows:
         _check_depth(bundle, recs, f'{dataset}', f'{bundle_path}', f'{out}')
         raise RecordingError(f'{dataset}: no scene frame has a full window of '
