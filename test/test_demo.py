@@ -41,7 +41,8 @@ def setup(tmp_path_factory):
 def result(setup):
     model, bags, _ = setup
     return demo.run_demo(bags=bags, model=model, rate=5.0, eval_rate_hz=30.0,
-                         domain_id=DOMAIN_ID, progress=False)
+                         domain_id=DOMAIN_ID, progress=False,
+                         node_params={'fallback_model_path': 'none'})   # the tiny bundle's
 
 
 def test_everything_published_was_received(result, setup):
@@ -269,3 +270,40 @@ def test_summary_leads_with_the_figures_outside_the_protocol_phases(result, setu
                    f'ROC AUC {d["roc_auc"]:.3f}', f'published {d["flips_per_min"]:.1f}, '
                    f'ground truth {d["truth_flips_per_min"]:.1f}'):
         assert text.index(figure, first) < text.index('whole run'), figure
+
+
+def test_a_3d_bundle_on_a_bag_without_depth_answers_with_its_2d_sibling(tmp_path, capsys):
+    """The shipped 3D bundle, gaze without depth: every evaluation is the 2D sibling's.
+
+    Its scores are those of the shipped 2D bundle's own detector (with the node's operating
+    point, the 3D bundle's flag filter durations) fed the same samples; the summary says so.
+    """
+    from gaze_object_detector.core.detector import OnlineDetector
+    from gaze_object_detector.resources import bundle_for
+
+    rec = simulate_recording('nodepth', 's9', seed=611, minutes=0.2)
+    rec = dataclasses.replace(rec, gaze_xyz=rec.gaze_xyz * np.array([1.0, 1.0, np.nan]))
+    bag.convert_recordings([rec], tmp_path / 'bags', progress=False)
+    path3, path2 = bundle_for(1088, 1080, dims=3), bundle_for(1088, 1080, dims=2)
+    result = demo.run_demo(bags=tmp_path / 'bags', model=path3, rate=5.0, eval_rate_hz=30.0,
+                           domain_id=DOMAIN_ID, progress=False)
+    assert result.model == str(path3) and result.evaluations_node > 50
+    assert result.fallback['bundle in use'] == '2D fallback'
+    assert result.fallback['windows answered by the 2D fallback'] == \
+        str(result.evaluations_node)
+    assert f'depth fallback: the 2D bundle {path2} answered {result.evaluations_node} of' in \
+        result.summary()
+    alone = OnlineDetector(load_bundle(path2), eval_rate_hz=30.0)
+    flt = load_bundle(path3).flag_filter
+    alone.set_operating(-1.0, flt['min_on_s'], flt['min_off_s'])
+    expect = [d for d in (alone.push(t, *p).detection for t, p in zip(
+        rec.gaze_t.tolist(), rec.gaze_xyz.tolist())) if d is not None]
+    assert result.eval_stamp.tolist() == [d.stamp_ns for d in expect]
+    np.testing.assert_allclose(result.eval_score, np.float32([d.score for d in expect]),
+                               atol=1e-6)
+    assert result.eval_detected.tolist() == [d.detected for d in expect]
+    # the CLI option reaches the node: a 3D bundle as the fallback is one clear error
+    assert main(['demo', '--bag', str(tmp_path / 'bags'), '--model', str(path3),
+                 '--fallback-bundle', str(path3), '--domain-id', str(DOMAIN_ID),
+                 '--quiet']) == 1
+    assert 'must be 2D' in capsys.readouterr().err

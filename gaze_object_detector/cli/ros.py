@@ -155,7 +155,13 @@ def _add_bag_commands(sub: argparse._SubParsersAction) -> None:
                                     'score what it publishes against the ground truth')
     p.add_argument('--bag', type=Path, nargs='+',
                    help='bag folder(s) or folder(s) of bags (default: the shipped sample)')
-    p.add_argument('--model', type=Path, help='model bundle (default: the shipped one)')
+    p.add_argument('--model', type=Path,
+                   help="model bundle (default: the node's, the shipped bundle of the bags' "
+                        'camera: 2D for Pupil Invisible, 3D for Neon and Pupil Core)')
+    p.add_argument('--fallback-bundle', metavar='PATH', default=None,
+                   help="with a 3D bundle: the node's fallback_model_path, the 2D bundle "
+                        'that answers while the gaze has no usable depth (default: the shipped '
+                        "2D bundle of the camera; 'none': no fallback)")
     p.add_argument('--rate', type=positive_float, default=10.0,
                    help='replay speed factor (default 10; lower it if the latency grows '
                         'because the node cannot keep up)')
@@ -237,7 +243,9 @@ def _run_demo(args: argparse.Namespace) -> int:
         check_overlay_path(args.overlay)   # a bad name fails now, not after the run
     result = demo.run_demo(bags=args.bag, model=args.model, rate=args.rate,
                            eval_rate_hz=args.eval_rate, domain_id=args.domain_id,
-                           progress=not args.quiet)
+                           progress=not args.quiet,
+                           node_params=None if args.fallback_bundle is None else {
+                               'fallback_model_path': args.fallback_bundle})
     print(result.summary())
     if args.plot:
         print(f'plot: {demo.plot_result(result, args.plot)}')

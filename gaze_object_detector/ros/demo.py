@@ -368,7 +368,7 @@ def _result(paths: list[Path], detector: Any, listener: _Listener, truth: _Truth
         gaze_published=truth.gaze, gaze_received=detector.stats.received,
         evaluations_node=detector.online.counts.evaluations, bag_s=bag_s, wall_s=wall_s,
         eval_score=score, scores_received=len(listener.scores), score_pairing=pairing,
-        operating=detector.online.operating_values())
+        operating=detector.online.operating_values(), fallback=detector.fallback_info())
 
 
 def in_protocol(recording: np.ndarray, t: np.ndarray,

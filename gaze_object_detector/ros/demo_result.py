@@ -61,6 +61,9 @@ class DemoResult:
     scores_received: int = 0
     score_pairing: str = 'none'  # 'ok', or why the scores could not be paired
     operating: dict[str, str] = dataclasses.field(default_factory=dict)  # the node's
+    #: The node's depth fallback at the end (its /diagnostics fields: the bundle in use,
+    #: why, windows answered by the 2D fallback); empty in older runs' JSON.
+    fallback: dict[str, str] = dataclasses.field(default_factory=dict)
     #: Per ground-truth frame: inside a calibration/validation phase of its recording
     #: (``recording.json`` ``protocol``, stored in the bag); empty: no phases known.
     gt_protocol: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, bool))
@@ -163,6 +166,7 @@ class DemoResult:
             f'scene frames evaluated: {m["frames_evaluated"]} of {m["frames_total"]} '
             f'({m["frames_total"] - m["frames_evaluated"]} before the first full window); '
             f'{m["frames_with_object"]} with an object',
+            *self._fallback_lines(),
             *self._deployment_lines(m, scores),
             ('whole run (the calibration/validation phases are labelled "no object" although '
              'the wearer fixates a marker there):' if m['outside_protocol'] else 'whole run:'),
@@ -182,6 +186,15 @@ class DemoResult:
             *(['data: simulated recordings (not measurements; see bags/README.md)']
               if self.simulated else []),
         ])
+
+    def _fallback_lines(self) -> list[str]:
+        answered = self.fallback.get('windows answered by the 2D fallback')
+        if answered is None:
+            return []
+        return [f'depth fallback: the 2D bundle {self.fallback.get("fallback model", "?")} '
+                f"answered {answered} of the node's {self.evaluations_node} evaluations; at "
+                f'the end the {self.fallback.get("bundle in use", "?")} bundle answered '
+                f'({self.fallback.get("bundle in use because", "?")})']
 
     @staticmethod
     def _deployment_lines(m: dict[str, Any], scores: str) -> list[str]:

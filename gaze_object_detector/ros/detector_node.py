@@ -441,7 +441,7 @@ class DetectorLogic:
             image.publish(self._legacy.fill_image(heatmap.image().tobytes(), stamp, frame_id,
                                                   heatmap.config.grid))
 
-    def _fallback_info(self) -> dict[str, str]:
+    def fallback_info(self) -> dict[str, str]:
         """Return the depth fallback's diagnostics: the bundle in use, why, and its count."""
         if self.fallback is None:
             return {'depth fallback': 'off (a 2D bundle)' if self.bundle is None or
@@ -455,7 +455,7 @@ class DetectorLogic:
             return
         info = {'window fill': f'{online.heatmap.fill:.3f}', 'model': self.model_path,
                 'model features': self.model_summary, 'enabled': self.enabled,
-                **self._fallback_info(),
+                **self.fallback_info(),
                 'detections topic': 'on' if self._pub_detections is not None else
                                     'off (vision_msgs not installed)',
                 **online.operating_values()}
