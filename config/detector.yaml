@@ -10,9 +10,15 @@
     # '' = the shipped bundle of the camera (image_width x image_height, model_dims).
     # Read-only.
     model_path: ''
-    # With model_path '': 3 = the bundle for gaze with depth, 2 = without (Neon, Pupil
-    # Invisible, Pupil Core's 2D mapper). Read-only.
-    model_dims: 3
+    # With model_path '': 0 = what the camera's tracker gives (Pupil Invisible 2D, Neon and
+    # Pupil Core 3D); 3 = the bundle for gaze with depth, 2 = without (Pupil Core's 2D
+    # mapper). Read-only.
+    model_dims: 0
+    # With a 3D bundle: the 2D bundle that answers while the gaze has no usable depth (none,
+    # or a constant one such as Pupil Core's monocular distance); '' = the shipped 2D bundle
+    # of the 3D bundle's camera, 'none' = no fallback (samples without depth are dropped).
+    # Read-only.
+    fallback_model_path: ''
     # With model_path '': the folder of camera bundles (<stem>_<dims>d.npz); '' = the
     # shipped models/. Read-only.
     models_dir: ''
@@ -29,7 +35,7 @@
     # published flag turns on, and "no object" before it turns off (0.0 .. 3600.0). Default:
     # the bundle's (its tau_s and hysteresis come from the bundle only, docs/node.md).
     # min_on_s: 0.0
-    # min_off_s: 0.1
+    # min_off_s: 0.0
     # Evaluations per second of gaze-message time; 0.0 = at every valid gaze sample, else
     # 0.001 .. 10000.0.
     eval_rate_hz: 0.0

@@ -7,8 +7,10 @@ Usage::
         image_width:=1088 image_height:=1080      # a Pupil Invisible
 
 The scene camera is 1600 x 1200 on Neon and 1088 x 1080 on Pupil Invisible; the bridge
-logs which one it found (and reports it in /diagnostics): give the detector that size. A
-bundle trained at another resolution: see docs/bridges.md.
+logs which one it found (and reports it in /diagnostics): give the detector that size. The
+size picks the bundle too (``model_dims`` 0): Neon's 3D one, whose 2D sibling answers while
+the gaze has no usable depth (no eye state streamed), Pupil Invisible's 2D one. A bundle
+trained at another resolution: see docs/bridges.md.
 """
 
 from gaze_object_detector.ros.launch_parts import (bridge_arguments, bridge_detector, overlay,
@@ -35,8 +37,9 @@ def generate_launch_description():
                               description='detector image width: 1600 Neon, 1088 Invisible'),
         DeclareLaunchArgument('image_height', default_value='1200',
                               description='detector image height: 1200 Neon, 1080 Invisible'),
-        *bridge_arguments('2', '2: heatmaps without depth (the Real-Time API gives none); '
-                               '3 only with depth from elsewhere',
+        *bridge_arguments('0', "0: what the device gives: Neon 3D (the bridge's eye-state "
+                               'vergence depth; without eye state the 2D fallback answers), '
+                               'Pupil Invisible 2D (no depth); 2 or 3 forces',
                           'also start scene_overlay (and publish_scene_video: gaze and '
                           'detections drawn on the scene video)'),
         Node(

@@ -32,8 +32,9 @@ def generate_launch_description():
                               description='scene camera width (Pupil Capture world camera)'),
         DeclareLaunchArgument('image_height', default_value='720',
                               description='scene camera height'),
-        *bridge_arguments('3', '3: the 3D gaze mapper (gaze with depth); 2: the 2D mapper '
-                               '(no depth)',
+        *bridge_arguments('0', '0 (= 3): the 3D gaze mapper (its monocular distance is '
+                               'near-constant: the 2D fallback answers then); 2: the 2D '
+                               'mapper (no depth)',
                           'also start scene_overlay (the bridge then publishes the scene '
                           'video; gaze and detections drawn on it)'),
         Node(

@@ -199,7 +199,8 @@ def test_the_stand_ins_see_what_the_files_say(monkeypatch) -> None:
     """The recording reads real values: arguments, defaults, conditions, remappings."""
     actions = describe(ROOT / 'launch' / 'neon.launch.py', monkeypatch)
     arguments = {a.args[0]: a.kwargs for a in of_kind(actions, 'DeclareLaunchArgument')}
-    assert arguments['model_dims']['default_value'] == '2'
+    assert arguments['model_dims']['default_value'] == '0'   # the camera's tracker: Neon 3D
+    assert arguments['fallback_model_path']['default_value'] == ''
     assert arguments['image_width']['default_value'] == '1600'
     overlay = [n for n in of_kind(actions, 'Node') if n.kwargs['executable'] == 'scene_overlay']
     assert repr(overlay[0].kwargs['condition']) == "IfCondition(LaunchConfiguration('overlay'))"

@@ -42,6 +42,10 @@ def bridge_arguments(model_dims: str, model_dims_description: str,
                                           'camera and model_dims)'),
         DeclareLaunchArgument('model_dims', default_value=model_dims,
                               description=model_dims_description),
+        DeclareLaunchArgument('fallback_model_path', default_value='',
+                              description='with a 3D bundle: the 2D bundle that answers while '
+                                          "the gaze has no usable depth ('' = the shipped one "
+                                          "of the camera, 'none' = no fallback)"),
         DeclareLaunchArgument('namespace', default_value='',
                               description='namespace of both nodes and their topics'),
         DeclareLaunchArgument('gaze_topic', default_value='gaze',
@@ -62,6 +66,7 @@ def bridge_detector() -> Node:
             'use_sim_time': sim_time(),
             'model_path': LaunchConfiguration('model_path'),
             'model_dims': typed('model_dims', int),
+            'fallback_model_path': LaunchConfiguration('fallback_model_path'),
             'image_width': typed('image_width', int),
             'image_height': typed('image_height', int),
         }],
