@@ -118,3 +118,38 @@ def test_watch_ignores_bad_depth_values():
     for v in (math.nan, math.inf, -math.inf, 0.0, -2.0):
         assert watch.push(v) is False
     assert math.isnan(watch.spread) and watch.share == 0.0
+
+
+@pytest.mark.parametrize('scenario', ['walk', 'tabletop'])
+def test_the_simulators_depth_models_are_judged_as_their_trackers(scenario):
+    """Neon's vergence depth (calibrated on the real recording) varies; the mapper's not."""
+    for model, kind in (('vergence', 'varying'), ('clean', 'varying'),
+                        ('constant', 'constant'), ('none', 'none')):
+        rec = simulate_recording('m', 's1', seed=101, minutes=1.0, scenario=scenario,
+                                 camera='neon', depth_model=model)
+        xyz = rec.gaze_xyz
+        z = xyz[np.isfinite(xyz[:, 0]) & np.isfinite(xyz[:, 1]), 2]
+        assert depth_kind(z) == kind, model
+        watch, usable = _watch(z)
+        assert any(usable) == (kind == 'varying'), model
+        if kind == 'varying':
+            assert np.mean(usable) > 0.5, model
+
+
+def test_the_real_neon_recordings_eye_state_depth_varies():
+    """test/data/neon_demo_recording: the eye-state vergence depth of 9 s counts as varying."""
+    pytest.importorskip('pupil_labs.neon_recording')
+    from pathlib import Path
+
+    from gaze_object_detector.data.importers.neon_recording import read_neon_recording
+
+    folder = Path(__file__).parent / 'data' / 'neon_demo_recording'
+    rec = read_neon_recording(folder).recordings[0]
+    xyz = rec.gaze_xyz
+    z = xyz[np.isfinite(xyz[:, 0]) & np.isfinite(xyz[:, 1]), 2]
+    assert depth_kind(z) == 'varying'
+    assert depth_spread(z) > 2 * CONSTANT_SPREAD
+    watch, usable = _watch(z)
+    first = usable.index(True)
+    assert all(usable[first:]) and watch.switches == 1
+    assert first < len(z) // 2   # usable after the warm-up (about 2.3 s of its 9 s)
