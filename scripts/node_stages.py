@@ -12,9 +12,14 @@ per stage in microseconds, then the median of ``OnlineDetector.push`` as a whole
 node's call: the stages plus the schedule, the result and its box), timed in a run of
 its own. ``--whole-only`` times only that (it needs nothing newer than ``push`` returning
 what happened, so it also runs against an older checkout on ``PYTHONPATH``).
+``--fallback`` (a 3D ``--model``) also times the node's call with the depth fallback
+(:class:`~gaze_object_detector.core.depth_fallback.DepthFallback` with the shipped 2D
+sibling, both windows fed, the 3D one in use: the stream's depth made to vary) and with
+the stream's depth taken away (the 2D one in use, the 3D one rejecting every sample),
+each in rounds alternating with the plain ``OnlineDetector`` (its ratio to it).
 
     python scripts/node_stages.py [--model BUNDLE.npz] [--samples 1500] [--gap-ms 5]
-                                  [--whole-only]
+                                  [--whole-only] [--fallback]
 """
 
 from __future__ import annotations
@@ -90,6 +95,53 @@ def push_time(model: str, samples: int, gap_s: float) -> float:
     return float(np.median(times)) / 1e3
 
 
+def _push_median(make, xyz: np.ndarray, samples: int, gap_s: float, warm: int) -> float:
+    """Return the median time (us) of ``make().push`` of an evaluated sample."""
+    online = make()
+    clock = time.perf_counter_ns
+    times = []
+    for i in range(samples + warm):
+        if gap_s and i >= warm:
+            time.sleep(gap_s)
+        x, y, z = (float(v) for v in xyz[i % len(xyz)])
+        start = clock()
+        pushed = online.push(10**12 + i * 5_000_000, x, y, z)
+        took = clock() - start
+        if i >= warm and pushed.detection is not None:
+            times.append(took)
+    return float(np.median(times)) / 1e3
+
+
+def fallback_times(model: str, samples: int, gap_s: float,
+                   rounds: int = 5) -> dict[str, tuple[float, float]]:
+    """Return (plain, with the fallback) medians (us) of ``push``, per stream kind."""
+    from gaze_object_detector.core.depth_fallback import DepthFallback
+    from gaze_object_detector.resources import fallback_bundle_for
+
+    bundle = load_bundle(model)
+    cfg = bundle.config
+    sibling = load_bundle(fallback_bundle_for('', cfg.width, cfg.height))
+    xyz, _, _ = fixation_stream(bundle)
+    varying = xyz.copy()
+    varying[:, 2] = np.exp(np.random.default_rng(0).normal(0.3, 0.4, len(xyz)))
+    none = xyz.copy()
+    none[:, 2] = np.nan
+    warm = cfg.window + 600   # past the watch's warm-up (about 460 samples)
+    out = {}
+    for name, stream, plain in (('3D in use (depth varies)', varying, bundle),
+                                ('2D in use (no depth)', none, sibling)):
+        pairs = []
+        for _ in range(rounds):
+            pairs.append((
+                _push_median(lambda: OnlineDetector(plain), stream, samples, gap_s, warm),
+                _push_median(lambda: DepthFallback(OnlineDetector(bundle),
+                                                   OnlineDetector(sibling)),
+                             stream, samples, gap_s, warm)))
+        out[name] = (float(np.median([p[0] for p in pairs])),
+                     float(np.median([p[1] for p in pairs])))
+    return out
+
+
 def main() -> None:
     """Print the stage medians."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
@@ -97,7 +149,15 @@ def main() -> None:
     parser.add_argument('--samples', type=int, default=1500)
     parser.add_argument('--gap-ms', type=float, default=5.0)
     parser.add_argument('--whole-only', action='store_true')
+    parser.add_argument('--fallback', action='store_true')
     args = parser.parse_args()
+    if args.fallback:
+        for name, (plain, both) in fallback_times(args.model, args.samples,
+                                                  args.gap_ms / 1e3).items():
+            print(f'{args.samples} samples, {args.gap_ms:g} ms apart, {name}: push {plain:.1f} '
+                  f'us plain, {both:.1f} us with the fallback ({both / plain:.2f}x; medians '
+                  'of 5 alternating rounds)')
+        return
     if args.whole_only:
         whole = push_time(args.model, args.samples, args.gap_ms / 1e3)
         print(f'{args.samples} samples, {args.gap_ms:g} ms apart: OnlineDetector.push '
