@@ -145,7 +145,7 @@ def fallback_times(model: str, samples: int, gap_s: float,
 def main() -> None:
     """Print the stage medians."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
-    parser.add_argument('--model', default=str(default_bundle_path()))
+    parser.add_argument('--model', default=str(default_bundle_path(3)))
     parser.add_argument('--samples', type=int, default=1500)
     parser.add_argument('--gap-ms', type=float, default=5.0)
     parser.add_argument('--whole-only', action='store_true')

@@ -278,7 +278,8 @@ def run_node_bench(model_path: str | os.PathLike | None = None,
     """Measure the detector node against the echo floor; return the report as text.
 
     Args:
-        model_path: Bundle for the detector (default: the shipped default bundle).
+        model_path: Bundle for the detector (default: the shipped Pupil Invisible 3D bundle,
+            with its 2D fallback in the node).
         rates: Gaze rates in Hz, tried in order until one is not sustained (after 200 Hz).
         seconds: Duration of each rate.
         reliable: Reliable QoS (default best effort, as the node's default).
@@ -297,7 +298,7 @@ def run_node_bench(model_path: str | os.PathLike | None = None,
     if domain_id is not None and not 0 <= domain_id <= 232:
         raise GazeDetectorError(f'bench node: domain id {domain_id} is out of range; use '
                                 '0..232')
-    path = str(model_path) if model_path else str(default_bundle_path())
+    path = str(model_path) if model_path else str(default_bundle_path(3))   # the 3D path
     bundle = load_bundle(path)
     xyz, centre, detects = fixation_stream(bundle)
     rates = sorted(float(r) for r in (rates or DEFAULT_RATES))
