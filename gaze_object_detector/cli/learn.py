@@ -93,7 +93,7 @@ def _add_train_predict_bundle(sub: argparse._SubParsersAction) -> None:
                         'gaze is binned relative to their own size (warns once)')
     p.add_argument('--fallback-bundle', default='', metavar='PATH',
                    help="with a 3D bundle: the 2D bundle that answers while a recording's "
-                        "gaze has no usable depth (none, or constant), as the node does; "
+                        'gaze has no usable depth (none, or constant), as the node does; '
                         "default: the shipped 2D bundle of the bundle's camera; 'none': no "
                         'fallback')
     _add_max_bundle_mb(p)

@@ -55,8 +55,8 @@ class Predictions:
         fields = [f.name for f in dataclasses.fields(cls)]
         return cls(**{f: np.concatenate([getattr(p, f) for p in parts]) for f in fields})
 
-    def take(self, rows: NDArray[np.bool_]) -> Predictions:
-        """Return the windows where ``rows`` is True."""
+    def take(self, rows: NDArray[np.bool_] | NDArray[np.intp]) -> Predictions:
+        """Return the windows where ``rows`` (a mask) is True, or at ``rows`` (indices)."""
         return Predictions(**{f.name: getattr(self, f.name)[rows]
                               for f in dataclasses.fields(self)})
 
@@ -90,11 +90,11 @@ def predict_recording(rec: Recording, bundle: Bundle, threshold: float | None = 
     on_2d = ~used(last2)
     parts = [p2.take(on_2d)]
     parts[0].fallback[:] = True
-    want3 = [rows3[t] for t in p2.t_end[~on_2d].tolist() if t in rows3]
-    parts.append(p3.take(np.asarray(want3, dtype=np.int64)))
+    want3 = np.zeros(len(p3), dtype=bool)
+    want3[[rows3[t] for t in p2.t_end[~on_2d].tolist() if t in rows3]] = True
+    parts.append(p3.take(want3))
     merged = Predictions.concat(parts)
-    order = np.argsort(merged.t_end, kind='stable')
-    return merged.take(order)
+    return merged.take(np.argsort(merged.t_end, kind='stable').astype(np.intp))
 
 
 def _predict_bundle(rec: Recording, bundle: Bundle, threshold: float | None

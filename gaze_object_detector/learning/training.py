@@ -300,6 +300,33 @@ def _note_fallback(parts: list[Predictions], recs: list[Recording], bundle_path:
          f'{" ..." if len(kinds) > 5 else ""}')
 
 
+def _predict_all(recs: list[Recording], bundle: Bundle, second: Bundle | None,
+                 threshold: float | None, allow_mismatch: bool, bundle_path: Path | str
+                 ) -> tuple[list[list[Any]], list[Predictions], list[str]]:
+    """Return the CSV rows, the predictions and the mismatched recordings of ``recs``.
+
+    Raises:
+        FeatureConfigError: a recording's resolution is not the bundle's (and not allowed).
+    """
+    from gaze_object_detector.core.errors import FeatureConfigError
+
+    trained = f'{bundle.config.width}x{bundle.config.height}'
+    rows: list[list[Any]] = []
+    parts: list[Predictions] = []
+    mismatched: list[str] = []
+    for rec in recs:
+        if f'{rec.width}x{rec.height}' != trained:
+            if not allow_mismatch:
+                raise FeatureConfigError(
+                    f'recording {rec.recording_id!r} is {rec.width}x{rec.height} px but bundle '
+                    f'{bundle_path} was trained on {trained}; use a bundle of this camera, or '
+                    '--allow-resolution-mismatch (gaze binned relative to the recording)')
+            mismatched.append(f'{rec.recording_id} ({rec.width}x{rec.height})')
+        parts.append(predict_recording(rec, bundle, threshold, second))
+        rows += _prediction_rows(parts[-1], rec.width, rec.height)
+    return rows, parts, mismatched
+
+
 def predict_csv(bundle_path: Path | str, dataset: Path | str, out: Path | str,
                 max_bytes: int | None = None, force: bool = False,
                 threshold: float | None = None, allow_resolution_mismatch: bool = False,
@@ -333,27 +360,16 @@ def predict_csv(bundle_path: Path | str, dataset: Path | str, out: Path | str,
     """
     from gaze_object_detector._fs import check_output
     from gaze_object_detector.core.bundle import DEFAULT_MAX_BYTES, load_bundle
-    from gaze_object_detector.core.errors import FeatureConfigError, RecordingError
+    from gaze_object_detector.core.errors import RecordingError
     from gaze_object_detector.data.recording import read_dataset
 
     check_output(out, [dataset, bundle_path], force, what='output')
     bundle = load_bundle(bundle_path, max_bytes=max_bytes or DEFAULT_MAX_BYTES)
     second = _fallback_bundle(bundle, fallback, max_bytes)
     trained = f'{bundle.config.width}x{bundle.config.height}'
-    rows: list[list[Any]] = []
-    parts: list[Predictions] = []
-    mismatched: list[str] = []
     recs = read_dataset(dataset)
-    for rec in recs:
-        if f'{rec.width}x{rec.height}' != trained:
-            if not allow_resolution_mismatch:
-                raise FeatureConfigError(
-                    f'recording {rec.recording_id!r} is {rec.width}x{rec.height} px but bundle '
-                    f'{bundle_path} was trained on {trained}; use a bundle of this camera, or '
-                    '--allow-resolution-mismatch (gaze binned relative to the recording)')
-            mismatched.append(f'{rec.recording_id} ({rec.width}x{rec.height})')
-        parts.append(predict_recording(rec, bundle, threshold, second))
-        rows += _prediction_rows(parts[-1], rec.width, rec.height)
+    rows, parts, mismatched = _predict_all(recs, bundle, second, threshold,
+                                           allow_resolution_mismatch, bundle_path)
     if mismatched:
         (warn or warnings.warn)(
             f'resolution mismatch allowed: bundle {bundle_path} was trained on {trained}; '
