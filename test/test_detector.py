@@ -32,7 +32,7 @@ NS = 1_000_000_000
 
 @pytest.fixture(scope='module')
 def bundle():
-    return load_bundle(default_bundle_path())
+    return load_bundle(default_bundle_path(3))   # the shipped 3D bundle: depth matters
 
 
 @pytest.fixture(scope='module')
