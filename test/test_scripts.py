@@ -151,7 +151,21 @@ def _calibrate_vergence(tmp_path, datasets):
         assert f'| depth error at {d} m, sd(angle)/vergence |' in out, out
 
 
+def _calibrate_depth_watch(tmp_path, datasets):
+    out = _run([sys.executable, SCRIPTS / 'calibrate_depth_watch.py', '--minutes', '0.5',
+                '--seeds', '7', '--cameras', 'neon'])
+    assert out.startswith('| source | scenario | depth | kinds |'), out
+    for scenario in ('walk', 'tabletop'):
+        for model, kind in (('vergence', 'varying'), ('constant', 'constant'),
+                            ('none', 'none')):
+            assert f'| simulated neon | {scenario} | {model} | {kind} |' in out, out
+    assert '| hand-made | - | monocular mapper 0.6 m +-8 % | constant | 0.046-0.046 |' in out
+    assert '| real Neon (neon_demo_recording) | - | eye-state vergence | varying |' in out or \
+        'real Neon recording not read' in out, out
+
+
 CASES = {'calibrate_vergence.py': _calibrate_vergence, 'eval_events.py': _eval_events,
+         'calibrate_depth_watch.py': _calibrate_depth_watch,
          'fixation_prior.py': _fixation_prior,
          'probe_feature_sets.py': _probe_feature_sets, 'node_stages.py': _node_stages,
          'probe_motion_direction.py': _probe_motion_direction,
