@@ -17,7 +17,7 @@ bundle is what its command makes when the two agree within :data:`SCORE_ATOL` on
 :data:`MAX_DIFFERENT` of the windows, and their training counts within
 :data:`COUNT_RTOL` (another CPU changes the last bits of the simulated floats, which can
 move a rare window across a label edge or a split; it must not change more).
-``scripts/test.sh`` runs ``--check --only gaze_3d`` (the default bundle) in CI.
+``scripts/test.sh`` runs ``--check --only gaze_3d`` (the Pupil Invisible 3D bundle) in CI.
 """
 
 from __future__ import annotations
