@@ -9,11 +9,16 @@ import sys
 from gaze_object_detector.cli.args import (add_feature_args, feature_config, positive_float,
                                            positive_int, split_methods)
 from gaze_object_detector.core.ranges import (FOLDS, FOLDS_OR_OFF, JOBS, MEGABYTES, NumberRule,
-                                              SEED, UNIT)
+                                              SEED, UNIT, USER_WEIGHT)
 from gaze_object_detector.learning.registry import CLASSIFIERS, PRESETS, REGRESSORS
 
 #: Minutes of target data per point of the learning curve (0 = the unadapted bundle).
 CURVE_MINUTES = NumberRule(0, 600)
+
+
+def _weight(text: str) -> int | str:
+    """Argparse type of a user weight: ``auto`` or an integer of :data:`USER_WEIGHT`."""
+    return 'auto' if text.strip() == 'auto' else int(USER_WEIGHT(text))
 
 
 def _add_learning_commands(sub: argparse._SubParsersAction) -> None:
@@ -121,13 +126,18 @@ def _add_adapt(sub: argparse._SubParsersAction) -> None:
     p.add_argument('dataset', type=Path, nargs='+',
                    help='your labelled dataset folder(s) (native layout, e.g. from import)')
     p.add_argument('--out', type=Path, required=True, help='the adapted bundle (.npz)')
-    p.add_argument('--weight', type=positive_int, default=DEFAULT_WEIGHT,
-                   help='each of your windows counts this many times a prior window '
-                        f'(default {DEFAULT_WEIGHT}, chosen by the sweep in '
-                        'docs/learning_curve.md)')
-    p.add_argument('--folds', type=positive_int, default=DEFAULT_FOLDS,
+    p.add_argument('--weight', type=_weight, default=DEFAULT_WEIGHT,
+                   help='each of your windows counts this many prior windows (a sample '
+                        f'weight, {USER_WEIGHT.describe()}), or auto: the best of 1, 3, 10, '
+                        "30, 100 and 'user only' on your held-out folds (default "
+                        f'{DEFAULT_WEIGHT})')
+    p.add_argument('--folds', type=FOLDS, default=DEFAULT_FOLDS,
                    help='folds on your data: by recording, or blocked in time with one '
-                        f'recording (default {DEFAULT_FOLDS})')
+                        f'recording, 2 to 100 (default {DEFAULT_FOLDS})')
+    p.add_argument('--dims', choices=('auto', '2', '3'), default='auto',
+                   help="auto (default): a 3D bundle on recordings whose depth is missing "
+                        'or constant is swapped for the shipped 2D bundle of its camera; 2: '
+                        'swap always; 3: keep the 3D bundle')
     p.add_argument('--prior', type=Path, nargs='+', default=None, metavar='DATASET',
                    help="the bundle's training datasets (default: re-simulated from what "
                         'the bundle stores)')
@@ -157,16 +167,17 @@ def _add_learning_curve(sub: argparse._SubParsersAction) -> None:
     p.add_argument('--target', choices=list(SCENARIOS), default='tabletop',
                    help='the unseen scenario adapted to and tested on (tabletop)')
     p.add_argument('--minutes', type=CURVE_MINUTES, nargs='+', default=[0, 1, 2, 5])
-    p.add_argument('--weights', type=positive_int, nargs='+', default=None,
-                   help='user weights to compare (default: adapt --weight default)')
+    p.add_argument('--weights', type=_weight, nargs='+', default=None,
+                   help=f'user weights to compare ({USER_WEIGHT.describe()}, or auto; '
+                        'default: adapt --weight default)')
     p.add_argument('--repeats', type=positive_int, default=d.repeats,
                    help=f'adaptation recordings per length (new subjects; {d.repeats})')
     p.add_argument('--source-recordings', type=positive_int, default=d.source_recordings)
     p.add_argument('--source-minutes', type=positive_float, default=d.source_minutes)
     p.add_argument('--test-recordings', type=positive_int, default=d.test_recordings)
     p.add_argument('--test-minutes', type=positive_float, default=d.test_minutes)
-    p.add_argument('--folds', type=positive_int, default=DEFAULT_FOLDS,
-                   help=f'adapt --folds ({DEFAULT_FOLDS})')
+    p.add_argument('--folds', type=FOLDS, default=DEFAULT_FOLDS,
+                   help=f'adapt --folds, 2 to 100 ({DEFAULT_FOLDS})')
     p.add_argument('--jobs', type=JOBS, default=1, help='simulation processes (joblib)')
     p.add_argument('--out', type=Path, required=True, help='figure (.png)')
     p.add_argument('--json', type=Path, default=None, help='also write every row as JSON')
@@ -265,12 +276,12 @@ def _run_adapt(args: argparse.Namespace) -> int:
 
     command = ' '.join(['gaze-object-detector adapt', str(args.bundle),
                         *(str(d) for d in args.dataset), f'--weight {args.weight}',
-                        f'--folds {args.folds}',
+                        f'--folds {args.folds}', f'--dims {args.dims}',
                         *([f'--prior {" ".join(str(d) for d in args.prior)}']
                           if args.prior else []), f'--out {args.out}'])
     bundle, report = adapt_bundle(args.bundle, args.dataset, args.out, args.weight,
                                   args.folds, args.prior, args.prior_cache, args.force,
-                                  not args.no_progress, command, args.jobs)
+                                  not args.no_progress, command, args.jobs, args.dims)
     print(summary(report))
     print(f'adapt: wrote {args.out}')
     print(bundle.describe())

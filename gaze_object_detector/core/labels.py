@@ -202,10 +202,24 @@ class LabelledWindows:
 
     @classmethod
     def load(cls, path: Path | str) -> LabelledWindows:
-        """Read a file written by :meth:`save` (raises ``ValueError`` if it does not fit)."""
-        with np.load(path, allow_pickle=False) as z:
-            X = Csr.from_arrays(z['indptr'], z['indices'], z['data'], z['shape'])
-            columns = {name: z[name] for name in _COLUMNS}
+        """Read a file written by :meth:`save`.
+
+        Raises:
+            OSError: the file cannot be read.
+            ValueError: it is not such a file: truncated, empty, bit-flipped (a zip, zlib or
+                CRC error), a missing array, or arrays whose shapes do not fit together.
+        """
+        import zipfile
+        import zlib
+
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                X = Csr.from_arrays(z['indptr'], z['indices'], z['data'], z['shape'])
+                columns = {name: z[name] for name in _COLUMNS}
+        except (zipfile.BadZipFile, EOFError, zlib.error, KeyError, IndexError,
+                TypeError) as err:
+            raise ValueError(f'{path}: not a windows file ({type(err).__name__}: '
+                             f'{str(err)[:80]})') from err
         if any(len(v) != X.shape[0] for v in columns.values()):
             raise ValueError(f'{path}: window columns differ in length')
         return cls(X, **columns)

@@ -119,3 +119,7 @@ DOMAIN_ID = NumberRule(0, 232, integer=True)
 EVAL_RATE_HZ = NumberRule(0.001, 10000, extra=(0,))
 #: Minutes of one simulated recording (at most 10 h: 7.2 million gaze samples at 200 Hz).
 MINUTES = NumberRule(0, 600, lo_open=True)
+#: ``adapt --weight`` / ``learning-curve --weights``: how many prior windows one user window
+#: counts. A sample weight (no rows copied); methods without sample weights repeat rows,
+#: bounded by ``learning.weighting.MAX_REPEAT_BYTES``.
+USER_WEIGHT = NumberRule(1, 1_000_000, integer=True)

@@ -120,7 +120,7 @@ def _score(bundle: Bundle, test: LabelledWindows) -> dict[str, float]:
 
 def learning_curve(bundle_path: Path | str, source: str = 'walk', target: str = 'tabletop',
                    minutes: Sequence[float] = (0, 1, 2, 5),
-                   weights: Sequence[int] = (3,), sizes: CurveSizes = CurveSizes(),
+                   weights: Sequence[int | str] = ('auto',), sizes: CurveSizes = CurveSizes(),
                    folds: int = 3, jobs: int = 1,
                    progress: bool = True) -> list[dict[str, Any]]:
     """Rows ``{minutes, weight, repeat, roc_auc, balanced_accuracy, accuracy, majority}``.
@@ -135,7 +135,7 @@ def learning_curve(bundle_path: Path | str, source: str = 'walk', target: str = 
     if source == target:
         raise ModelError(f'learning-curve: the source and target scenario are both {source!r}')
     bundle = load_bundle(bundle_path)
-    recipe = Recipe.of(bundle.metadata, str(bundle_path))
+    Recipe.of(bundle.metadata, str(bundle_path))   # a usable recipe, or one clear error
     camera = camera_of(bundle)
     adapt_minutes = [m for m in minutes if m > 0]
     steps = (sizes.source_recordings + 4 + sizes.test_recordings
@@ -156,22 +156,29 @@ def learning_curve(bundle_path: Path | str, source: str = 'walk', target: str = 
                 user = simulated_windows(
                     [_entry(f'adapt{r}_{m:g}min', f'a{r}', ADAPT_SEED + 100 * r + int(10 * m),
                             m, target, camera, ADAPT_SEED, False)],
-                    bundle.config, 'keep').take(slice(None, None, recipe.stride))
+                    bundle.config, 'keep')   # every scene frame's window, as adapt
                 bar.update()
                 for w in weights:
                     new, report = adapt_windows(one, prior, user, w, folds, bar.update,
                                                 str(bundle_path), jobs)
-                    rows.append({'minutes': float(m), 'weight': int(w), 'repeat': r,
+                    rows.append({'minutes': float(m), 'weight': w, 'repeat': r,
+                                 'chosen_weight': report['weight'],
+                                 'expected_balanced_accuracy':
+                                     report['expected']['balanced_accuracy'],
                                  'threshold_chosen': report['threshold_chosen'],
                                  **_score(new, test)})
     return rows
 
 
-def _groups(rows: Sequence[dict[str, Any]]) -> dict[tuple[int, float], list[dict[str, Any]]]:
-    out: dict[tuple[int, float], list[dict[str, Any]]] = {}
+def _groups(rows: Sequence[dict[str, Any]]) -> dict[tuple[str, float], list[dict[str, Any]]]:
+    out: dict[tuple[str, float], list[dict[str, Any]]] = {}
     for row in rows:
-        out.setdefault((int(row['weight']), float(row['minutes'])), []).append(row)
-    return dict(sorted(out.items(), key=lambda kv: (kv[0][1], kv[0][0])))
+        out.setdefault((str(row['weight']), float(row['minutes'])), []).append(row)
+
+    def order(w: str) -> tuple[int, int]:
+        return (1, 0) if not w.isdigit() else (0, int(w))
+
+    return dict(sorted(out.items(), key=lambda kv: (kv[0][1], order(kv[0][0]))))
 
 
 def curve_table(rows: Sequence[dict[str, Any]]) -> str:
@@ -201,7 +208,7 @@ def plot_curve(rows: Sequence[dict[str, Any]], path: Path | str, title: str) -> 
     groups = _groups(rows)
     start = [g for (w, m), g in groups.items() if m == 0]
     fig, ax = plt.subplots(figsize=(7, 4.2))
-    for weight in sorted({w for w, m in groups if m > 0}):
+    for weight in dict.fromkeys(w for w, m in groups if m > 0):
         pts = [(m, g) for (w, m), g in groups.items() if w == weight]
         if start:
             pts = [(0.0, start[0])] + pts

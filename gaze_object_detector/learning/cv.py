@@ -135,11 +135,9 @@ def cached_windows(dataset: Path | Sequence[Path], config: FeatureConfig, cache:
         parts.append('camera events')   # resolved below, once the resolution is known
     key = hashlib.sha256(json.dumps(parts, sort_keys=True).encode()).hexdigest()[:16]
     path = cache / f'lwindows_d{config.dims}_g{config.grid}_t{config.window}_{key}.npz'
-    if path.is_file():
-        try:
-            return LabelledWindows.load(path)
-        except (OSError, ValueError, KeyError):
-            pass  # a damaged cache entry is recomputed
+    cached = read_cached(path)   # the columns depend on the events config resolved below
+    if cached is not None:
+        return cached
     recs = read_recordings(dataset)
     if (recs[0].width, recs[0].height) != (config.width, config.height):
         config = dataclasses.replace(config, width=recs[0].width, height=recs[0].height)
@@ -147,6 +145,32 @@ def cached_windows(dataset: Path | Sequence[Path], config: FeatureConfig, cache:
     win = labelled_windows(recs, config, protocol_phases).take(slice(None, None, stride))
     win.save(path)
     return win
+
+
+def read_cached(path: Path, n_cols: int | None = None,
+                note: Callable[[str], None] | None = None) -> LabelledWindows | None:
+    """Return the windows cached at ``path``; None when absent or damaged.
+
+    Damaged: unreadable, truncated, empty, bit-flipped, arrays that do not fit together,
+    another number of columns than ``n_cols`` (when given), or no window at all (no cache
+    entry is ever written empty). ``note`` gets one line saying a damaged entry will be
+    recomputed (default: a ``warning:`` line on stderr).
+    """
+    import sys
+
+    if not path.is_file():
+        return None
+    try:
+        win = LabelledWindows.load(path)
+        if n_cols is not None and win.X.shape[1] != n_cols:
+            raise ValueError(f'{win.X.shape[1]} columns, not {n_cols}')
+        if not len(win):
+            raise ValueError('0 windows')
+        return win
+    except (OSError, ValueError) as err:
+        line = f'cache entry {path} is damaged ({str(err)[:120]}); recomputing it'
+        (note or (lambda text: print(f'warning: {text}', file=sys.stderr)))(line)
+        return None
 
 
 def folds(n: int, groups: np.ndarray, scheme: str, k: int,

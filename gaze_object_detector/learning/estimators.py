@@ -7,6 +7,8 @@ and the :class:`RowSpaceEmbedding` it uses for wide inputs. No ROS.
 
 from __future__ import annotations
 
+from typing import Any
+
 from gaze_object_detector.core.predict.base import RowsIn
 from gaze_object_detector.core.predict.moments import moments_of
 from gaze_object_detector.core.sparse import SparseLike
@@ -35,6 +37,12 @@ class HeatmapMoments(TransformerMixin, BaseEstimator):
         self.shape = shape
         self.n_events = n_events
         self.columns = columns
+
+    def __sklearn_tags__(self) -> Any:
+        """Tags: learns nothing (each row is summarised alone), so it needs no fit."""
+        tags = super().__sklearn_tags__()
+        tags.requires_fit = False
+        return tags
 
     def fit(self, X: RowsIn, y: ArrayLike | None = None) -> HeatmapMoments:
         """Nothing to learn."""

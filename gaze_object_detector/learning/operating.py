@@ -189,8 +189,8 @@ def pick_filter(candidates: list[tuple[float, float, dict[str, float]]],
     return min(valid, key=lambda c: (abs(c[1] - truth_flips), simple(c)))
 
 
-def choose_operating(win: LabelledWindows, score: np.ndarray,
-                     label: str = 'window') -> dict[str, Any]:
+def choose_operating(win: LabelledWindows, score: np.ndarray, label: str = 'window',
+                     threshold: float | None = None) -> dict[str, Any]:
     """Threshold and flag filter from out-of-fold scores of training windows.
 
     The threshold maximises the balanced accuracy of ``score > threshold`` against the
@@ -199,7 +199,8 @@ def choose_operating(win: LabelledWindows, score: np.ndarray,
     :data:`FILTER_TAUS`, :data:`FILTER_HYSTERESIS` and :data:`FILTER_DURATIONS` for
     ``min_on_s`` and ``min_off_s``) is chosen by :func:`pick_filter`: the best per-frame
     balanced accuracy of the filtered flag among those flipping at most :data:`FLIP_RATIO`
-    x as often as the frame truth, else the nearest the truth's rate.
+    x as often as the frame truth, else the nearest the truth's rate. A given
+    ``threshold`` (another rule's, e.g. ``adapt``'s) is kept and only the filter chosen.
 
     Returns:
         ``{'threshold': float, 'flag_filter': {'min_on_s', 'min_off_s', 'tau_s',
@@ -208,7 +209,8 @@ def choose_operating(win: LabelledWindows, score: np.ndarray,
         :data:`~gaze_object_detector.core.metrics.METRICS` figure of the unfiltered flag at
         the threshold per window (``at_threshold``) and per frame (``frame_at_threshold``).
     """
-    threshold = best_threshold(win.target(label), score, DEFAULT_THRESHOLD)
+    if threshold is None:
+        threshold = best_threshold(win.target(label), score, DEFAULT_THRESHOLD)
     detected = score > threshold
     truth = win.frame_label.astype(bool)
     truth_flips = recording_flips(win.recording, win.t_end, truth)

@@ -25,6 +25,7 @@ from gaze_object_detector.learning.operating import (choose_operating, CLASSIFIE
 from gaze_object_detector.learning.prior import prior_recipe
 from gaze_object_detector.learning.scoring import predict_recording, Predictions
 from gaze_object_detector.learning.sparse import to_scipy
+from gaze_object_detector.learning.weighting import fit_weighted
 import numpy as np
 
 if TYPE_CHECKING:
@@ -47,7 +48,8 @@ def _training_meta(recordings: list[Recording], win: LabelledWindows, n_reg: int
 def fit_bundle(recordings: list[Recording], config: FeatureConfig, classifier: str = 'knn',
                regressor: str = 'tree', preset: str = 'paper', random_state: int = 0,
                n_jobs: int | None = None, metadata: dict[str, Any] | None = None,
-               windows: LabelledWindows | None = None, label: str = 'window') -> Bundle:
+               windows: LabelledWindows | None = None, label: str = 'window',
+               sample_weight: np.ndarray | None = None) -> Bundle:
     """Train a classifier and a regressor on the recordings' windows; return a Bundle.
 
     Args:
@@ -63,6 +65,8 @@ def fit_bundle(recordings: list[Recording], config: FeatureConfig, classifier: s
         label: The classifier's target (``labels.TARGET_LABELS``): ``window`` (the paper's)
             or ``frame`` (the newest frame's box flag). The regressor learns the box of the
             paper's rule either way.
+        sample_weight: How many times each window counts (``adapt``'s user weight;
+            :func:`~.weighting.fit_weighted`); None: once each.
 
     Raises:
         ModelError: no windows, only one class, or no window with an object.
@@ -85,9 +89,10 @@ def fit_bundle(recordings: list[Recording], config: FeatureConfig, classifier: s
     reg_rows = regression_rows(win.label, win.box)
     n, X = config.n_features, to_scipy(win.X)
     clf = make_classifier(classifier, preset, n, random_state, n_jobs, config.shape)
-    clf.fit(X, target)
+    fit_weighted(clf, X, target, sample_weight)
     reg = make_regressor(regressor, preset, n, random_state, n_jobs, config.shape)
-    reg.fit(X[reg_rows], win.box[reg_rows])
+    fit_weighted(reg, X[reg_rows], win.box[reg_rows],
+                 None if sample_weight is None else sample_weight[reg_rows])
     meta = {
         'classifier': {'method': classifier, 'preset': preset, 'label': label,
                        'estimator': describe_estimator(clf)},

@@ -13,6 +13,6 @@ from __future__ import annotations
 
 from types import ModuleType
 
-from gaze_object_detector.data.simulate.scenarios import tabletop, walk
+from gaze_object_detector.data.simulate.scenarios import sheet, tabletop, walk
 
-SCENARIOS: dict[str, ModuleType] = {'walk': walk, 'tabletop': tabletop}
+SCENARIOS: dict[str, ModuleType] = {'walk': walk, 'tabletop': tabletop, 'sheet': sheet}

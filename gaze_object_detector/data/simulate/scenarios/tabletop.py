@@ -33,7 +33,8 @@ from gaze_object_detector.data.simulate.subjects import SubjectProfile
 import numpy as np
 
 __all__ = ['annotate', 'boxes', 'FIX_FACTOR', 'KINDS', 'make_motion', 'plan',
-           'PROTOCOL_KINDS', 'protocol_seconds', 'target', 'TABLE_OBJECTS', 'outdoor']
+           'plan_timeline', 'PROTOCOL_KINDS', 'protocol_seconds', 'target', 'TABLE_OBJECTS',
+           'outdoor']
 
 KINDS = ('calibration', 'object', 'handover', 'gripper', 'face', 'reading', 'idle', 'away',
          'validation')
@@ -138,19 +139,33 @@ def _split(rng: np.random.Generator, total: float, pick: dict[str, float],
 def plan(rng: np.random.Generator, profile: SubjectProfile, seconds: float, share: float,
          options: dict[str, Any], cam: Camera) -> list[Episode]:
     """Plan the episode timeline (seconds from the start of the recording)."""
+    dwell = profile.dwell_median_s
+    return plan_timeline(rng, seconds, share, options, cam, ANNOTATED_P,
+                         {'object': dwell, 'handover': 2.5, 'gripper': dwell, 'face': dwell},
+                         GAP_P, {'reading': 4.0, 'idle': 2.0, 'away': 0.7})
+
+
+def plan_timeline(rng: np.random.Generator, seconds: float, share: float,
+                  options: dict[str, Any], cam: Camera, looks_p: dict[str, float],
+                  looks_median: dict[str, float], gaps_p: dict[str, float],
+                  gaps_median: dict[str, float], looks_max_s: float = 8.0) -> list[Episode]:
+    """Plan a seated timeline: ``share`` of the time in episodes of ``looks_p``'s kinds.
+
+    The rest is filled with episodes of ``gaps_p``'s kinds (each kind's median duration in
+    the ``*_median`` tables; a look lasts 0.3 s to ``looks_max_s``); the calibration and
+    validation phases when
+    ``options['protocol']``. Every table thing and sheet gets its place (:func:`_place`).
+    """
     proto = float(rng.uniform(8.0, 12.0)) * min(1.0, 0.15 * seconds / 12.0)
     proto = proto if options['protocol'] else 0.0
     free = seconds - 2 * proto
     t_obj = min(share * math.exp(options['share_jitter'] * rng.normal()), 1.0) * seconds
     t_obj = min(t_obj, free) if share > 0 else 0.0
-    dwell = profile.dwell_median_s
-    medians = {'object': dwell, 'handover': 2.5, 'gripper': dwell, 'face': dwell}
-    looks = _split(rng, t_obj, ANNOTATED_P, medians, 0.3, 8.0)
+    looks = _split(rng, t_obj, looks_p, looks_median, 0.3, looks_max_s)
     gaps = rng.dirichlet(np.full(len(looks) + 1, 1.5)) * (free - t_obj)
     timeline: list[tuple[str, float]] = [('calibration', proto)] if proto else []
     for k, gap in enumerate(gaps):
-        timeline += _split(rng, gap, GAP_P, {'reading': 4.0, 'idle': 2.0, 'away': 0.7},
-                           0.3, 15.0)
+        timeline += _split(rng, gap, gaps_p, gaps_median, 0.3, 15.0)
         if k < len(looks):
             timeline.append(looks[k])
     episodes: list[Episode] = []
