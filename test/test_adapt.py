@@ -4,6 +4,7 @@ Real files throughout: simulated datasets written in the native layout, bundles 
 ``train`` and saved, the CLI end to end; the bad-input cases leave nothing written.
 """
 
+import dataclasses
 import json
 
 from gaze_object_detector.cli.main import main
@@ -106,9 +107,10 @@ def test_adapt_end_to_end_one_recording(data, tmp_path, capsys):
         assert new.metadata[role]['preset'] == old.metadata[role]['preset']
     assert new.config == old.config and new.metadata['classifier']['label'] == 'frame'
     assert new.metadata['prior'] == old.metadata['prior']
-    user = dataset_windows(read_dataset(data / 'user1'), old.config).take(slice(None, None, 2))
+    user = dataset_windows(read_dataset(data / 'user1'), old.config)   # stride 1: every frame
     assert report['user_windows'] == len(user)
-    assert new.metadata['training']['windows'] == report['prior_windows'] + 4 * len(user)
+    # Weights are sample weights: each window once in the training set.
+    assert new.metadata['training']['windows'] == report['prior_windows'] + len(user)
     # The unadapted figures are the old bundle's on the same windows, recomputed here.
     score, detected, _ = old.predict(user.X)
     assert report['unadapted']['roc_auc'] == pytest.approx(
@@ -185,8 +187,9 @@ def test_bad_input_gives_one_error_line_and_writes_nothing(data, tmp_path, capsy
     out.write_bytes(b'mine')
     assert 'exists' in _bad(['adapt', walk, user, '--out', str(out)], capsys)
     assert out.read_bytes() == b'mine'
-    with pytest.raises(SystemExit):
-        main(['adapt', walk, user, '--out', str(out), '--weight', '0'])
+    for bad in (['--weight', '0'], ['--weight', '1000001'], ['--folds', '1']):
+        with pytest.raises(SystemExit):
+            main(['adapt', walk, user, '--out', str(out), *bad])
 
 
 def test_shipped_bundles_prior_is_the_documented_one():
@@ -229,3 +232,94 @@ def test_a_documented_prior_that_does_not_reproduce_the_bundle_is_refused(data, 
                 '--no-progress'], capsys)
     assert 'documented one' in err and "not the bundle's 7 (3)" in err
     assert not out.exists()
+
+
+def _entry(data, tmp_path):
+    bundle = load_bundle(data / 'walk.npz')
+    recipe = adapt.Recipe.of(bundle.metadata, 'walk.npz')
+    cache = tmp_path / 'cache'
+    good = adapt.prior_windows(bundle.metadata, bundle.config, recipe, 'w', cache=cache)
+    (path,) = cache.iterdir()
+    return bundle, recipe, cache, path, good
+
+
+def test_damaged_prior_cache_entries_are_recomputed_with_one_line(data, tmp_path):
+    """Issue #29 D8: truncated, empty, bit-flipped, misshapen and empty-of-windows entries."""
+    from gaze_object_detector.core.labels import LabelledWindows
+
+    bundle, recipe, cache, path, good = _entry(data, tmp_path)
+    raw = path.read_bytes()
+    flipped = bytearray(raw)
+    flipped[len(raw) // 2] ^= 0xFF
+    misshapen = tmp_path / 'misshapen.npz'
+    np.savez(misshapen, indptr=good.X.indptr, indices=good.X.indices, data=good.X.data,
+             shape=np.asarray([good.X.shape[0], good.X.shape[1] + 1]),
+             **{n: getattr(good, n)[:3] for n in ('label', 'box', 't_first', 't_end',
+                                                   't_last', 'frame_label')},
+             **{n: getattr(good, n)[:3].astype(str) for n in ('recording', 'subject',
+                                                              'scenario')})
+    empty_windows = tmp_path / 'none.npz'
+    good.take(np.zeros(0, np.int64)).save(empty_windows)
+    cases = {'truncated': raw[:len(raw) // 3], 'empty': b'', 'bit-flipped': bytes(flipped),
+             'misshapen': misshapen.read_bytes(), '0 windows': empty_windows.read_bytes()}
+    for name, content in cases.items():
+        path.write_bytes(content)
+        lines = []
+        win = adapt.prior_windows(bundle.metadata, bundle.config, recipe, 'w', cache=cache,
+                                  note=lines.append)
+        assert len(lines) == 1 and 'damaged' in lines[0] and str(path) in lines[0], name
+        assert len(win) == len(good) > 0, name
+        np.testing.assert_array_equal(win.frame_label, good.frame_label)
+        assert len(LabelledWindows.load(path)) == len(good), name   # rewritten whole
+
+
+def test_a_prior_cache_inside_the_users_dataset_is_refused(data, tmp_path, capsys):
+    before = _listing(data / 'user1')
+    err = _bad(['adapt', str(data / 'walk.npz'), str(data / 'user1'), '--out',
+                str(tmp_path / 'a.npz'), '--prior-cache', str(data / 'user1' / 'cache'),
+                '--no-progress'], capsys)
+    assert 'inside the dataset' in err and _listing(data / 'user1') == before
+    assert not (tmp_path / 'a.npz').exists()
+
+
+def test_weights_are_sample_weights_and_repeats_are_bounded(data):
+    """Issue #29 D3: a huge weight copies no rows; a method without weights is refused."""
+    from gaze_object_detector.core.errors import ModelError
+    from gaze_object_detector.learning import weighting
+    from sklearn.ensemble import RandomForestClassifier
+    from sklearn.neighbors import KNeighborsClassifier
+
+    rng = np.random.default_rng(0)
+    X, y = rng.normal(size=(200, 3)), rng.integers(0, 2, 200)
+    w = np.r_[np.ones(100), np.full(100, 1e6)]
+    forest = weighting.fit_weighted(RandomForestClassifier(n_estimators=3, random_state=0),
+                                    X, y, w)
+    assert forest.n_features_in_ == 3
+    with pytest.raises(ModelError, match='sample weights'):
+        weighting.fit_weighted(KNeighborsClassifier(), X, y, w)
+    knn = weighting.fit_weighted(KNeighborsClassifier(1), X, y, np.r_[np.ones(100),
+                                                                      np.full(100, 2)])
+    assert knn.n_samples_fit_ == 300   # small weights: rows repeated
+
+
+def test_dims_auto_takes_the_2d_sibling_on_flat_depth(data):
+    from gaze_object_detector.resources import bundle_for
+
+    bundle = load_bundle(data / 'walk.npz')
+    recs = read_dataset(data / 'user1')
+    path, same, why = adapt.choose_dims(data / 'walk.npz', bundle, recs, 'auto')
+    assert same is bundle and why == ''            # simulated depth varies
+    flat = [dataclasses.replace(r, gaze_xyz=np.c_[r.gaze_xyz[:, :2],
+                                                  np.full(len(r.gaze_xyz), 0.6)])
+            for r in recs]
+    for dims, kind in (('auto', 'constant'), ('2', None)):
+        path, other, why = adapt.choose_dims(data / 'walk.npz', bundle, flat, dims)
+        assert path == bundle_for(bundle.config.width, bundle.config.height, dims=2)
+        assert other.config.dims == 2 and '2D bundle' in why
+        assert kind is None or kind in why
+    path, kept, why = adapt.choose_dims(data / 'walk.npz', bundle, flat, '3')
+    assert kept is bundle and 'constant' in why
+    nan = [dataclasses.replace(r, gaze_xyz=np.c_[r.gaze_xyz[:, :2],
+                                                 np.full(len(r.gaze_xyz), np.nan)])
+           for r in recs]
+    assert 'none' in adapt.choose_dims(data / 'walk.npz', bundle, nan, 'auto')[2]
