@@ -386,20 +386,6 @@ def adapt_windows(bundle: Bundle, prior: LabelledWindows, user: LabelledWindows,
     return new, report
 
 
-def depth_kind(z: np.ndarray) -> str:
-    """``none`` (no finite depth), ``constant`` (one value) or ``varying``.
-
-    The rule of ``core.depth_signal.depth_kind`` (branch ``fallback``), kept here until
-    it is merged.
-    """
-    finite = np.asarray(z, np.float64)
-    finite = finite[np.isfinite(finite)]
-    if not len(finite):
-        return 'none'
-    return 'constant' if float(np.ptp(finite)) <= 1e-6 * max(1.0, float(
-        np.abs(finite).max())) else 'varying'
-
-
 def choose_dims(bundle_path: Path | str, bundle: Bundle, recs: Sequence[Any],
                 dims: str) -> tuple[Path, Bundle, str]:
     """Return the bundle to adapt for ``--dims`` (``auto``, ``2``, ``3``) and a line saying why.
@@ -410,6 +396,7 @@ def choose_dims(bundle_path: Path | str, bundle: Bundle, recs: Sequence[Any],
     ``2`` swaps a 3D bundle always; ``3`` keeps it (and says when the depth is flat).
     """
     from gaze_object_detector.core.bundle import load_bundle
+    from gaze_object_detector.core.depth_signal import depth_kind
     from gaze_object_detector.resources import bundle_for
 
     z = np.concatenate([np.asarray(r.gaze_xyz)[:, 2] for r in recs]) if recs else np.zeros(0)
