@@ -254,10 +254,10 @@ def test_damaged_prior_cache_entries_are_recomputed_with_one_line(data, tmp_path
     misshapen = tmp_path / 'misshapen.npz'
     np.savez(misshapen, indptr=good.X.indptr, indices=good.X.indices, data=good.X.data,
              shape=np.asarray([good.X.shape[0], good.X.shape[1] + 1]),
-             **{n: getattr(good, n)[:3] for n in ('label', 'box', 't_first', 't_end',
-                                                   't_last', 'frame_label')},
-             **{n: getattr(good, n)[:3].astype(str) for n in ('recording', 'subject',
-                                                              'scenario')})
+             **{n: getattr(good, n)[:3]
+                for n in ('label', 'box', 't_first', 't_end', 't_last', 'frame_label')},
+             **{n: getattr(good, n)[:3].astype(str)
+                for n in ('recording', 'subject', 'scenario')})
     empty_windows = tmp_path / 'none.npz'
     good.take(np.zeros(0, np.int64)).save(empty_windows)
     cases = {'truncated': raw[:len(raw) // 3], 'empty': b'', 'bit-flipped': bytes(flipped),

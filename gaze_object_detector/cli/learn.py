@@ -135,7 +135,7 @@ def _add_adapt(sub: argparse._SubParsersAction) -> None:
                    help='folds on your data: by recording, or blocked in time with one '
                         f'recording, 2 to 100 (default {DEFAULT_FOLDS})')
     p.add_argument('--dims', choices=('auto', '2', '3'), default='auto',
-                   help="auto (default): a 3D bundle on recordings whose depth is missing "
+                   help='auto (default): a 3D bundle on recordings whose depth is missing '
                         'or constant is swapped for the shipped 2D bundle of its camera; 2: '
                         'swap always; 3: keep the 3D bundle')
     p.add_argument('--prior', type=Path, nargs='+', default=None, metavar='DATASET',

@@ -303,6 +303,57 @@ def _expected(user: LabelledWindows, target: np.ndarray, oofs: dict[int, np.ndar
             'balanced_accuracy': float(np.nanmean(bals)) if bals else math.nan}
 
 
+def _candidates(user: LabelledWindows, target: np.ndarray, oofs: dict[int, np.ndarray],
+                folds: list[tuple[np.ndarray, np.ndarray]]) -> dict[str, dict[str, float]]:
+    """Pooled out-of-fold frame AUC and held-out balanced accuracy of each candidate."""
+    truth = user.frame_label.astype(bool)
+    return {str(w): {'roc_auc': auc(truth, s),
+                     'balanced_accuracy': balanced(truth, nested_detected(target, s, folds))}
+            for w, s in oofs.items()}
+
+
+def _final_fit(config: FeatureConfig, recipe: Recipe, prior: LabelledWindows,
+               user: LabelledWindows, everything: LabelledWindows, chosen: int,
+               meta: dict[str, Any], n_jobs: int | None) -> Bundle:
+    """Fit the adapted bundle on the prior plus all the user's windows (or theirs alone)."""
+    from gaze_object_detector.learning.training import fit_bundle
+
+    final = user if chosen == USER_ONLY else everything
+    new = fit_bundle([], config, recipe.classifier, recipe.regressor, recipe.preset,
+                     random_state=recipe.random_state, n_jobs=n_jobs, metadata=meta,
+                     windows=final, label=recipe.label,
+                     sample_weight=None if chosen == USER_ONLY else
+                     user_weights(len(prior), len(user), chosen))
+    new.metadata['training'].update(recordings=sorted(set(final.recording.tolist())),
+                                    user_weight=int(chosen))
+    return new
+
+
+def _operating(bundle: Bundle, user: LabelledWindows, target: np.ndarray, oof: np.ndarray,
+               folds: list[tuple[np.ndarray, np.ndarray]],
+               label: str) -> tuple[dict[str, Any], np.ndarray, dict[str, Any], str]:
+    """Return the operating point, the held-out flag, the rules' figures and a note.
+
+    The threshold rule that holds best on later blocks, with the flag filter chosen on the
+    pooled out-of-fold scores; with too little data, the bundle's own operating point.
+    """
+    note = _too_little(user, len(folds))
+    rule, rule_means = best_rule(user, target, oof, folds)
+    rules: dict[str, Any] = {'later_blocks': rule_means,
+                             'shipped': rule if not note else 'none', 'rule': rule}
+    operating: dict[str, Any]
+    if note:
+        operating = {k: bundle.metadata[k] for k in ('threshold', 'flag_filter')
+                     if k in bundle.metadata}
+        note += ("; the adapted bundle keeps the bundle's operating point (threshold "
+                 f'{operating.get("threshold", "none: score > 0.5")})')
+        return (operating, oof > (bundle.threshold if bundle.threshold is not None else 0.5),
+                rules, note)
+    operating = choose_operating(user, oof, label, rule_threshold(rule, target, oof))
+    operating['chosen_on']['rule'] = rule
+    return operating, nested_detected(target, oof, folds), rules, note
+
+
 def adapt_windows(bundle: Bundle, prior: LabelledWindows, user: LabelledWindows,
                   weight: int | str = DEFAULT_WEIGHT, k: int = DEFAULT_FOLDS,
                   tick: Callable[[], None] | None = None, where: str = 'bundle',
@@ -321,8 +372,6 @@ def adapt_windows(bundle: Bundle, prior: LabelledWindows, user: LabelledWindows,
         RecordingError: no user window.
         ModelError: the training windows hold one class only.
     """
-    from gaze_object_detector.learning.training import fit_bundle
-
     recipe = Recipe.of(bundle.metadata, where)
     config = bundle.config
     if not len(user):
@@ -341,46 +390,24 @@ def adapt_windows(bundle: Bundle, prior: LabelledWindows, user: LabelledWindows,
     target = user.target(recipe.label)
     chosen = choose_weight(user.frame_label, oofs)
     oof = oofs[chosen]
-    note = _too_little(user, len(folds))
-    rule, rule_means = best_rule(user, target, oof, folds)
-    if note:
-        operating = {k: bundle.metadata[k] for k in ('threshold', 'flag_filter')
-                     if k in bundle.metadata}
-        note += ("; the adapted bundle keeps the bundle's operating point (threshold "
-                 f'{operating.get("threshold", "none: score > 0.5")})')
-        detected = oof > (bundle.threshold if bundle.threshold is not None else 0.5)
-    else:
-        t = rule_threshold(rule, target, oof)
-        operating = choose_operating(user, oof, recipe.label, t)
-        operating['chosen_on']['rule'] = rule
-        detected = nested_detected(target, oof, folds)
+    operating, detected, rules, note = _operating(bundle, user, target, oof, folds,
+                                                  recipe.label)
     base_score, base_detected, _ = bundle.predict(user.X)
     report = {'scheme': scheme, 'folds': len(folds), 'weight': int(chosen),
               'weight_option': str(weight), 'user_windows': len(user),
               'prior_windows': len(prior) if chosen != USER_ONLY else 0,
-              'candidates': {str(w): {'roc_auc': auc(user.frame_label, s),
-                                      'balanced_accuracy': balanced(
-                                          user.frame_label.astype(bool),
-                                          nested_detected(target, s, folds))}
-                             for w, s in oofs.items()},
-              'rules': {'later_blocks': rule_means, 'shipped': rule if not note else 'none'},
+              'candidates': _candidates(user, target, oofs, folds),
+              'rules': rules,
               'adapted': binary_metrics(user.frame_label, detected, oof),
               'unadapted': binary_metrics(user.frame_label, base_detected, base_score),
-              'expected': _expected(user, target, oofs, folds, rule, recipe.label),
+              'expected': _expected(user, target, oofs, folds, rules['rule'], recipe.label),
               'threshold_chosen': not note, 'note': note}
     meta = {k: v for k, v in bundle.metadata.items()
             if k in ('prior', 'training_stride', 'protocol_phases')}
     meta.update(operating)
     meta['adapt'] = {**report, 'user_recordings': sorted(set(user.recording.tolist())),
                      'source_bundle': where}
-    final = user if chosen == USER_ONLY else everything
-    new = fit_bundle([], config, recipe.classifier, recipe.regressor, recipe.preset,
-                     random_state=recipe.random_state, n_jobs=n_jobs, metadata=meta,
-                     windows=final, label=recipe.label,
-                     sample_weight=None if chosen == USER_ONLY else
-                     user_weights(len(prior), len(user), chosen))
-    new.metadata['training'].update(recordings=sorted(set(final.recording.tolist())),
-                                    user_weight=int(chosen))
+    new = _final_fit(config, recipe, prior, user, everything, chosen, meta, n_jobs)
     if tick:
         tick()
     return new, report
@@ -429,6 +456,40 @@ def check_cache_place(cache: Path | None, datasets: Sequence[Path | str]) -> Non
                               'never writes into your data; give a folder outside it')
 
 
+def user_windows(recs: Sequence[Any], config: FeatureConfig, recipe: Recipe,
+                 datasets: Sequence[Path | str], out: Path | str) -> LabelledWindows:
+    """Every scene frame's window of the user's recordings (stride 1), ids ``user.<id>``.
+
+    Raises:
+        RecordingError: no scene frame has a full window.
+    """
+    from gaze_object_detector.learning.training import dataset_windows
+
+    user = dataset_windows(list(recs), config, recipe.protocol_phases)
+    if not len(user):
+        raise RecordingError(f'{", ".join(str(d) for d in datasets)}: no scene frame has a '
+                             f'full window of {config.window} samples; nothing to '
+                             f'adapt on, {out} not written')
+    # Apart from the prior's ids in the final fit's metadata (both may say rec00).
+    return dataclasses.replace(user, recording=np.char.add('user.', user.recording.astype(str)))
+
+
+def _check_outputs(bundle_path: Path | str, datasets: Sequence[Path | str], out: Path | str,
+                   weight: int | str, prior_datasets: Sequence[Path] | None,
+                   prior_cache: Path | None, force: bool) -> None:
+    """Check where ``adapt`` writes (and the weight) before anything is read or fitted."""
+    from gaze_object_detector._fs import check_output
+
+    inputs = [bundle_path, *datasets, *(prior_datasets or [])]
+    check_output(out, inputs, force, what='bundle')
+    check_output(Path(str(out) + '.sha256'), inputs, force, what='checksum file')
+    check_cache_place(prior_cache, [*datasets, *(prior_datasets or [])])
+    if Path(out).suffix != '.npz':
+        raise BundleError(f'--out {out}: a bundle file must end in .npz')
+    if weight != AUTO and (not isinstance(weight, int) or weight < 1):
+        raise ModelError(f'--weight must be a positive integer or auto, got {weight!r}')
+
+
 def adapt_bundle(bundle_path: Path | str, datasets: Sequence[Path | str], out: Path | str,
                  weight: int | str = DEFAULT_WEIGHT, k: int = DEFAULT_FOLDS,
                  prior_datasets: Sequence[Path] | None = None, prior_cache: Path | None = None,
@@ -450,19 +511,10 @@ def adapt_bundle(bundle_path: Path | str, datasets: Sequence[Path | str], out: P
     """
     from tqdm import tqdm
 
-    from gaze_object_detector._fs import check_output
     from gaze_object_detector.core.bundle import load_bundle, save_bundle
     from gaze_object_detector.learning.cv import read_recordings
-    from gaze_object_detector.learning.training import dataset_windows
 
-    inputs = [bundle_path, *datasets, *(prior_datasets or [])]
-    check_output(out, inputs, force, what='bundle')
-    check_output(Path(str(out) + '.sha256'), inputs, force, what='checksum file')
-    check_cache_place(prior_cache, [*datasets, *(prior_datasets or [])])
-    if Path(out).suffix != '.npz':
-        raise BundleError(f'--out {out}: a bundle file must end in .npz')
-    if weight != AUTO and (not isinstance(weight, int) or weight < 1):
-        raise ModelError(f'--weight must be a positive integer or auto, got {weight!r}')
+    _check_outputs(bundle_path, datasets, out, weight, prior_datasets, prior_cache, force)
     recs = read_recordings(list(datasets) if len(datasets) > 1 else datasets[0])
     bundle_path, bundle, why = choose_dims(bundle_path, load_bundle(bundle_path), recs, dims)
     if why:
@@ -471,13 +523,7 @@ def adapt_bundle(bundle_path: Path | str, datasets: Sequence[Path | str], out: P
     recipe = Recipe.of(bundle.metadata, where)
     if not prior_datasets:
         bundle.metadata.setdefault('prior', check_prior(bundle.metadata, where))  # fail early
-    user = dataset_windows(recs, bundle.config, recipe.protocol_phases)
-    if not len(user):
-        raise RecordingError(f'{", ".join(str(d) for d in datasets)}: no scene frame has a '
-                             f'full window of {bundle.config.window} samples; nothing to '
-                             f'adapt on, {out} not written')
-    # Every scene frame's window (stride 1); apart from the prior's ids (both may say rec00).
-    user = dataclasses.replace(user, recording=np.char.add('user.', user.recording.astype(str)))
+    user = user_windows(recs, bundle.config, recipe, datasets, out)
     n_sim = 0 if prior_datasets else len(bundle.metadata['prior']['recordings'])
     fits = k * (len(CANDIDATE_WEIGHTS) + 1 if weight == AUTO else 1)
     with tqdm(total=n_sim + fits + 1, desc='adapt', unit='step',

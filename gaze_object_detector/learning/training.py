@@ -45,6 +45,7 @@ def _training_meta(recordings: list[Recording], win: LabelledWindows, n_reg: int
             'random_state': random_state}
 
 
+# Over 60 lines: the docstring documents each of its eleven arguments.
 def fit_bundle(recordings: list[Recording], config: FeatureConfig, classifier: str = 'knn',
                regressor: str = 'tree', preset: str = 'paper', random_state: int = 0,
                n_jobs: int | None = None, metadata: dict[str, Any] | None = None,
