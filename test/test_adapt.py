@@ -9,6 +9,7 @@ import json
 
 from gaze_object_detector.cli.main import main
 from gaze_object_detector.core.bundle import load_bundle, save_bundle
+from gaze_object_detector.core.errors import ModelError
 from gaze_object_detector.core.heatmap import FeatureConfig
 from gaze_object_detector.core.metrics import binary_metrics
 from gaze_object_detector.data.recording import read_dataset
@@ -80,6 +81,8 @@ def test_folds_by_recording_and_blocked_in_time(data):
     assert scheme == '2 folds by recording' and len(folds) == 2
     for train, test in folds:
         assert not set(two.recording[train]) & set(two.recording[test])
+    with pytest.raises(ModelError, match='folds'):   # issue #29 D9: not scikit-learn's
+        adapt.user_folds(two, 1)
     one = dataset_windows(read_dataset(data / 'user1'), config)
     folds, scheme = adapt.user_folds(one, 4)
     assert 'blocked in time' in scheme and len(folds) == 4
@@ -284,7 +287,6 @@ def test_a_prior_cache_inside_the_users_dataset_is_refused(data, tmp_path, capsy
 
 def test_weights_are_sample_weights_and_repeats_are_bounded(data):
     """Issue #29 D3: a huge weight copies no rows; a method without weights is refused."""
-    from gaze_object_detector.core.errors import ModelError
     from gaze_object_detector.learning import weighting
     from sklearn.ensemble import RandomForestClassifier
     from sklearn.neighbors import KNeighborsClassifier

@@ -69,3 +69,12 @@ def test_same_scenario_is_refused(bundle, tmp_path, capsys):
     assert main(['learning-curve', str(bundle), '--source', 'walk', '--target', 'walk',
                  *TINY, '--out', str(tmp_path / 'x.png')]) == 1
     assert 'both' in capsys.readouterr().err and not (tmp_path / 'x.png').exists()
+
+
+def test_weights_and_folds_are_bounded_by_their_rules(bundle, tmp_path, capsys):
+    """Issue #29 D3 and D9: a weight past the rule, and one fold, stop at the parser."""
+    for bad in (['--weights', '1000001'], ['--weights', 'often'], ['--folds', '1']):
+        with pytest.raises(SystemExit):
+            main(['learning-curve', str(bundle), *TINY, *bad, '--out', str(tmp_path / 'x.png')])
+        assert 'error:' in capsys.readouterr().err
+    assert not (tmp_path / 'x.png').exists()

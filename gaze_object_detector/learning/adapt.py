@@ -152,12 +152,16 @@ def user_folds(win: LabelledWindows, k: int) -> tuple[list[tuple[np.ndarray, np.
     """Train/test index pairs on the user's windows and the scheme's name.
 
     Two or more recordings: grouped k-fold by recording (at most one fold per recording).
+    ``k`` below 2 raises :class:`ModelError` (the ``--folds`` rule, ``ranges.FOLDS``).
     One recording: ``k`` blocks contiguous in time; a training window is left out of a fold
     when its span comes within one window span of the test block's (the windows overlap
     their neighbours, and the gap keeps the flag filter's memory out of the test block).
     """
     from sklearn.model_selection import GroupKFold
 
+    if k < 2:
+        raise ModelError(f'folds on your data: {k} is not an integer in [2, 100] (one fold '
+                         'leaves nothing to test the choices on)')
     recs = np.unique(win.recording)
     if len(recs) >= 2:
         n = min(k, len(recs))
