@@ -30,7 +30,7 @@ from gaze_object_detector.core.metrics import best_threshold, binary_metrics
 from gaze_object_detector.learning.methods import check, make_classifier
 from gaze_object_detector.learning.operating import choose_operating, classifier_scores
 from gaze_object_detector.learning.prior import check_prior, simulated_windows
-from gaze_object_detector.learning.selection import (auc, balanced, best_rule,
+from gaze_object_detector.learning.selection import (auc, balanced, best_rule, block_flags,
                                                      CANDIDATE_WEIGHTS, choose_weight,
                                                      rule_threshold, time_order, USER_ONLY,
                                                      weight_name)
@@ -286,9 +286,6 @@ def _expected(user: LabelledWindows, target: np.ndarray, oofs: dict[int, np.ndar
               folds: list[tuple[np.ndarray, np.ndarray]], rule: str,
               label: str) -> dict[str, Any]:
     """Figures on each later block of the weight, threshold and filter chosen before it."""
-    from gaze_object_detector.core.flag_filter import FlagFilter
-    from gaze_object_detector.learning.operating import filter_flags
-
     order = time_order(user, folds)
     aucs, bals = [], []
     for j in range(1, len(order)):
@@ -298,9 +295,7 @@ def _expected(user: LabelledWindows, target: np.ndarray, oofs: dict[int, np.ndar
         t = rule_threshold(rule, target[before], oof[before])
         if t is None:
             continue
-        spec = choose_operating(user.take(before), oof[before], label, t)['flag_filter']
-        flags = filter_flags(user.recording[test], user.t_end[test], oof[test], t,
-                             FlagFilter.from_dict(spec))
+        flags = block_flags(user, oof, before, test, t, label)
         aucs.append(auc(user.frame_label[test], oof[test]))
         bals.append(balanced(user.frame_label[test].astype(bool), flags))
     return {'blocks': len(bals), 'roc_auc': float(np.nanmean(aucs)) if aucs else math.nan,
@@ -342,7 +337,7 @@ def _operating(bundle: Bundle, user: LabelledWindows, target: np.ndarray, oof: n
     pooled out-of-fold scores; with too little data, the bundle's own operating point.
     """
     note = _too_little(user, len(folds))
-    rule, rule_means = best_rule(user, target, oof, folds)
+    rule, rule_means = best_rule(user, target, oof, folds, label)
     rules: dict[str, Any] = {'later_blocks': rule_means,
                              'shipped': rule if not note else 'none', 'rule': rule}
     operating: dict[str, Any]

@@ -3,8 +3,8 @@
 Every candidate weight (:data:`CANDIDATE_WEIGHTS`, and :data:`USER_ONLY`: the user's windows
 alone, no prior) gets out-of-fold scores on the user's folds; ``--weight auto`` keeps the
 one with the best pooled frame ROC AUC. Three threshold rules are compared on how they hold
-over time (:func:`later_blocks`): each is chosen on the folds before a block (in time) and
-scored on that block. No ROS.
+over time (:func:`later_blocks`): each is chosen, with its flag filter, on the folds before a
+block (in time) and its published flag scored on that block. No ROS.
 """
 
 from __future__ import annotations
@@ -81,13 +81,30 @@ def time_order(win: Any, folds: list[tuple[np.ndarray, np.ndarray]]) -> list[int
     return sorted(range(len(folds)), key=lambda i: float(np.min(win.t_end[folds[i][1]])))
 
 
+def block_flags(win: Any, oof: np.ndarray, before: np.ndarray, test: np.ndarray,
+                threshold: float, label: str) -> np.ndarray:
+    """Return the published flag of ``test``: the filter chosen on ``before`` at ``threshold``.
+
+    The flag filter is :func:`~.operating.choose_operating`'s (the flips rule) on the
+    out-of-fold scores of ``before``, run over ``test`` in time order from a fresh state.
+    """
+    from gaze_object_detector.core.flag_filter import FlagFilter
+    from gaze_object_detector.learning.operating import choose_operating, filter_flags
+
+    spec = choose_operating(win.take(before), oof[before], label, threshold)['flag_filter']
+    return filter_flags(win.recording[test], win.t_end[test], oof[test], threshold,
+                        FlagFilter.from_dict(spec))
+
+
 def later_blocks(win: Any, target: np.ndarray, oof: np.ndarray,
-                 folds: list[tuple[np.ndarray, np.ndarray]], rule: str) -> list[float]:
+                 folds: list[tuple[np.ndarray, np.ndarray]], rule: str,
+                 label: str = 'frame') -> list[float]:
     """Balanced accuracy (frame truth) on each later block of ``rule`` chosen on earlier ones.
 
-    For the folds in time order, block ``j`` (from the second on) is flagged at the
-    threshold ``rule`` picks on the out-of-fold scores of blocks ``0 .. j-1``; NaN where it
-    cannot pick (one class before ``j``) or block ``j`` has one class.
+    For the folds in time order, block ``j`` (from the second on) gets the published flag
+    (:func:`block_flags`) at the threshold ``rule`` picks on the out-of-fold scores of
+    blocks ``0 .. j-1``, with the flag filter chosen there too; NaN where it cannot pick
+    (one class before ``j``) or block ``j`` has one class.
     """
     order = time_order(win, folds)
     out = []
@@ -95,20 +112,22 @@ def later_blocks(win: Any, target: np.ndarray, oof: np.ndarray,
         before = np.concatenate([folds[i][1] for i in order[:j]])
         test = folds[order[j]][1]
         t = rule_threshold(rule, target[before], oof[before])
-        out.append(math.nan if t is None else
-                   balanced(win.frame_label[test].astype(bool), oof[test] > t))
+        out.append(math.nan if t is None else balanced(
+            win.frame_label[test].astype(bool), block_flags(win, oof, before, test, t, label)))
     return out
 
 
 def best_rule(win: Any, target: np.ndarray, oof: np.ndarray,
-              folds: list[tuple[np.ndarray, np.ndarray]]) -> tuple[str, dict[str, float]]:
+              folds: list[tuple[np.ndarray, np.ndarray]],
+              label: str = 'frame') -> tuple[str, dict[str, float]]:
     """Return the rule whose later-block balanced accuracy is best (mean), and every rule's mean.
 
     With fewer than two blocks (or no figure at all) the balanced-accuracy rule.
     """
     means = {}
     for rule in RULES:
-        values = [v for v in later_blocks(win, target, oof, folds, rule) if not math.isnan(v)]
+        values = [v for v in later_blocks(win, target, oof, folds, rule, label)
+                  if not math.isnan(v)]
         means[rule] = float(np.mean(values)) if values else math.nan
     known = {r: m for r, m in means.items() if not math.isnan(m)}
     return (max(known, key=lambda r: (known[r], -RULES.index(r))) if known
