@@ -68,7 +68,8 @@ class Bundle:
                               f'feature config ({config.describe()}, {n} cells): {err}') from err
         clf, reg = self._clf, self._reg   # moments forests share the window summary
         self._moments = (clf, reg) if (isinstance(clf, LeanForest) and clf.moments
-                                       and isinstance(reg, LeanForest) and reg.moments) else None
+                                       and isinstance(reg, LeanForest) and reg.moments
+                                       and clf.depth == reg.depth) else None
         self.reads_summary = self._moments is not None   # predict_window takes plain lists
         if not self._clf.classifier or self._reg.classifier or self._reg.n_out != 4:
             raise BundleError(f'bundle {path or "(in memory)"}: needs a classifier and a '

@@ -26,15 +26,17 @@ class HeatmapMoments(TransformerMixin, BaseEstimator):
 
     Per-axis mean and spread of the gaze cells, occupied cells, peak share, concentration
     and entropy, then the ``n_events`` eye-movement event columns; ``columns`` (None: all)
-    picks which of them the model sees.
+    picks which of them the model sees; ``depth`` is the depth summary
+    (``core.predict.moments.DEPTH_SUMMARIES``).
     """
 
     def __init__(self, shape: tuple[int, ...] = (10, 10, 10), n_events: int = 0,
-                 columns: tuple[int, ...] | None = None) -> None:
+                 columns: tuple[int, ...] | None = None, depth: str = 'moments') -> None:
         """Store the grid shape (``FeatureConfig.shape``), event columns and selection."""
         self.shape = shape
         self.n_events = n_events
         self.columns = columns
+        self.depth = depth
 
     def fit(self, X: RowsIn, y: ArrayLike | None = None) -> HeatmapMoments:
         """Nothing to learn."""
@@ -42,7 +44,7 @@ class HeatmapMoments(TransformerMixin, BaseEstimator):
 
     def transform(self, X: RowsIn) -> NDArray[np.float64]:
         """Summary features, ``(n, 2 * dims + 4 + n_events)`` or the chosen columns."""
-        out = moments_of(X, tuple(self.shape), self.n_events)
+        out = moments_of(X, tuple(self.shape), self.n_events, self.depth)
         return out if self.columns is None else out[:, list(self.columns)]
 
 

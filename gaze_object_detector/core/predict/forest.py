@@ -82,7 +82,9 @@ class LeanForest(LeanModel):
             self.n_events = n_features - int(np.prod(self.shape))
             if self.n_events < 0:
                 raise ValueError(f'moments of shape {self.shape} but {n_features} cells')
-            n_features = len(moment_names(len(self.shape))) + self.n_events
+            # Bundles from before the robust depth features have no ``depth_summary``.
+            self.depth = str(params.get('depth_summary', 'moments'))
+            n_features = len(moment_names(len(self.shape), self.depth)) + self.n_events
         self.left = a['left'].astype(np.intp)
         self.right = a['right'].astype(np.intp)
         self.feature = a['feature'].astype(np.intp)
@@ -175,7 +177,8 @@ class LeanForest(LeanModel):
         if not val.all():   # (NaN counts as non-zero, as in ``val != 0``)
             keep = val != 0
             idx, val = idx[keep], val[keep]
-        return order_keys(window_summary(idx, val, self.shape, self.n_events).tolist())
+        return order_keys(window_summary(idx, val, self.shape, self.n_events,
+                                         self.depth).tolist())
 
     def window_features(self, idx: NDArray[np.integer] | list[int],
                         val: NDArray[np.floating] | list[float],
@@ -189,7 +192,7 @@ class LeanForest(LeanModel):
         if len(events or ()) != self.n_events:
             raise ValueError(f'{len(events or ())} event features, the forest reads '
                              f'{self.n_events}')
-        row = moment_list(idx, val, self.shape)
+        row = moment_list(idx, val, self.shape, self.depth)
         return order_keys(row + events if events else row)
 
     def predict_features(self, x: list[float]) -> OneOut:
@@ -275,7 +278,7 @@ class LeanForest(LeanModel):
         # scikit-learn's trees compare float32 features with float64 thresholds.
         rows: Matrix
         if self.moments:
-            rows = moments_of(X, self.shape, self.n_events).astype(np.float32)
+            rows = moments_of(X, self.shape, self.n_events, self.depth).astype(np.float32)
         else:
             rows = as_rows(X, np.float32)
         parts = []

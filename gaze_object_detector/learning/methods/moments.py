@@ -15,15 +15,17 @@ from typing import Any, cast
 from gaze_object_detector.core.errors import ModelError
 from gaze_object_detector.core.events import event_names
 from gaze_object_detector.core.predict.base import ExportedModel
-from gaze_object_detector.core.predict.moments import moment_names
+from gaze_object_detector.core.predict.moments import DEPTH_SUMMARIES, moment_names
 from gaze_object_detector.learning.methods.common import check_binary, export_forests, step
 from gaze_object_detector.learning.registry import Estimator
 import numpy as np
 from numpy.typing import NDArray
 
 ROLES = ('classifier', 'regressor')
-_BEST = {'classifier': {'n_estimators': 20, 'min_samples_leaf': 20, 'max_depth': 10},
-         'regressor': {'n_estimators': 20, 'min_samples_leaf': 10, 'max_depth': 10}}
+_BEST = {'classifier': {'n_estimators': 20, 'min_samples_leaf': 20, 'max_depth': 10,
+                        'depth': 'moments'},
+         'regressor': {'n_estimators': 20, 'min_samples_leaf': 10, 'max_depth': 10,
+                       'depth': 'moments'}}
 PARAMS: dict[str, dict[str, dict[str, Any]]] = {'paper': _BEST, 'tuned': _BEST}
 #: The ``events`` and ``events_moments`` presets: ``paper`` every event feature, ``tuned``
 #: without the saccade-size features (amplitude, peak and mean velocity, dispersion, path),
@@ -38,7 +40,8 @@ def summary_classifier(random_state: int = 0) -> Any:
     """Return an unfitted forest with the shipped classifier's parameters (for summaries)."""
     from sklearn.ensemble import RandomForestClassifier
 
-    return RandomForestClassifier(random_state=random_state, **_BEST['classifier'])
+    params = {k: v for k, v in _BEST['classifier'].items() if k != 'depth'}
+    return RandomForestClassifier(random_state=random_state, **params)
 
 
 def cube(n_features: int) -> tuple[int, ...]:
@@ -67,13 +70,16 @@ def summary_forest(role: str, params: dict[str, Any], n_features: int, random_st
 
     shape = tuple(shape or cube(n_features))
     n_events = n_features - int(np.prod(shape))
-    n_mom = len(moment_names(len(shape)))
+    params = dict(params)
+    depth = str(params.pop('depth', 'moments'))
+    if depth not in DEPTH_SUMMARIES:
+        raise ModelError(f'depth: {depth!r}; use one of {", ".join(DEPTH_SUMMARIES)}')
+    n_mom = len(moment_names(len(shape), depth))
     if part != 'moments' and n_events <= 0:
         raise ModelError('this method needs the eye-movement event features: train with an '
                          'events config (FeatureConfig.events)')
-    params = dict(params)
     exclude = set(params.pop('exclude', ()))
-    names = moment_names(len(shape)) + event_names(len(shape))[:max(n_events, 0)]
+    names = moment_names(len(shape), depth) + event_names(len(shape))[:max(n_events, 0)]
     unknown = exclude - set(names)
     if unknown:
         raise ModelError(f'exclude: unknown feature(s) {sorted(unknown)}; known: {names}')
@@ -84,7 +90,7 @@ def summary_forest(role: str, params: dict[str, Any], n_features: int, random_st
     if part == 'all' and not exclude:
         columns = None
     cls = RandomForestClassifier if role == 'classifier' else RandomForestRegressor
-    return Pipeline([('moments', HeatmapMoments(shape, n_events, columns)),
+    return Pipeline([('moments', HeatmapMoments(shape, n_events, columns, depth)),
                      ('tree', cls(random_state=random_state, n_jobs=n_jobs, **params))])
 
 
@@ -103,7 +109,9 @@ def export(fitted: Estimator, n_features: int) -> ExportedModel:
     summary = step(fitted, 'moments')
     shape = [int(v) for v in summary.shape]
     est = step(fitted, 'tree')
-    params = {'features': 'moments', 'shape': shape}
+    params: dict[str, Any] = {'features': 'moments', 'shape': shape}
+    if summary.depth != 'moments':   # absent: the first bundles' summary (core reads both)
+        params['depth_summary'] = summary.depth
     if hasattr(est, 'classes_'):
         check_binary(est)
         out = export_forests([est], [[0, 1]], 2, True, params)
