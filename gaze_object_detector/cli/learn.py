@@ -5,11 +5,13 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 import sys
+from typing import Any
 
 from gaze_object_detector.cli.args import (add_feature_args, feature_config, positive_float,
                                            positive_int, split_methods)
 from gaze_object_detector.core.ranges import (FOLDS, FOLDS_OR_OFF, JOBS, MEGABYTES, NumberRule,
                                               SEED, UNIT)
+from gaze_object_detector.core.predict.moments import DEPTH_SUMMARIES
 from gaze_object_detector.learning.registry import CLASSIFIERS, PRESETS, REGRESSORS
 
 #: Minutes of target data per point of the learning curve (0 = the unadapted bundle).
@@ -75,10 +77,60 @@ def _add_train_predict_bundle(sub: argparse._SubParsersAction) -> None:
                    help='train on every k-th window (default 1)')
     _add_protocol_phases(p)
     _add_label(p, 'frame')
+    p.add_argument('--depth-model', type=_depth_models, default=None, metavar='NAME[,NAME]',
+                   help='redraw each recording\'s depth with the named simulator depth '
+                        'model(s) before windowing (clean, vergence, constant, none, '
+                        'lognormal:SD); a list trains on one copy per model')
+    p.add_argument('--depth-summary', choices=DEPTH_SUMMARIES, default=None,
+                   help='moments-family methods: the depth features of the window summary '
+                        '(default: the preset\'s)')
+    p.add_argument('--position-free', action='store_true',
+                   help='moments-family classifier: leave out where in the image the window '
+                        'lies (mean_x, mean_y)')
     p.add_argument('--out', type=Path, required=True, help='bundle file (.npz)')
     p.add_argument('--force', action='store_true',
                    help='replace an existing bundle (and its .sha256)')
     p.set_defaults(func=_run_train)
+
+
+def _depth_models(text: str) -> list[str]:
+    from gaze_object_detector.core.errors import GazeDetectorError
+    from gaze_object_detector.data.simulate.depth import check_depth_model
+
+    names = [n.strip() for n in text.split(',')]
+    try:
+        return [check_depth_model(n) for n in names]
+    except GazeDetectorError as err:
+        raise argparse.ArgumentTypeError(str(err)) from err
+
+
+#: Methods whose parameters include the window summary's (``depth``, ``exclude``).
+SUMMARY_METHODS = ('moments', 'events_moments', 'events')
+
+
+def _summary_params(args: argparse.Namespace) -> tuple[dict[str, Any] | None,
+                                                       dict[str, Any] | None]:
+    """The classifier's and regressor's parameters of --depth-summary / --position-free."""
+    from gaze_object_detector.core.errors import ModelError
+    from gaze_object_detector.learning.methods import method_params
+
+    out: list[dict[str, Any] | None] = []
+    for role, method in (('classifier', args.classifier), ('regressor', args.regressor)):
+        wanted = args.depth_summary or (args.position_free and role == 'classifier')
+        if not wanted:
+            out.append(None)
+            continue
+        if method not in SUMMARY_METHODS:
+            raise ModelError(f'--depth-summary / --position-free: the {role} {method!r} has '
+                             f'no window summary; use one of {", ".join(SUMMARY_METHODS)}')
+        params: dict[str, Any] = {}
+        if args.depth_summary:
+            params['depth'] = args.depth_summary
+        if args.position_free and role == 'classifier':
+            base = method_params(method, role, args.preset).get('exclude', [])
+            params['exclude'] = list(base) + ['mean_x', 'mean_y']
+        out.append(params)
+    return out[0], out[1]
 
     p = sub.add_parser('predict', help='score a bundle on a dataset: one CSV row per window')
     p.add_argument('bundle', type=Path)
@@ -241,7 +293,8 @@ def _run_train(args: argparse.Namespace) -> int:
                           args.classifier, args.regressor, args.preset, args.out,
                           cv=args.cv, seed=args.seed, stride=args.stride,
                           command=_train_command(args), protocol_phases=args.protocol_phases,
-                          force=args.force, label=args.label)
+                          force=args.force, label=args.label, depth_models=args.depth_model,
+                          params=_summary_params(args))
     print(bundle.describe())
     return 0
 
@@ -257,6 +310,12 @@ def _train_command(args: argparse.Namespace) -> str:
              f'--out {args.out}']
     if args.grid_z:
         parts.insert(-1, f'--grid-z {args.grid_z}')
+    if args.depth_model:
+        parts.insert(-1, f'--depth-model {",".join(args.depth_model)}')
+    if args.depth_summary:
+        parts.insert(-1, f'--depth-summary {args.depth_summary}')
+    if args.position_free:
+        parts.insert(-1, '--position-free')
     return ' '.join(parts)
 
 

@@ -34,7 +34,7 @@ if TYPE_CHECKING:
 
 def _training_meta(recordings: list[Recording], win: LabelledWindows, n_reg: int,
                    random_state: int, label: str) -> dict[str, Any]:
-    return {'recordings': [r.recording_id for r in recordings],
+    return {'recordings': list(dict.fromkeys(r.recording_id for r in recordings)),
             'subjects': sorted({r.subject for r in recordings}),
             'windows': int(len(win)), 'positive': int(win.target(label).sum()),
             'label': label,
@@ -47,7 +47,9 @@ def _training_meta(recordings: list[Recording], win: LabelledWindows, n_reg: int
 def fit_bundle(recordings: list[Recording], config: FeatureConfig, classifier: str = 'knn',
                regressor: str = 'tree', preset: str = 'paper', random_state: int = 0,
                n_jobs: int | None = None, metadata: dict[str, Any] | None = None,
-               windows: LabelledWindows | None = None, label: str = 'window') -> Bundle:
+               windows: LabelledWindows | None = None, label: str = 'window',
+               params: tuple[dict[str, Any] | None, dict[str, Any] | None] = (None, None)
+               ) -> Bundle:
     """Train a classifier and a regressor on the recordings' windows; return a Bundle.
 
     Args:
@@ -63,6 +65,8 @@ def fit_bundle(recordings: list[Recording], config: FeatureConfig, classifier: s
         label: The classifier's target (``labels.TARGET_LABELS``): ``window`` (the paper's)
             or ``frame`` (the newest frame's box flag). The regressor learns the box of the
             paper's rule either way.
+        params: The classifier's and the regressor's parameters over the preset's (None:
+            the preset's).
 
     Raises:
         ModelError: no windows, only one class, or no window with an object.
@@ -84,9 +88,9 @@ def fit_bundle(recordings: list[Recording], config: FeatureConfig, classifier: s
                          'without an object')
     reg_rows = regression_rows(win.label, win.box)
     n, X = config.n_features, to_scipy(win.X)
-    clf = make_classifier(classifier, preset, n, random_state, n_jobs, config.shape)
+    clf = make_classifier(classifier, preset, n, random_state, n_jobs, config.shape, params[0])
     clf.fit(X, target)
-    reg = make_regressor(regressor, preset, n, random_state, n_jobs, config.shape)
+    reg = make_regressor(regressor, preset, n, random_state, n_jobs, config.shape, params[1])
     reg.fit(X[reg_rows], win.box[reg_rows])
     meta = {
         'classifier': {'method': classifier, 'preset': preset, 'label': label,
@@ -148,24 +152,28 @@ def fold_scores(win: LabelledWindows, role: str, method: str, scheme: str, k: in
 
 def cv_summary(win: LabelledWindows, classifier: str, regressor: str, preset: str, k: int,
                config: FeatureConfig,
-               oof: np.ndarray | None = None,
-               label: str = 'window') -> dict[str, dict[str, float]]:
+               oof: np.ndarray | None = None, label: str = 'window',
+               params: tuple[dict[str, Any] | None, dict[str, Any] | None] = (None, None)
+               ) -> dict[str, dict[str, float]]:
     """Random and by-recording k-fold figures of one classifier/regressor pair.
 
     Each has the mean over folds of every ``operating.CLASSIFIER_METRICS`` figure (per
     window and per frame, at the classifier's own rule ``score > 0.5``), ``accuracy_sd``
-    and the four MAE x 100. ``oof``, if given, receives the by-recording out-of-fold scores.
+    and the four MAE x 100. ``oof``, if given, receives the by-recording out-of-fold scores;
+    ``params``: as :func:`fit_bundle`'s.
     """
     out = {}
     for scheme in ('none', 'recording'):
         folds_ = fold_scores(win, 'classifier', classifier, scheme, k, preset,
                              shape=config.shape, full=True,
-                             oof=oof if scheme == 'recording' else None, label=label)
+                             oof=oof if scheme == 'recording' else None, label=label,
+                             params=params[0])
         table = np.asarray(folds_, dtype=np.float64)
         with np.errstate(all='ignore'):
             means = [float(np.nanmean(c)) if np.isfinite(c).any() else float('nan')
                      for c in table.T]
-        mae = fold_scores(win, 'regressor', regressor, scheme, k, preset, shape=config.shape)
+        mae = fold_scores(win, 'regressor', regressor, scheme, k, preset, shape=config.shape,
+                          params=params[1])
         m = np.mean(mae, axis=0)
         out['random' if scheme == 'none' else 'by_recording'] = {
             'folds': k, **dict(zip(CLASSIFIER_METRICS, means)),
@@ -194,11 +202,44 @@ def dataset_windows(recs: list[Recording], config: FeatureConfig,
     return labelled_windows(recs, config, protocol_phases)
 
 
+#: Offset of the depth redraw's random stream from ``train --seed`` (its own stream).
+DEPTH_STREAM = 0x6465707468
+
+
+def redraw_depth(recs: list[Recording], models: list[str], seed: int) -> list[Recording]:
+    """Each recording once per depth model, its depth redrawn (``train --depth-model``).
+
+    The recorded depth is taken as the noise-free fixated distance and measured again by
+    the named model of ``data/simulate/depth.py``; every copy keeps its recording's id and
+    subject, so grouped folds keep the copies of a recording together. Recording ``k``
+    under model ``j`` draws from its own stream of ``seed`` (:data:`DEPTH_STREAM`).
+
+    Raises:
+        SimulationError: an unknown model name.
+    """
+    import dataclasses
+
+    from gaze_object_detector.data.simulate.depth import apply_depth_model, check_depth_model
+
+    for name in models:
+        check_depth_model(name)
+    out = []
+    for j, name in enumerate(models):
+        for k, rec in enumerate(recs):
+            rng = np.random.default_rng([DEPTH_STREAM, seed, j, k])
+            xyz = rec.gaze_xyz.copy()
+            xyz[:, 2] = apply_depth_model(name, rng, xyz[:, 2], rec.gaze_t * 1e-9)
+            out.append(dataclasses.replace(rec, gaze_xyz=xyz))
+    return out
+
+
 def train_bundle(dataset: Path | str | list[Path],
                  make_config: Callable[[int, int], FeatureConfig], classifier: str,
                  regressor: str, preset: str, out: Path | str, cv: int = 0, seed: int = 0,
                  command: str = '', stride: int = 1, protocol_phases: str = 'drop',
-                 force: bool = False, label: str = 'frame') -> Bundle:
+                 force: bool = False, label: str = 'frame', depth_models: list[str] | None = None,
+                 params: tuple[dict[str, Any] | None, dict[str, Any] | None] = (None, None)
+                 ) -> Bundle:
     """Train on every recording of a dataset (or several) and save the bundle (``train``).
 
     ``label`` is the classifier's target (:func:`fit_bundle`); ``frame`` by default, the
@@ -211,6 +252,8 @@ def train_bundle(dataset: Path | str | list[Path],
     (:func:`~.operating.choose_operating`); without, no threshold is stored and the
     classifier's own rule applies. When every recording was simulated, the bundle also
     stores what re-simulates them (``prior``, :func:`~.prior.prior_recipe`) for ``adapt``.
+    ``depth_models`` (if given) redraws the depth first (:func:`redraw_depth`; stored as
+    ``depth_models``); ``params``: as :func:`fit_bundle`'s.
 
     Raises:
         OutputError: ``out`` exists (without ``force``) or equals/contains/lies inside the
@@ -224,21 +267,25 @@ def train_bundle(dataset: Path | str | list[Path],
     check_output(Path(str(out) + '.sha256'), inputs, force, what='checksum file')
     recs = read_recordings(dataset)
     config = with_events(make_config(recs[0].width, recs[0].height), classifier, regressor)
+    prior = prior_recipe(recs)
+    meta: dict[str, Any] = {'command': command} if command else {}
+    if depth_models:
+        recs = redraw_depth(recs, list(depth_models), seed)
+        meta['depth_models'] = list(depth_models)
     win = dataset_windows(recs, config, protocol_phases)
     if stride > 1:
         win = win.take(slice(None, None, stride))
-    meta: dict[str, Any] = {'command': command} if command else {}
     meta['training_stride'] = stride
     meta['protocol_phases'] = protocol_phases
-    prior = prior_recipe(recs)
     if prior is not None:
         meta['prior'] = prior  # what ``adapt`` re-simulates
     if cv:
         oof = np.full(len(win), np.nan)
-        meta['cv'] = cv_summary(win, classifier, regressor, preset, cv, config, oof, label)
+        meta['cv'] = cv_summary(win, classifier, regressor, preset, cv, config, oof, label,
+                                params)
         meta.update(choose_operating(win, oof, label))
     bundle = fit_bundle(recs, config, classifier, regressor, preset, random_state=seed,
-                        metadata=meta, windows=win, label=label)
+                        metadata=meta, windows=win, label=label, params=params)
     save_bundle(bundle, out)
     return bundle
 
