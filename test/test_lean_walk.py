@@ -95,3 +95,48 @@ def test_heatmap_shares_are_its_sparse_cells(window_s) -> None:
         idx, val = heatmap.sparse()
         cells, shares = heatmap.shares()
         assert cells == idx.tolist() and shares == val.tolist()
+
+
+@pytest.mark.parametrize('shape', [(20, 20, 20), (7, 5, 3)])
+def test_robust_depth_moments_same_bits_both_ways_and_as_numpy(monkeypatch, shape) -> None:
+    names = moments.moment_names(3, 'robust')
+    gz = shape[2]
+    centres = np.log((np.arange(gz) + 0.5) / gz)
+    for idx, val in _windows(1, 150, shape):
+        monkeypatch.setattr(moments, 'NUMPY_FROM_CELLS', 10**9)
+        python = moments.moment_list(idx.tolist(), val.tolist(), shape, 'robust')
+        monkeypatch.setattr(moments, 'NUMPY_FROM_CELLS', 0)
+        vectorised = moments.moment_list(idx, val.astype(np.float64), shape, 'robust')
+        assert python == vectorised
+        assert python == moments.moment_list(idx[::-1].tolist(), val[::-1].tolist(), shape,
+                                             'robust')   # no dependence on the cell order
+        got = dict(zip(names, python))
+        v = val.astype(np.float64)
+        z = idx % gz
+        marginal = np.bincount(z, v, gz)
+        cum = np.cumsum(marginal) / marginal.sum()
+        q = [centres[np.searchsorted(cum, p - 1e-12)] for p in (0.25, 0.5, 0.75)]
+        assert got['median_log_z'] == pytest.approx(q[1], abs=1e-12)
+        assert got['iqr_log_z'] == pytest.approx(q[2] - q[0], abs=1e-12)
+        near = np.abs(centres - q[1]) <= np.log(moments.NEAR_FACTOR) + 1e-12
+        assert got['near_median_z'] == pytest.approx(marginal[near].sum() / v.sum(), abs=1e-9)
+        plane = np.bincount(idx // gz, v)
+        plane = plane[plane > 0]
+        assert got['cells'] == len(plane)
+        assert got['entropy'] == pytest.approx(-(plane @ np.log(plane)), abs=1e-9)
+        xy = moments.moment_list(idx, v, shape)
+        assert python[:4] == xy[:2] + xy[3:5]   # x / y moments as in the first summary
+
+
+def test_robust_depth_of_a_constant_depth_window_is_its_plane() -> None:
+    """All samples in one depth cell: no spread, all near; the plane's cell statistics."""
+    shape = (6, 6, 4)
+    cells, shares = [0 * 4 + 2, 7 * 4 + 2, 9 * 4 + 2], [0.5, 0.25, 0.25]
+    got = dict(zip(moments.moment_names(3, 'robust'),
+                   moments.moment_list(cells, shares, shape, 'robust')))
+    assert got['iqr_log_z'] == 0.0 and got['near_median_z'] == 1.0
+    assert got['median_log_z'] == pytest.approx(np.log(2.5 / 4))
+    assert got['cells'] == 3 and got['peak'] == 0.5
+    nan = moments.moment_list([0, 5], [np.nan, 0.5], shape, 'robust')
+    assert np.isnan(nan[-3:]).all()
+    assert moments.moment_list([], [], shape, 'robust') == [0.0] * 11

@@ -8,6 +8,7 @@ from gaze_object_detector.core.events import EventConfig
 from gaze_object_detector.core.heatmap import FeatureConfig
 from gaze_object_detector.core.labels import labelled_windows
 from gaze_object_detector.core.predict import KINDS, lean_model
+from gaze_object_detector.core.predict.moments import moment_names
 from gaze_object_detector.core.sparse import Csr
 from gaze_object_detector.data.simulate.dataset import simulate_recordings
 from gaze_object_detector.learning import estimators
@@ -278,3 +279,43 @@ def test_tuned_parameters_are_data_not_globals():
     assert method_module('knn').PARAMS['tuned'] == before
     with pytest.raises(ModelError, match='unknown parameter'):
         models.make('knn', 'classifier', 'tuned', 100, params={'leaf': 3})
+
+
+@pytest.mark.parametrize('method', ['moments', 'events_moments'])
+def test_robust_depth_summary_lean_equals_sklearn(data, data_events, method) -> None:
+    """``depth='robust'``: the exported forest names its summary; lean == scikit-learn."""
+    data = _data(method, data, data_events)
+    config, params = data['config'], {'depth': 'robust'}
+    clf = models.make_classifier(method, 'tuned', config.n_features, shape=config.shape,
+                                 params=params)
+    clf.fit(data['X'], data['y'])
+    exported = models.export_model(clf, config.n_features)
+    assert exported['params']['depth_summary'] == 'robust'
+    _check_lean_classifier(clf, config, data['Xt'])
+    rows = models.regression_rows(data['y'], data['box'])
+    reg = models.make_regressor('moments', 'tuned', config.n_features, shape=config.shape,
+                                params=params).fit(data['X'][rows], data['box'][rows])
+    lean = lean_model(models.export_model(reg, config.n_features), config.n_features)
+    np.testing.assert_allclose(lean.predict_batch(data['Xt']), reg.predict(data['Xt']),
+                               rtol=0, atol=0)
+    # the robust summary's columns, not the first bundles': the trees split on them
+    used = set(np.asarray(exported['arrays']['feature']).tolist()) - {-1}
+    assert used and max(used) < len(moment_names(3, 'robust')) + config.n_events
+
+
+def test_bundles_without_a_depth_summary_read_the_first_summary(data) -> None:
+    """A forest exported before ``depth_summary`` existed reads mean_z / sd_z, as it did."""
+    config = data['config']
+    est = models.make_classifier('moments', 'tuned', config.n_features, shape=config.shape)
+    est.fit(data['X'], data['y'])
+    exported = models.export_model(est, config.n_features)
+    assert 'depth_summary' not in exported['params']
+    lean = lean_model(exported, config.n_features)
+    assert lean.depth == 'moments'
+    assert np.allclose(lean.predict_batch(data['Xt'])[0], est.predict_proba(data['Xt'])[:, 1])
+    bad = {**exported, 'params': {**exported['params'], 'depth_summary': 'median'}}
+    with pytest.raises(ValueError, match="depth summary 'median'"):
+        lean_model(bad, config.n_features)
+    with pytest.raises(ModelError, match='depth'):
+        models.make_classifier('moments', 'tuned', config.n_features, shape=config.shape,
+                               params={'depth': 'median'})

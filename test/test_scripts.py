@@ -130,6 +130,26 @@ def _probe_recent_samples(tmp_path, datasets):
                          out), out
 
 
+def _depth_sweep(tmp_path, datasets):
+    out = _run([sys.executable, SCRIPTS / 'depth_sweep.py', REPO / 'models' / 'neon_3d.npz',
+                '--recordings', '1', '--minutes', '0.5', '--levels', '0', '0.3'])
+    assert 'neon_3d.npz (2D sibling: neon_2d.npz) on SIMULATED neon worlds' in out, out
+    figures = r'AUC (0\.\d{3}|nan)  flag accuracy 0\.\d{3} \(majority 0\.\d{3}\)  balanced '
+    for scenario in ('walk', 'tabletop'):
+        assert re.search(rf'{scenario} 2D sibling: {figures}', out), out
+        for level in ('sd\\(log\\) 0', 'sd\\(log\\) 0.3', 'vergence', 'constant'):
+            assert re.search(rf'{scenario} 3D {level}: {figures}', out), (level, out)
+        assert f'{scenario} 3D none: no window (no sample with depth)' in out, out
+
+
+def _probe_depth_features(tmp_path, datasets):
+    out = _run([sys.executable, SCRIPTS / 'probe_depth_features.py', '--recordings', '2',
+                '--minutes', '0.5', '--train-models', 'vergence,constant'])
+    for name in ('depth moments', 'robust depth', 'no depth feature'):
+        assert re.search(rf'train vergence,constant +{name} +w/clean 0\.\d{{3}} .* '
+                         r't/constant 0\.\d{3}$', out, re.M), (name, out)
+
+
 def _fixation_prior(tmp_path, datasets):
     out = _run([sys.executable, SCRIPTS / 'fixation_prior.py', datasets['walk'],
                 datasets['tabletop'], '--stride', '8'])
@@ -139,6 +159,7 @@ def _fixation_prior(tmp_path, datasets):
 
 
 CASES = {'eval_events.py': _eval_events, 'fixation_prior.py': _fixation_prior,
+         'depth_sweep.py': _depth_sweep, 'probe_depth_features.py': _probe_depth_features,
          'probe_feature_sets.py': _probe_feature_sets, 'node_stages.py': _node_stages,
          'probe_motion_direction.py': _probe_motion_direction,
          'probe_capacity.py': _probe_capacity,

@@ -230,6 +230,8 @@ class Bundle:
                                                               for k, v in f.items()))
         if meta.get('protocol_phases'):
             lines.append(f'protocol phases at training: {meta["protocol_phases"]}')
+        if meta.get('depth_models'):   # train --depth-model
+            lines.append('training depth redrawn with: ' + ', '.join(meta['depth_models']))
         for name, cv in meta.get('cv', {}).items():
             figures = ', '.join(f'{k}={v:.4g}' if isinstance(v, float) else f'{k}={v}'
                                 for k, v in cv.items())

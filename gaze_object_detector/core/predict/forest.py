@@ -22,7 +22,8 @@ from gaze_object_detector.core.predict.base import (as_rows, batch_rows, BatchOu
                                                     gather, join_batches, LeanModel, Matrix,
                                                     OneOut, RowsIn)
 from gaze_object_detector.core.predict.moments import (moment_list, moment_names,
-                                                       moments_of, window_summary)
+                                                       moments_of, ROBUST_DEPTH,
+                                                       window_summary)
 from gaze_object_detector.core.sparse import Csr
 import numpy as np
 from numpy.typing import NDArray
@@ -77,6 +78,7 @@ class LeanForest(LeanModel):
         super().__init__(arrays, meta, n_features)
         a, params = arrays, self.params
         self.moments = params.get('features') == 'moments'
+        self.depth = 'moments'
         if self.moments:  # the window summary: moments, then the event columns
             self.shape = tuple(int(v) for v in params['shape'])
             self.n_events = n_features - int(np.prod(self.shape))
@@ -290,4 +292,6 @@ class LeanForest(LeanModel):
     def summary(self) -> str:
         """Short description."""
         what = ' on heatmap moments' if self.moments else ''
+        if self.moments and self.depth != 'moments':
+            what += f' ({self.depth} depth: {", ".join(ROBUST_DEPTH)})'
         return f'forest{what}: {self.n_trees} trees, {len(self.left)} nodes'

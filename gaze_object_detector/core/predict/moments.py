@@ -5,7 +5,9 @@ cells, the largest share, the concentration and the entropy. With ``depth='robus
 only) the depth axis is summarised by robust statistics of its marginal instead of its mean
 and standard deviation (:data:`ROBUST_DEPTH`): the median and the inter-quartile range of
 the log depth of the cell centres, and the share of samples within a factor
-:data:`NEAR_FACTOR` of the median depth, which a few wild depth samples move little. A
+:data:`NEAR_FACTOR` of the median depth, which a few wild depth samples move little; and
+the cell statistics (cells, peak, concentration, entropy) are those of the image plane (the
+x / y marginal), so depth noise, or a constant depth, does not change them. A
 window's summary
 (:func:`window_summary`) is its moments followed by its eye-movement event columns (those
 after the cells, ``FeatureConfig.n_events``; none without events). Training (the learning
@@ -174,12 +176,25 @@ def moment_list(idx: NDArray[np.integer] | list[int], val: NDArray[np.floating] 
     mean = m[:dims]
     # Elementwise IEEE operations and a correctly rounded sqrt.
     sd = [math.sqrt(max(s2 - mu * mu, 0.0)) for s2, mu in zip(m[dims:], mean)]
+    if robust:   # the cell statistics of the image plane: the same whatever the depth does
+        return (mean[:2] + sd[:2] + _cell_stats(_plane_shares(cells, shares, shape[2]))
+                + depth_stats(cells, shares, shape[2]))
+    return mean + sd + _cell_stats(shares)
+
+
+def _cell_stats(shares: list[float]) -> list[float]:
+    """Occupied cells, peak share, concentration and entropy of the shares."""
     concentration = _sum([v * v for v in shares])
     peak = max(shares) if concentration == concentration else math.nan   # NaN: as NumPy's
-    stats = [float(len(shares)), peak, concentration, -_sum([v * _log(v) for v in shares])]
-    if robust:
-        return mean[:2] + sd[:2] + stats + depth_stats(cells, shares, shape[2])
-    return mean + sd + stats
+    return [float(len(shares)), peak, concentration, -_sum([v * _log(v) for v in shares])]
+
+
+def _plane_shares(cells: list[int], shares: list[float], gz: int) -> list[float]:
+    """The x / y marginal of a 3D window: per occupied image cell its exact share total."""
+    by: dict[int, list[float]] = {}
+    for cell, v in zip(cells, shares):
+        by.setdefault(cell // gz, []).append(v)
+    return [_sum(by[c]) for c in sorted(by)]
 
 
 def heatmap_moments(idx: NDArray[np.integer], val: ArrayLike, shape: tuple[int, ...],

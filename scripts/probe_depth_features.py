@@ -1,0 +1,91 @@
+#!/usr/bin/env python3
+"""Which depth features and training depth hold up on realistic depth: forests on summaries.
+
+    .venv/bin/python scripts/probe_depth_features.py [--camera neon] [--recordings 4]
+        [--minutes 2] [--train-models vergence vergence,constant ...]
+
+Simulated data of one camera: training walk (seed 0) + tabletop (seed 1), testing walk
+(seed 900) + tabletop (seed 901), ``--recordings`` of ``--minutes`` each (test: half as
+many recordings). T = 100, G = 20 (3D), events, protocol phases dropped, every 4th training
+window, frame label, the shipped classifier's forest (``events_moments`` tuned: no saccade
+size). The training depth is redrawn with each training depth model
+(``learning.training.redraw_depth``), the test depth with each test model; per feature set
+and training model the frame ROC AUC on each test scenario and depth. Feature sets: the
+first bundles' depth moments (mean and sd of the depth cell), the robust depth features
+(``core.predict.moments.ROBUST_DEPTH``, with the image-plane cell statistics), those without
+the event columns' raw depth statistics (:data:`Z_EVENTS`), without the median too (only
+how spread the depth is), and no depth feature at all. Every figure is from SIMULATED
+data.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from gaze_object_detector.core.events import event_names, EventConfig
+from gaze_object_detector.core.heatmap import FeatureConfig
+from gaze_object_detector.core.labels import labelled_windows, LabelledWindows
+from gaze_object_detector.core.predict.moments import moment_names, moments_of
+from gaze_object_detector.data.simulate.dataset import simulate_recordings
+from gaze_object_detector.learning.methods.moments import SACCADE_SIZE, summary_classifier
+from gaze_object_detector.learning.training import redraw_depth
+import numpy as np
+from sklearn.metrics import roc_auc_score
+
+TRAIN_MODELS = ['clean', 'vergence', 'vergence,constant', 'vergence,lognormal:0.3']
+TEST_MODELS = ['clean', 'lognormal:0.16', 'vergence', 'lognormal:0.5', 'constant']
+#: The event columns' raw depth statistics (of the exact samples, ``core.events``).
+Z_EVENTS = ['z_last', 'z_mean', 'z_sd', 'z_range']
+SETS = {'depth moments': ('moments', []),
+        'robust depth': ('robust', []),
+        'robust, no z events': ('robust', Z_EVENTS),
+        'robust, no median, no z events': ('robust', ['median_log_z'] + Z_EVENTS),
+        'no depth feature': ('robust', ['median_log_z', 'iqr_log_z', 'near_median_z']
+                             + Z_EVENTS)}
+
+
+def windows(recs: list, cfg: FeatureConfig, stride: int) -> LabelledWindows:
+    """Every ``stride``-th window of the recordings outside the protocol phases."""
+    win = labelled_windows(recs, cfg, 'drop')
+    return win.take(slice(None, None, stride)) if stride > 1 else win
+
+
+def main() -> None:
+    """Print one line per feature set and training depth."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument('--camera', default='neon')
+    ap.add_argument('--recordings', type=int, default=4)
+    ap.add_argument('--minutes', type=float, default=2.0)
+    ap.add_argument('--train-models', nargs='+', default=TRAIN_MODELS, metavar='NAME[,NAME]')
+    a = ap.parse_args()
+    n_test = max(a.recordings // 2, 1)
+    train = {sc: simulate_recordings(a.recordings, a.minutes, min(a.recordings, 5), seed,
+                                     camera=a.camera, scenario=sc)
+             for sc, seed in (('walk', 0), ('tabletop', 1))}
+    test = {sc: simulate_recordings(n_test, a.minutes, n_test, seed, camera=a.camera,
+                                    scenario=sc)
+            for sc, seed in (('walk', 900), ('tabletop', 901))}
+    w, h = train['walk'][0].width, train['walk'][0].height
+    cfg = FeatureConfig(dims=3, grid=20, window=100, width=w, height=h,
+                        events=EventConfig.for_camera(w, h))
+    test_win = {(sc, m): windows(redraw_depth(recs, [m], 7), cfg, 1)
+                for sc, recs in test.items() for m in TEST_MODELS}
+    print(f'{a.camera}: frame ROC AUC on new seeds (test scenario/depth), SIMULATED data')
+    for train_model in a.train_models:
+        recs = train['walk'] + train['tabletop']
+        win = windows(redraw_depth(recs, train_model.split(','), 0), cfg, 4)
+        for label, (depth, drop) in SETS.items():
+            names = moment_names(3, depth) + event_names(3)
+            cols = [i for i, n in enumerate(names) if n not in set(drop) | set(SACCADE_SIZE)]
+            x = moments_of(win.X, cfg.shape, cfg.n_events, depth)[:, cols]
+            forest = summary_classifier().fit(x, win.frame_label)
+            cells = []
+            for (sc, m), tw in test_win.items():
+                xt = moments_of(tw.X, cfg.shape, cfg.n_events, depth)[:, cols]
+                auc = roc_auc_score(tw.frame_label, forest.predict_proba(xt)[:, 1])
+                cells.append(f'{sc[0]}/{m.replace("lognormal:", "ln")} {auc:.3f}')
+            print(f'train {train_model:22s} {label:30s} ' + ' '.join(cells), flush=True)
+
+
+if __name__ == '__main__':
+    main()
