@@ -39,7 +39,7 @@ DEPTH_SEED = 7
 
 
 def camera_of(bundle: Bundle, path: Path) -> str:
-    """The simulated camera of the bundle's resolution."""
+    """Return the simulated camera of the bundle's resolution."""
     for name, cam in CAMERAS.items():
         if (cam.width, cam.height) == (bundle.config.width, bundle.config.height):
             return name
@@ -48,7 +48,7 @@ def camera_of(bundle: Bundle, path: Path) -> str:
 
 
 def figures(bundle: Bundle, recs: list[Recording]) -> str:
-    """Frame AUC, majority baseline and balanced accuracy outside the protocol phases."""
+    """Return frame AUC, majority baseline and balanced accuracy outside the protocol phases."""
     p = Predictions.concat([predict_recording(r, bundle) for r in recs])
     p = p.take(~p.protocol)
     if not len(p):
@@ -59,7 +59,7 @@ def figures(bundle: Bundle, recs: list[Recording]) -> str:
 
 
 def level_models(levels: list[float]) -> list[tuple[str, str | None]]:
-    """(label, depth model) per sweep level; None keeps the recorded depth."""
+    """Return (label, depth model) per sweep level; None keeps the recorded depth."""
     out: list[tuple[str, str | None]] = [
         (f'sd(log) {sd:g}', None if sd == 0 else f'lognormal:{sd:g}') for sd in levels]
     return out + [('vergence', 'vergence'), ('constant', 'constant'), ('none', 'none')]

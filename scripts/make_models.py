@@ -7,8 +7,9 @@
 The one place the shipped bundles' recipe lives (models/README.md shows it): per camera, a
 simulated walk dataset (seed 0) and a simulated tabletop dataset (seed 1), paper-sized
 (15 recordings of 5 minutes, 5 subjects), then ``train`` on both with :data:`RECIPE`,
-5-fold CV choosing the operating threshold and the flag filter. Every bundle is trained on
-SIMULATED data only.
+5-fold CV choosing the operating threshold and the flag filter; the 3D bundles with their
+depth redrawn by :func:`depth_models` (the camera's tracker's depth, a constant depth and
+sd(log) 0.3 noise). Every bundle is trained on SIMULATED data only.
 
 ``--check`` re-simulates the data and retrains each named bundle (without CV: the forests
 are what the CV does not change) into a temporary folder, then scores the shipped bundle
@@ -31,6 +32,7 @@ from gaze_object_detector.cli.main import main as cli
 from gaze_object_detector.core.bundle import load_bundle, save_bundle
 from gaze_object_detector.core.labels import labelled_windows
 from gaze_object_detector.data.simulate.dataset import simulate_recordings
+from gaze_object_detector.data.simulate.depth import CAMERA_DEFAULT_DEPTH
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
@@ -43,6 +45,23 @@ GRIDS = {3: 20, 2: 30}
 #: The ``train`` options of every shipped bundle (besides --dims, --grid and --cv).
 RECIPE = ['--classifier', 'events_moments', '--regressor', 'moments', '--preset', 'tuned',
           '--window', '100', '--stride', '4', '--protocol-phases', 'drop', '--label', 'frame']
+#: The 3D bundles' training depth besides their camera's own (``train --depth-model``; the
+#: datasets are simulated with the ``clean`` depth, redrawn once per model): a constant
+#: depth (a monocular mapper) and heavy-tailed sd(log) 0.3 noise, so the 3D bundles do not
+#: invert on worse depth than their camera's (docs/evaluation.md, section 9).
+DEPTH_EXTRA = ['constant', 'lognormal:0.3']
+#: The Invisible gives no depth: its 3D bundle is trained as if a vergence source were added.
+NO_DEPTH_STANDIN = 'vergence'
+
+
+def depth_models(prefix: str, dims: int) -> list[str]:
+    """Return the ``--depth-model`` list of bundle ``<prefix>_<dims>d`` (none in 2D)."""
+    if dims != 3:
+        return []
+    own = CAMERA_DEFAULT_DEPTH[CAMERAS[prefix]]
+    return [NO_DEPTH_STANDIN if own == 'none' else own] + DEPTH_EXTRA
+
+
 CV = 5
 SCORE_ATOL = 1e-6
 MAX_DIFFERENT = 0.01
@@ -73,9 +92,10 @@ def train(name: str, data: Path, out: Path, cv: int) -> Path:
     """Train bundle ``name`` into ``out`` (a folder) with the shipped recipe."""
     prefix, dims = name.rsplit('_', 1)
     dims_n = int(dims[0])
+    depth = depth_models(prefix, dims_n)
     args = ['train', *map(str, datasets(data, CAMERAS[prefix])), *RECIPE, '--dims', str(dims_n),
             '--grid', str(GRIDS[dims_n]), '--cv', str(cv), '--out', str(out / f'{name}.npz'),
-            '--force']
+            '--force', *(['--depth-model', ','.join(depth)] if depth else [])]
     print('$ gaze-object-detector ' + ' '.join(args), flush=True)
     if cli(args) != 0:
         raise SystemExit(f'make_models: train failed for {name}')

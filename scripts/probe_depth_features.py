@@ -29,7 +29,6 @@ from gaze_object_detector.core.predict.moments import moment_names, moments_of
 from gaze_object_detector.data.simulate.dataset import simulate_recordings
 from gaze_object_detector.learning.methods.moments import SACCADE_SIZE, summary_classifier
 from gaze_object_detector.learning.training import redraw_depth
-import numpy as np
 from sklearn.metrics import roc_auc_score
 
 TRAIN_MODELS = ['clean', 'vergence', 'vergence,constant', 'vergence,lognormal:0.3']

@@ -1,5 +1,4 @@
-"""``train --depth-model`` (the depth redrawn before windowing), ``--depth-summary`` and
-``--position-free``: what the bundle learns from and stores."""
+"""``train --depth-model``, ``--depth-summary``, ``--position-free``: what a bundle stores."""
 
 from __future__ import annotations
 

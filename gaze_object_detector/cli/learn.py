@@ -9,9 +9,9 @@ from typing import Any
 
 from gaze_object_detector.cli.args import (add_feature_args, feature_config, positive_float,
                                            positive_int, split_methods)
+from gaze_object_detector.core.predict.moments import DEPTH_SUMMARIES
 from gaze_object_detector.core.ranges import (FOLDS, FOLDS_OR_OFF, JOBS, MEGABYTES, NumberRule,
                                               SEED, UNIT)
-from gaze_object_detector.core.predict.moments import DEPTH_SUMMARIES
 from gaze_object_detector.learning.registry import CLASSIFIERS, PRESETS, REGRESSORS
 
 #: Minutes of target data per point of the learning curve (0 = the unadapted bundle).
@@ -61,38 +61,6 @@ def _add_learning_commands(sub: argparse._SubParsersAction) -> None:
     _add_train_predict_bundle(sub)
 
 
-def _add_train_predict_bundle(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser('train', help='train a classifier and a regressor into a model bundle')
-    p.add_argument('dataset', type=Path, nargs='+',
-                   help='dataset folder(s); a bundle is trained on all of them')
-    p.add_argument('--classifier', choices=CLASSIFIERS, default='tree')
-    p.add_argument('--regressor', choices=REGRESSORS, default='tree')
-    p.add_argument('--preset', choices=PRESETS, default='paper')
-    add_feature_args(p)
-    p.add_argument('--cv', type=FOLDS_OR_OFF, default=0,
-                   help='also store k-fold CV figures (random and by recording), 2 to 100 '
-                        'folds; 0 = none (default 0)')
-    p.add_argument('--seed', type=SEED, default=0, help='random state, 0 to 2**32-1 (default 0)')
-    p.add_argument('--stride', type=positive_int, default=1,
-                   help='train on every k-th window (default 1)')
-    _add_protocol_phases(p)
-    _add_label(p, 'frame')
-    p.add_argument('--depth-model', type=_depth_models, default=None, metavar='NAME[,NAME]',
-                   help='redraw each recording\'s depth with the named simulator depth '
-                        'model(s) before windowing (clean, vergence, constant, none, '
-                        'lognormal:SD); a list trains on one copy per model')
-    p.add_argument('--depth-summary', choices=DEPTH_SUMMARIES, default=None,
-                   help='moments-family methods: the depth features of the window summary '
-                        '(default: the preset\'s)')
-    p.add_argument('--position-free', action='store_true',
-                   help='moments-family classifier: leave out where in the image the window '
-                        'lies (mean_x, mean_y)')
-    p.add_argument('--out', type=Path, required=True, help='bundle file (.npz)')
-    p.add_argument('--force', action='store_true',
-                   help='replace an existing bundle (and its .sha256)')
-    p.set_defaults(func=_run_train)
-
-
 def _depth_models(text: str) -> list[str]:
     from gaze_object_detector.core.errors import GazeDetectorError
     from gaze_object_detector.data.simulate.depth import check_depth_model
@@ -110,7 +78,7 @@ SUMMARY_METHODS = ('moments', 'events_moments', 'events')
 
 def _summary_params(args: argparse.Namespace) -> tuple[dict[str, Any] | None,
                                                        dict[str, Any] | None]:
-    """The classifier's and regressor's parameters of --depth-summary / --position-free."""
+    """Return the classifier's and regressor's parameters of the summary options."""
     from gaze_object_detector.core.errors import ModelError
     from gaze_object_detector.learning.methods import method_params
 
@@ -131,6 +99,29 @@ def _summary_params(args: argparse.Namespace) -> tuple[dict[str, Any] | None,
             params['exclude'] = list(base) + ['mean_x', 'mean_y']
         out.append(params)
     return out[0], out[1]
+
+
+def _add_train_predict_bundle(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser('train', help='train a classifier and a regressor into a model bundle')
+    p.add_argument('dataset', type=Path, nargs='+',
+                   help='dataset folder(s); a bundle is trained on all of them')
+    p.add_argument('--classifier', choices=CLASSIFIERS, default='tree')
+    p.add_argument('--regressor', choices=REGRESSORS, default='tree')
+    p.add_argument('--preset', choices=PRESETS, default='paper')
+    add_feature_args(p)
+    p.add_argument('--cv', type=FOLDS_OR_OFF, default=0,
+                   help='also store k-fold CV figures (random and by recording), 2 to 100 '
+                        'folds; 0 = none (default 0)')
+    p.add_argument('--seed', type=SEED, default=0, help='random state, 0 to 2**32-1 (default 0)')
+    p.add_argument('--stride', type=positive_int, default=1,
+                   help='train on every k-th window (default 1)')
+    _add_protocol_phases(p)
+    _add_label(p, 'frame')
+    _add_depth_options(p)
+    p.add_argument('--out', type=Path, required=True, help='bundle file (.npz)')
+    p.add_argument('--force', action='store_true',
+                   help='replace an existing bundle (and its .sha256)')
+    p.set_defaults(func=_run_train)
 
     p = sub.add_parser('predict', help='score a bundle on a dataset: one CSV row per window')
     p.add_argument('bundle', type=Path)
@@ -161,6 +152,19 @@ def _summary_params(args: argparse.Namespace) -> tuple[dict[str, Any] | None,
                    help='run the fixation / scan probe (no DDS) and print its table')
     _add_max_bundle_mb(p)
     p.set_defaults(func=_run_bundle)
+
+
+def _add_depth_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument('--depth-model', type=_depth_models, default=None, metavar='NAME[,NAME]',
+                   help="redraw each recording's depth with the named simulator depth "
+                        'model(s) before windowing (clean, vergence, constant, none, '
+                        'lognormal:SD); a list trains on one copy per model')
+    p.add_argument('--depth-summary', choices=DEPTH_SUMMARIES, default=None,
+                   help='moments-family methods: the depth features of the window summary '
+                        "(default: the preset's)")
+    p.add_argument('--position-free', action='store_true',
+                   help='moments-family classifier: leave out where in the image the window '
+                        'lies (mean_x, mean_y)')
 
 
 def _add_adapt(sub: argparse._SubParsersAction) -> None:

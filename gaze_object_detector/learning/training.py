@@ -44,6 +44,15 @@ def _training_meta(recordings: list[Recording], win: LabelledWindows, n_reg: int
             'random_state': random_state}
 
 
+def _versions() -> dict[str, str]:
+    import sklearn
+
+    from gaze_object_detector import __version__
+
+    return {'gaze_object_detector': __version__, 'scikit-learn': sklearn.__version__,
+            'numpy': np.__version__}
+
+
 def fit_bundle(recordings: list[Recording], config: FeatureConfig, classifier: str = 'knn',
                regressor: str = 'tree', preset: str = 'paper', random_state: int = 0,
                n_jobs: int | None = None, metadata: dict[str, Any] | None = None,
@@ -71,9 +80,6 @@ def fit_bundle(recordings: list[Recording], config: FeatureConfig, classifier: s
     Raises:
         ModelError: no windows, only one class, or no window with an object.
     """
-    import sklearn
-
-    from gaze_object_detector import __version__
     from gaze_object_detector.core.bundle import Bundle
 
     check(classifier, 'classifier', preset)
@@ -98,8 +104,7 @@ def fit_bundle(recordings: list[Recording], config: FeatureConfig, classifier: s
         'regressor': {'method': regressor, 'preset': preset, 'targets': list(TARGETS),
                       'estimator': describe_estimator(reg)},
         'training': _training_meta(recordings, win, len(reg_rows), random_state, label),
-        'versions': {'gaze_object_detector': __version__, 'scikit-learn': sklearn.__version__,
-                     'numpy': np.__version__},
+        'versions': _versions(),
     }
     meta.update(metadata or {})
     bundle = Bundle(config=config, classifier=export_model(clf, n),
@@ -233,6 +238,15 @@ def redraw_depth(recs: list[Recording], models: list[str], seed: int) -> list[Re
     return out
 
 
+def _with_depth_models(recs: list[Recording], depth_models: list[str] | None, seed: int,
+                       meta: dict[str, Any]) -> list[Recording]:
+    """Return ``recs`` redrawn by ``depth_models`` (if any), noted in ``meta``."""
+    if not depth_models:
+        return recs
+    meta['depth_models'] = list(depth_models)
+    return redraw_depth(recs, list(depth_models), seed)
+
+
 def train_bundle(dataset: Path | str | list[Path],
                  make_config: Callable[[int, int], FeatureConfig], classifier: str,
                  regressor: str, preset: str, out: Path | str, cv: int = 0, seed: int = 0,
@@ -267,18 +281,15 @@ def train_bundle(dataset: Path | str | list[Path],
     check_output(Path(str(out) + '.sha256'), inputs, force, what='checksum file')
     recs = read_recordings(dataset)
     config = with_events(make_config(recs[0].width, recs[0].height), classifier, regressor)
-    prior = prior_recipe(recs)
     meta: dict[str, Any] = {'command': command} if command else {}
-    if depth_models:
-        recs = redraw_depth(recs, list(depth_models), seed)
-        meta['depth_models'] = list(depth_models)
+    meta.update(training_stride=stride, protocol_phases=protocol_phases)
+    prior = prior_recipe(recs)
+    if prior is not None:
+        meta['prior'] = prior  # what ``adapt`` re-simulates (the recordings as read)
+    recs = _with_depth_models(recs, depth_models, seed, meta)
     win = dataset_windows(recs, config, protocol_phases)
     if stride > 1:
         win = win.take(slice(None, None, stride))
-    meta['training_stride'] = stride
-    meta['protocol_phases'] = protocol_phases
-    if prior is not None:
-        meta['prior'] = prior  # what ``adapt`` re-simulates
     if cv:
         oof = np.full(len(win), np.nan)
         meta['cv'] = cv_summary(win, classifier, regressor, preset, cv, config, oof, label,

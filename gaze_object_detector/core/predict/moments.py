@@ -131,7 +131,7 @@ def _log_centres(gz: int) -> tuple[list[float], float]:
 
 
 def depth_stats(cells: list[int], shares: list[float], gz: int) -> list[float]:
-    """The :data:`ROBUST_DEPTH` features of a 3D window's cells (depth the last axis).
+    """Return the :data:`ROBUST_DEPTH` features of a 3D window's cells (depth the last axis).
 
     The depth marginal's cell totals are exact sums (``math.fsum``), added up in depth order,
     so the quantiles do not depend on the order of the cells. Log depth is of the cell
@@ -190,7 +190,7 @@ def _cell_stats(shares: list[float]) -> list[float]:
 
 
 def _plane_shares(cells: list[int], shares: list[float], gz: int) -> list[float]:
-    """The x / y marginal of a 3D window: per occupied image cell its exact share total."""
+    """Return the x / y marginal of a 3D window: per occupied image cell its share total."""
     by: dict[int, list[float]] = {}
     for cell, v in zip(cells, shares):
         by.setdefault(cell // gz, []).append(v)
