@@ -89,7 +89,7 @@ def main(argv: list[str] | None = None) -> int:
         for scenario, seed in zip(SCENARIOS, a.seeds):
             recs = simulate_recordings(a.recordings, minutes=a.minutes,
                                        subjects=min(a.recordings, 5), seed=seed,
-                                       camera=cam, scenario=scenario)
+                                       camera=cam, scenario=scenario, depth_model='clean')
             if b2 is not None:
                 print(f'{scenario} 2D sibling: {figures(b2, recs)}', flush=True)
             for label, model in level_models(a.levels):

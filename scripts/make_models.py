@@ -80,7 +80,7 @@ def datasets(data: Path, camera: str) -> list[Path]:
         folder = data / f'{scenario}_{camera}'
         if not (folder / 'rec14' / 'recording.json').is_file():
             args = ['simulate', '--out', str(folder), '--scenario', scenario, '--camera', camera,
-                    '--seed', str(seed), '--force']
+                    '--seed', str(seed), '--depth-model', 'clean', '--force']
             print('$ gaze-object-detector ' + ' '.join(args), flush=True)
             if cli(args) != 0:
                 raise SystemExit(f'make_models: simulate failed for {folder}')

@@ -59,10 +59,10 @@ def main() -> None:
     a = ap.parse_args()
     n_test = max(a.recordings // 2, 1)
     train = {sc: simulate_recordings(a.recordings, a.minutes, min(a.recordings, 5), seed,
-                                     camera=a.camera, scenario=sc)
+                                     camera=a.camera, scenario=sc, depth_model='clean')
              for sc, seed in (('walk', 0), ('tabletop', 1))}
     test = {sc: simulate_recordings(n_test, a.minutes, n_test, seed, camera=a.camera,
-                                    scenario=sc)
+                                    scenario=sc, depth_model='clean')
             for sc, seed in (('walk', 900), ('tabletop', 901))}
     w, h = train['walk'][0].width, train['walk'][0].height
     cfg = FeatureConfig(dims=3, grid=20, window=100, width=w, height=h,
