@@ -9,7 +9,8 @@ simulated walk dataset (seed 0) and a simulated tabletop dataset (seed 1), paper
 (15 recordings of 5 minutes, 5 subjects), then ``train`` on both with :data:`RECIPE`,
 5-fold CV choosing the operating threshold and the flag filter; the 3D bundles with their
 depth redrawn by :func:`depth_models` (the camera's tracker's depth, a constant depth and
-sd(log) 0.3 noise). Every bundle is trained on SIMULATED data only.
+sd(log) 0.3 noise), the 2D classifiers without the window's position
+(:data:`DIMS_OPTIONS`). Every bundle is trained on SIMULATED data only.
 
 ``--check`` re-simulates the data and retrains each named bundle (without CV: the forests
 are what the CV does not change) into a temporary folder, then scores the shipped bundle
@@ -52,6 +53,10 @@ RECIPE = ['--classifier', 'events_moments', '--regressor', 'moments', '--preset'
 DEPTH_EXTRA = ['constant', 'lognormal:0.3']
 #: The Invisible gives no depth: its 3D bundle is trained as if a vergence source were added.
 NO_DEPTH_STANDIN = 'vergence'
+#: Further ``train`` options per heatmap dimension: the 2D classifiers see no window
+#: position (``--position-free``), so they learn no prior of where the simulator puts
+#: objects (docs/evaluation.md, section 9: the fixation map flat).
+DIMS_OPTIONS = {3: [], 2: ['--position-free']}
 
 
 def depth_models(prefix: str, dims: int) -> list[str]:
@@ -95,7 +100,8 @@ def train(name: str, data: Path, out: Path, cv: int) -> Path:
     depth = depth_models(prefix, dims_n)
     args = ['train', *map(str, datasets(data, CAMERAS[prefix])), *RECIPE, '--dims', str(dims_n),
             '--grid', str(GRIDS[dims_n]), '--cv', str(cv), '--out', str(out / f'{name}.npz'),
-            '--force', *(['--depth-model', ','.join(depth)] if depth else [])]
+            '--force', *DIMS_OPTIONS[dims_n],
+            *(['--depth-model', ','.join(depth)] if depth else [])]
     print('$ gaze-object-detector ' + ' '.join(args), flush=True)
     if cli(args) != 0:
         raise SystemExit(f'make_models: train failed for {name}')

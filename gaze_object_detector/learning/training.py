@@ -287,6 +287,8 @@ def train_bundle(dataset: Path | str | list[Path],
     if prior is not None:
         meta['prior'] = prior  # what ``adapt`` re-simulates (the recordings as read)
     recs = _with_depth_models(recs, depth_models, seed, meta)
+    if any(params):   # train --depth-summary / --position-free
+        meta['method_params'] = {'classifier': params[0], 'regressor': params[1]}
     win = dataset_windows(recs, config, protocol_phases)
     if stride > 1:
         win = win.take(slice(None, None, stride))
