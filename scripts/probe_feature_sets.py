@@ -26,10 +26,9 @@ from gaze_object_detector.data.simulate.dataset import simulate_recordings
 from gaze_object_detector.learning.cv import folds
 from gaze_object_detector.learning.estimators import HeatmapMoments
 from gaze_object_detector.learning.methods import make_regressor, regression_rows
-from gaze_object_detector.learning.methods.moments import export, PARAMS
+from gaze_object_detector.learning.methods.moments import export, summary_classifier
 from gaze_object_detector.learning.sparse import to_scipy
 import numpy as np
-from sklearn.ensemble import RandomForestClassifier
 from sklearn.metrics import roc_auc_score
 from sklearn.pipeline import Pipeline
 
@@ -77,8 +76,7 @@ def main(dims: int) -> None:
 
         def make() -> Pipeline:
             return Pipeline([('moments', HeatmapMoments(cfg.shape, cfg.n_events, cols)),
-                             ('tree', RandomForestClassifier(
-                                 random_state=0, **PARAMS['tuned']['classifier']))])
+                             ('tree', summary_classifier())])
         aucs = [roc_auc_score(y[te], make().fit(X[tr], y[tr]).predict_proba(X[te])[:, 1])
                 for tr, te in folds(len(win), scenario, 'recording', 2)]
         bundle = Bundle(cfg, export(make().fit(X, y), cfg.n_features),
