@@ -14,8 +14,8 @@ and training model the frame ROC AUC on each test scenario and depth. Feature se
 first bundles' depth moments (mean and sd of the depth cell), the robust depth features
 (``core.predict.moments.ROBUST_DEPTH``, with the image-plane cell statistics), those without
 the event columns' raw depth statistics (:data:`Z_EVENTS`), without the median too (only
-how spread the depth is), and no depth feature at all. Every figure is from SIMULATED
-data.
+how spread the depth is), no depth feature at all, and the robust ones without the window's
+position (``mean_x``, ``mean_y``). Every figure is from SIMULATED data.
 """
 
 from __future__ import annotations
@@ -31,7 +31,8 @@ from gaze_object_detector.learning.methods.moments import SACCADE_SIZE, summary_
 from gaze_object_detector.learning.training import redraw_depth
 from sklearn.metrics import roc_auc_score
 
-TRAIN_MODELS = ['clean', 'vergence', 'vergence,constant', 'vergence,lognormal:0.3']
+TRAIN_MODELS = ['clean', 'vergence', 'vergence,constant', 'vergence,lognormal:0.3',
+                'vergence,constant,lognormal:0.3']
 TEST_MODELS = ['clean', 'lognormal:0.16', 'vergence', 'lognormal:0.5', 'constant']
 #: The event columns' raw depth statistics (of the exact samples, ``core.events``).
 Z_EVENTS = ['z_last', 'z_mean', 'z_sd', 'z_range']
@@ -40,7 +41,8 @@ SETS = {'depth moments': ('moments', []),
         'robust, no z events': ('robust', Z_EVENTS),
         'robust, no median, no z events': ('robust', ['median_log_z'] + Z_EVENTS),
         'no depth feature': ('robust', ['median_log_z', 'iqr_log_z', 'near_median_z']
-                             + Z_EVENTS)}
+                             + Z_EVENTS),
+        'robust, no position': ('robust', ['mean_x', 'mean_y'])}
 
 
 def windows(recs: list, cfg: FeatureConfig, stride: int) -> LabelledWindows:
