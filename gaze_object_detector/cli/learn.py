@@ -5,9 +5,11 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 import sys
+from typing import Any
 
 from gaze_object_detector.cli.args import (add_feature_args, feature_config, positive_float,
                                            positive_int, split_methods)
+from gaze_object_detector.core.predict.moments import DEPTH_SUMMARIES
 from gaze_object_detector.core.ranges import (FOLDS, FOLDS_OR_OFF, JOBS, MEGABYTES, NumberRule,
                                               SEED, UNIT, USER_WEIGHT)
 from gaze_object_detector.learning.registry import CLASSIFIERS, PRESETS, REGRESSORS
@@ -64,6 +66,46 @@ def _add_learning_commands(sub: argparse._SubParsersAction) -> None:
     _add_train_predict_bundle(sub)
 
 
+def _depth_models(text: str) -> list[str]:
+    from gaze_object_detector.core.errors import GazeDetectorError
+    from gaze_object_detector.data.simulate.depth import check_depth_model
+
+    names = [n.strip() for n in text.split(',')]
+    try:
+        return [check_depth_model(n) for n in names]
+    except GazeDetectorError as err:
+        raise argparse.ArgumentTypeError(str(err)) from err
+
+
+#: Methods whose parameters include the window summary's (``depth``, ``exclude``).
+SUMMARY_METHODS = ('moments', 'events_moments', 'events')
+
+
+def _summary_params(args: argparse.Namespace) -> tuple[dict[str, Any] | None,
+                                                       dict[str, Any] | None]:
+    """Return the classifier's and regressor's parameters of the summary options."""
+    from gaze_object_detector.core.errors import ModelError
+    from gaze_object_detector.learning.methods import method_params
+
+    out: list[dict[str, Any] | None] = []
+    for role, method in (('classifier', args.classifier), ('regressor', args.regressor)):
+        wanted = args.depth_summary or (args.position_free and role == 'classifier')
+        if not wanted:
+            out.append(None)
+            continue
+        if method not in SUMMARY_METHODS:
+            raise ModelError(f'--depth-summary / --position-free: the {role} {method!r} has '
+                             f'no window summary; use one of {", ".join(SUMMARY_METHODS)}')
+        params: dict[str, Any] = {}
+        if args.depth_summary:
+            params['depth'] = args.depth_summary
+        if args.position_free and role == 'classifier':
+            base = method_params(method, role, args.preset).get('exclude', [])
+            params['exclude'] = list(base) + ['mean_x', 'mean_y']
+        out.append(params)
+    return out[0], out[1]
+
+
 def _add_train_predict_bundle(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser('train', help='train a classifier and a regressor into a model bundle')
     p.add_argument('dataset', type=Path, nargs='+',
@@ -80,6 +122,7 @@ def _add_train_predict_bundle(sub: argparse._SubParsersAction) -> None:
                    help='train on every k-th window (default 1)')
     _add_protocol_phases(p)
     _add_label(p, 'frame')
+    _add_depth_options(p)
     p.add_argument('--out', type=Path, required=True, help='bundle file (.npz)')
     p.add_argument('--force', action='store_true',
                    help='replace an existing bundle (and its .sha256)')
@@ -119,6 +162,19 @@ def _add_train_predict_bundle(sub: argparse._SubParsersAction) -> None:
                    help='run the fixation / scan probe (no DDS) and print its table')
     _add_max_bundle_mb(p)
     p.set_defaults(func=_run_bundle)
+
+
+def _add_depth_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument('--depth-model', type=_depth_models, default=None, metavar='NAME[,NAME]',
+                   help="redraw each recording's depth with the named simulator depth "
+                        'model(s) before windowing (clean, vergence, constant, none, '
+                        'lognormal:SD); a list trains on one copy per model')
+    p.add_argument('--depth-summary', choices=DEPTH_SUMMARIES, default=None,
+                   help='moments-family methods: the depth features of the window summary '
+                        "(default: the preset's)")
+    p.add_argument('--position-free', action='store_true',
+                   help='moments-family classifier: leave out where in the image the window '
+                        'lies (mean_x, mean_y)')
 
 
 def _add_adapt(sub: argparse._SubParsersAction) -> None:
@@ -257,7 +313,8 @@ def _run_train(args: argparse.Namespace) -> int:
                           args.classifier, args.regressor, args.preset, args.out,
                           cv=args.cv, seed=args.seed, stride=args.stride,
                           command=_train_command(args), protocol_phases=args.protocol_phases,
-                          force=args.force, label=args.label)
+                          force=args.force, label=args.label, depth_models=args.depth_model,
+                          params=_summary_params(args))
     print(bundle.describe())
     return 0
 
@@ -273,6 +330,12 @@ def _train_command(args: argparse.Namespace) -> str:
              f'--out {args.out}']
     if args.grid_z:
         parts.insert(-1, f'--grid-z {args.grid_z}')
+    if args.depth_model:
+        parts.insert(-1, f'--depth-model {",".join(args.depth_model)}')
+    if args.depth_summary:
+        parts.insert(-1, f'--depth-summary {args.depth_summary}')
+    if args.position_free:
+        parts.insert(-1, '--position-free')
     return ' '.join(parts)
 
 

@@ -68,7 +68,8 @@ class Bundle:
                               f'feature config ({config.describe()}, {n} cells): {err}') from err
         clf, reg = self._clf, self._reg   # moments forests share the window summary
         self._moments = (clf, reg) if (isinstance(clf, LeanForest) and clf.moments
-                                       and isinstance(reg, LeanForest) and reg.moments) else None
+                                       and isinstance(reg, LeanForest) and reg.moments
+                                       and clf.depth == reg.depth) else None
         self.reads_summary = self._moments is not None   # predict_window takes plain lists
         if not self._clf.classifier or self._reg.classifier or self._reg.n_out != 4:
             raise BundleError(f'bundle {path or "(in memory)"}: needs a classifier and a '
@@ -229,6 +230,8 @@ class Bundle:
                                                               for k, v in f.items()))
         if meta.get('protocol_phases'):
             lines.append(f'protocol phases at training: {meta["protocol_phases"]}')
+        if meta.get('depth_models'):   # train --depth-model
+            lines.append('training depth redrawn with: ' + ', '.join(meta['depth_models']))
         for name, cv in meta.get('cv', {}).items():
             figures = ', '.join(f'{k}={v:.4g}' if isinstance(v, float) else f'{k}={v}'
                                 for k, v in cv.items())
