@@ -325,3 +325,67 @@ def test_dims_auto_takes_the_2d_sibling_on_flat_depth(data):
                                                  np.full(len(r.gaze_xyz), np.nan)])
            for r in recs]
     assert 'none' in adapt.choose_dims(data / 'walk.npz', bundle, nan, 'auto')[2]
+
+
+@pytest.fixture(scope='module')
+def recipes(data):
+    """The walking prior trained as the shipped bundles are: 3D with training depth models,
+    2D position-free (make_models.py's options)."""
+    out = {}
+    for dims, extra in (('3', ['--depth-model', 'vergence,constant', '--position-free']),
+                        ('2', ['--position-free'])):
+        out[dims] = data / f'walk_{dims}d.npz'
+        argv = [a if a != '3' else dims for a in TRAIN]   # TRAIN's one '3' is --dims'
+        assert main(['train', str(data / 'walk'), *argv, *extra, '--out', str(out[dims])]) == 0
+    return out
+
+
+def test_the_prior_is_the_bundles_training_data_under_its_whole_recipe(data, recipes,
+                                                                       tmp_path):
+    """Depth models redraw the prior as train did; the refit reproduces the classifier."""
+    bundle = load_bundle(recipes['3'])
+    recipe = adapt.Recipe.of(bundle.metadata, 'walk_3d.npz')
+    assert recipe.depth_models == ('vergence', 'constant')
+    assert {'mean_x', 'mean_y'} <= set(recipe.params[0]['exclude'])
+    training = bundle.metadata['training']
+    for win in (adapt.prior_windows(bundle.metadata, bundle.config, recipe, 'w'),
+                adapt.prior_windows(bundle.metadata, bundle.config, recipe, 'w',
+                                    datasets=[data / 'walk'])):
+        assert (len(win), int(win.target('frame').sum())) == (training['windows'],
+                                                             training['positive'])
+    # adapt's final fit with no user window is train's fit: the same forest (deterministic).
+    none = win.take(np.zeros(0, int))
+    again = adapt._final_fit(bundle.config, recipe, win, none, win, 1, {}, None)
+    np.testing.assert_allclose(again.predict(win.X)[0], bundle.predict(win.X)[0], atol=1e-12)
+    assert again.metadata['training']['windows'] == training['windows']
+
+
+def test_the_prior_cache_key_holds_the_depth_models_and_method_params(data, recipes,
+                                                                      tmp_path):
+    counts = []
+    for path in (data / 'walk.npz', recipes['3']):   # the same prior and feature config
+        bundle = load_bundle(path)
+        win = adapt.prior_windows(bundle.metadata, bundle.config,
+                                  adapt.Recipe.of(bundle.metadata, 'b'), 'b',
+                                  cache=tmp_path / 'cache')
+        counts.append((len(win), bundle.metadata['training']['windows']))
+    assert len(list((tmp_path / 'cache').iterdir())) == 2
+    # Each its own bundle's windows (one copy per depth model), not the other's entry.
+    assert counts[0][0] == counts[0][1] != counts[1][0] == counts[1][1]
+
+
+def test_a_position_free_bundle_is_adapted_position_free(data, recipes):
+    """The 2D sibling ``--dims auto`` picks is refitted with its own method parameters."""
+    from gaze_object_detector.core.predict import moment_names
+    from gaze_object_detector.core.events import event_names
+
+    bundle = load_bundle(recipes['2'])
+    recipe = adapt.Recipe.of(bundle.metadata, 'walk_2d.npz')
+    prior = adapt.prior_windows(bundle.metadata, bundle.config, recipe, 'w')
+    user = adapt.user_windows(read_dataset(data / 'user1'), bundle.config, recipe,
+                              [data / 'user1'], 'out.npz')
+    new, _ = adapt.adapt_windows(bundle, prior, user, 4, 2)
+    assert new.metadata['method_params'] == bundle.metadata['method_params']
+    names = moment_names(2, 'moments') + event_names(2)
+    kept = [names[i] for i in new.estimators[0].steps[0][1].columns]
+    assert kept and not {'mean_x', 'mean_y'} & set(kept)

@@ -6,6 +6,7 @@ from gaze_object_detector.cli.main import main
 from gaze_object_detector.core.bundle import load_bundle
 from gaze_object_detector.data.simulate.dataset import simulate_dataset
 from gaze_object_detector.learning import curve
+import numpy as np
 import pytest
 
 TRAIN = ['--classifier', 'events_moments', '--regressor', 'moments', '--preset', 'tuned',
@@ -27,11 +28,34 @@ def test_source_entries_are_what_simulate_writes(tmp_path):
     from gaze_object_detector.data.recording import read_dataset
     from gaze_object_detector.learning.prior import prior_recipe
 
-    simulate_dataset(tmp_path / 'd', recordings=2, minutes=0.2, subjects=5, seed=4,
-                     progress=False, scenario='tabletop', camera='neon')
     sizes = curve.CurveSizes(source_recordings=2, source_minutes=0.2)
-    stored = prior_recipe(read_dataset(tmp_path / 'd'))['recordings']
-    assert curve.source_entries('tabletop', 'neon', sizes, seed=4) == stored
+    for depth in ({}, {'depth_model': 'vergence'}):   # the default, clean, and another
+        d = tmp_path / f'd{len(depth)}'
+        simulate_dataset(d, recordings=2, minutes=0.2, subjects=5, seed=4, progress=False,
+                         scenario='tabletop', camera='neon', **depth)
+        stored = prior_recipe(read_dataset(d))['recordings']
+        assert curve.source_entries('tabletop', 'neon', sizes, seed=4, **depth) == stored
+
+
+def test_the_source_bundle_is_what_train_makes_of_the_same_simulation(tmp_path):
+    """Depth models and method parameters included: the bundle's whole recipe."""
+    from gaze_object_detector.learning.adapt import Recipe
+
+    simulate_dataset(tmp_path / 'walk', recordings=2, minutes=0.3, seed=2, progress=False)
+    extra = ['--depth-model', 'vergence,constant', '--position-free']
+    assert main(['train', str(tmp_path / 'walk'), *TRAIN, *extra,
+                 '--out', str(tmp_path / 'b.npz')]) == 0
+    b = load_bundle(tmp_path / 'b.npz')
+    one, prior = curve.source_bundle(b, 'tabletop', curve.CurveSizes(2, 0.3))
+    assert curve.depth_of(b) == ('clean', 'vergence')
+    simulate_dataset(tmp_path / 'tab', recordings=2, minutes=0.3, seed=0, progress=False,
+                     scenario='tabletop')   # what source_entries says the source is
+    assert main(['train', str(tmp_path / 'tab'), *TRAIN, *extra,
+                 '--out', str(tmp_path / 'tab.npz')]) == 0
+    train = load_bundle(tmp_path / 'tab.npz')
+    assert len(prior) == train.metadata['training']['windows']
+    assert Recipe.of(one.metadata, 'one') == Recipe.of(train.metadata, 'tab')
+    np.testing.assert_allclose(one.predict(prior.X)[0], train.predict(prior.X)[0], atol=1e-12)
 
 
 def test_learning_curve_command_prints_the_table_and_writes_the_figure(bundle, tmp_path,

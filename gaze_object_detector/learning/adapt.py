@@ -1,8 +1,10 @@
 """Adapting a bundle to the user's own labels (``adapt``).
 
-The bundle's recipe (methods, preset, label, stride, protocol phases, seed and the feature
-config, all read from the bundle itself) is fitted again on its prior data (re-simulated
-from its ``prior`` metadata, read from ``--prior`` datasets, or cached) plus the user's
+The bundle's recipe (methods and their parameters, preset, label, stride, protocol phases,
+seed, training depth models and the feature config, all read from the bundle itself) is
+fitted again on its prior data (re-simulated from its ``prior`` metadata or read from
+``--prior`` datasets, each recording redrawn by the bundle's ``depth_models`` as ``train``
+did, or cached; the user's data is never redrawn) plus the user's
 labelled windows (every scene frame's), each counting ``weight`` prior windows (a sample
 weight; ``auto``: chosen on the user's folds, :mod:`.selection`). The operating point
 (threshold rule, flag filter) is chosen on the user's data alone, on out-of-fold scores:
@@ -69,6 +71,10 @@ class Recipe:
     stride: int
     protocol_phases: str
     random_state: int
+    #: ``train --depth-model``: the prior redrawn by each, with ``random_state``'s streams.
+    depth_models: tuple[str, ...] = ()
+    #: ``method_params`` (``--depth-summary``, ``--position-free``): classifier, regressor.
+    params: tuple[dict[str, Any] | None, dict[str, Any] | None] = (None, None)
 
     @classmethod
     def of(cls, metadata: dict[str, Any], where: str) -> Recipe:
@@ -80,17 +86,44 @@ class Recipe:
         training = metadata.get('training') or {}
         try:
             clf, reg = metadata['classifier'], metadata['regressor']
+            params = metadata.get('method_params') or {}
             recipe = cls(str(clf['method']), str(reg['method']), str(clf.get('preset', 'paper')),
                          str(clf.get('label', training.get('label', 'window'))),
                          int(metadata.get('training_stride', 1)),
                          str(metadata.get('protocol_phases', 'drop')),
-                         int(training.get('random_state', 0)))
+                         int(training.get('random_state', 0)),
+                         tuple(str(m) for m in metadata.get('depth_models') or ()),
+                         (params.get('classifier'), params.get('regressor')))
             check(recipe.classifier, 'classifier', recipe.preset)
             check(recipe.regressor, 'regressor', recipe.preset)
         except (KeyError, TypeError, ValueError) as err:
             raise BundleError(f'{where}: the metadata names no usable training recipe '
                               f'(classifier/regressor method and preset): {err}') from err
         return recipe
+
+    def metadata(self) -> dict[str, Any]:
+        """The recipe's depth models and method parameters as bundle metadata (if any)."""
+        out: dict[str, Any] = {'depth_models': list(self.depth_models)} \
+            if self.depth_models else {}
+        if any(self.params):
+            out['method_params'] = {'classifier': self.params[0], 'regressor': self.params[1]}
+        return out
+
+
+def _expected_counts(metadata: dict[str, Any],
+                     prior: dict[str, Any] | None) -> dict[str, Any] | None:
+    """The prior's window counts the bundle stores (a documented prior's, or a trained one's).
+
+    An adapted bundle's training counts include its user's windows: nothing to check then.
+    """
+    if prior is None:
+        return None
+    if prior.get('expect'):
+        return dict(prior['expect'])
+    training = metadata.get('training') or {}
+    if 'adapt' in metadata or 'windows' not in training:
+        return None
+    return {'windows': training['windows'], 'positive': training.get('positive')}
 
 
 def prior_windows(metadata: dict[str, Any], config: FeatureConfig, recipe: Recipe,
@@ -102,41 +135,47 @@ def prior_windows(metadata: dict[str, Any], config: FeatureConfig, recipe: Recip
     Re-simulated in ``jobs`` processes (joblib; -1: every core).
 
     ``cache`` (a folder) keeps the windows of each (prior, feature config, stride,
-    protocol phases) as ``.npz``; a damaged entry (:func:`~.cv.read_cached`) is recomputed,
-    with one line to ``note`` saying so.
+    protocol phases, depth models and seed, method parameters) as ``.npz``; a damaged entry
+    (:func:`~.cv.read_cached`) is recomputed, with one line to ``note`` saying so. The
+    re-simulated prior must give the bundle's stored window counts.
 
     Raises:
-        BundleError: no usable prior (:func:`~.prior.check_prior`) and no ``datasets``.
+        BundleError: no usable prior (:func:`~.prior.check_prior`) and no ``datasets``,
+            or a re-simulated prior with other window counts than the bundle's.
         FeatureConfigError: the prior datasets' resolution differs from the bundle's.
     """
     from gaze_object_detector.learning.cv import dataset_key, read_cached, read_recordings
-    from gaze_object_detector.learning.training import dataset_windows
+    from gaze_object_detector.learning.training import dataset_windows, redraw_depth
 
     prior = None if datasets else check_prior(metadata, where)
     key = [prior if prior is not None else dataset_key(list(datasets or [])),
            config.to_dict(), recipe.stride, recipe.protocol_phases]
+    if recipe.depth_models or any(recipe.params):   # older keys unchanged without them
+        key += [list(recipe.depth_models), recipe.random_state, recipe.metadata()]
     digest = hashlib.sha256(json.dumps(key, sort_keys=True, default=str).encode()).hexdigest()
     path = None if cache is None else \
         cache / f'prior_d{config.dims}_g{config.grid}_t{config.window}_{digest[:16]}.npz'
+    expect = _expected_counts(metadata, prior)
     if path is not None:
         cached = read_cached(path, config.n_features, note)
-        expect = (prior or {}).get('expect')
         if cached is not None and (not expect or (len(cached), int(
                 cached.target(recipe.label).sum())) == (expect['windows'], expect['positive'])):
             return cached
     if prior is not None:
         win = simulated_windows(prior['recordings'], config, recipe.protocol_phases, jobs,
-                                tick)
+                                tick, recipe.depth_models, recipe.random_state)
     else:
-        win = dataset_windows(read_recordings(list(datasets or [])), config,
-                              recipe.protocol_phases)
+        recs = read_recordings(list(datasets or []))
+        if recipe.depth_models:
+            recs = redraw_depth(recs, list(recipe.depth_models), recipe.random_state)
+        win = dataset_windows(recs, config, recipe.protocol_phases)
     win = win.take(slice(None, None, recipe.stride))
-    expect = (prior or {}).get('expect')
     counts = (len(win), int(win.target(recipe.label).sum()))
     if expect and counts != (expect['windows'], expect['positive']):
+        what = ('stores no prior recipe, and the documented one (models/README.md)'
+                if (prior or {}).get('documented') else 'its re-simulated prior')
         raise BundleError(
-            f'{where}: stores no prior recipe, and the documented one (models/README.md) gives '
-            f'{counts[0]} windows ({counts[1]} positive), not the '
+            f'{where}: {what} gives {counts[0]} windows ({counts[1]} positive), not the '
             f"bundle's {expect['windows']} ({expect['positive']}): it was made otherwise; "
             'give its training datasets with --prior DATASET')
     if not len(win):
@@ -189,7 +228,7 @@ def fit_classifier(win: LabelledWindows, recipe: Recipe, config: FeatureConfig,
                    sample_weight: np.ndarray | None = None) -> Estimator:
     """Fit the recipe's classifier (as ``training.fit_bundle`` does) on ``win``."""
     clf = make_classifier(recipe.classifier, recipe.preset, config.n_features,
-                          recipe.random_state, n_jobs, config.shape)
+                          recipe.random_state, n_jobs, config.shape, recipe.params[0])
     return fit_weighted(clf, to_scipy(win.X), win.target(recipe.label), sample_weight)
 
 
@@ -322,7 +361,7 @@ def _final_fit(config: FeatureConfig, recipe: Recipe, prior: LabelledWindows,
                      random_state=recipe.random_state, n_jobs=n_jobs, metadata=meta,
                      windows=final, label=recipe.label,
                      sample_weight=None if chosen == USER_ONLY else
-                     user_weights(len(prior), len(user), chosen))
+                     user_weights(len(prior), len(user), chosen), params=recipe.params)
     new.metadata['training'].update(recordings=sorted(set(final.recording.tolist())),
                                     user_weight=int(chosen))
     return new
@@ -379,7 +418,7 @@ def adapt_windows(bundle: Bundle, prior: LabelledWindows, user: LabelledWindows,
     everything = LabelledWindows.concat([prior, user], config.n_features)
     y = everything.target(recipe.label)
     clf0 = make_classifier(recipe.classifier, recipe.preset, config.n_features,
-                           recipe.random_state, n_jobs, config.shape)
+                           recipe.random_state, n_jobs, config.shape, recipe.params[0])
     prepared = Prepared.of(clf0, to_scipy(everything.X))
     candidates = [*CANDIDATE_WEIGHTS, USER_ONLY] if weight == AUTO else [int(weight)]
     oofs = _candidate_scores(prepared, y, len(prior), folds, candidates, tick)
@@ -403,6 +442,7 @@ def adapt_windows(bundle: Bundle, prior: LabelledWindows, user: LabelledWindows,
               'threshold_chosen': not note, 'note': note}
     meta = {k: v for k, v in bundle.metadata.items()
             if k in ('prior', 'training_stride', 'protocol_phases')}
+    meta.update(recipe.metadata())
     meta.update(operating)
     meta['adapt'] = {**report, 'user_recordings': sorted(set(user.recording.tolist())),
                      'source_bundle': where}

@@ -1,13 +1,17 @@
 """The learning curve of ``adapt``: frame AUC on an unseen scenario against minutes of it.
 
-Given a bundle, its recipe (methods, preset, feature config, label, stride, seed: all read
-from the bundle) is trained on simulated recordings of one *source* scenario only, at the
-bundle's camera and the shipped sizes (models/README.md: 15 recordings of 5 minutes, 5
-subjects, seed 0, protocol phases dropped), with its operating point chosen on 3-fold
+Given a bundle, its recipe (methods and their parameters, preset, feature config, label,
+stride, seed, training depth models: all read from the bundle) is trained on simulated
+recordings of one *source* scenario only, at the bundle's camera, depth model and the
+shipped sizes (models/README.md: 15 recordings of 5 minutes, 5 subjects, seed 0, protocol
+phases dropped; each redrawn by the bundle's depth models as ``train --depth-model`` does;
+:func:`depth_of`), with its operating point chosen on 3-fold
 by-recording out-of-fold scores, as ``train --cv`` does. That one-scenario bundle is scored
 on held-out recordings of the *target* scenario (new subjects and seeds), first as it is (0
 minutes), then after :func:`~.adapt.adapt_windows` with one new recording of ``m`` minutes
-of the target scenario (another new subject), per repeat and per user weight. Every figure
+of the target scenario (another new subject; test and adaptation recordings are simulated
+with the depth the bundle was trained for and not redrawn, as a user's tracker gives it),
+per repeat and per user weight. Every figure
 is per scene frame on the held-out target recordings. Simulated data only. No ROS.
 """
 
@@ -51,20 +55,40 @@ class CurveSizes:
 
 
 def _entry(rid: str, subject: str, seed: int, minutes: float, scenario: str, camera: str,
-           population_seed: int, protocol: bool) -> dict[str, Any]:
+           population_seed: int, protocol: bool, depth_model: str) -> dict[str, Any]:
     return {'id': rid, 'subject': subject, 'seed': seed, 'population_seed': population_seed,
             'minutes': float(minutes), 'object_share': 0.27, 'scenario': scenario,
-            'camera': camera, 'protocol': protocol}
+            'camera': camera, 'protocol': protocol, 'depth_model': depth_model}
 
 
-def source_entries(scenario: str, camera: str, sizes: CurveSizes,
-                   seed: int = 0) -> list[dict[str, Any]]:
-    """Return the recordings ``simulate --scenario S --camera C --seed SEED`` makes."""
+def source_entries(scenario: str, camera: str, sizes: CurveSizes, seed: int = 0,
+                   depth_model: str = 'clean') -> list[dict[str, Any]]:
+    """Return the recordings ``simulate --scenario S --camera C --seed SEED`` makes.
+
+    As their ``prior`` entries (:func:`~.prior.prior_recipe`): ``simulate`` stores the depth
+    model, ``clean`` unless ``--depth-model`` says otherwise.
+    """
     from gaze_object_detector.data.simulate.dataset import recording_seed
 
     return [_entry(f'rec{k:02d}', f's{k % sizes.subjects}', recording_seed(seed, k),
-                   sizes.source_minutes, scenario, camera, seed, True)
+                   sizes.source_minutes, scenario, camera, seed, True, depth_model)
             for k in range(sizes.source_recordings)]
+
+
+def depth_of(bundle: Bundle) -> tuple[str, str]:
+    """Return the depth models of the source recordings and of the test and user ones.
+
+    The source is simulated as the bundle's prior was (its first entry's model, ``clean``
+    without one), then redrawn by the bundle's ``depth_models``; the test and user
+    recordings get the first of those (the camera's tracker: make_models.py lists it
+    first), or the source's when the bundle has none.
+    """
+    from gaze_object_detector.learning.prior import LEGACY_DEPTH_MODEL
+
+    entries = (bundle.metadata.get('prior') or {}).get('recordings') or [{}]
+    source = str(entries[0].get('depth_model', LEGACY_DEPTH_MODEL))
+    models = bundle.metadata.get('depth_models') or []
+    return source, str(models[0]) if models else source
 
 
 def camera_of(bundle: Bundle) -> str:
@@ -100,16 +124,18 @@ def source_bundle(bundle: Bundle, scenario: str, sizes: CurveSizes, jobs: int = 
     from gaze_object_detector.learning.training import fit_bundle
 
     recipe = Recipe.of(bundle.metadata, 'bundle')
-    entries = source_entries(scenario, camera_of(bundle), sizes)
-    win = simulated_windows(entries, bundle.config, recipe.protocol_phases, jobs, tick)
+    entries = source_entries(scenario, camera_of(bundle), sizes,
+                             depth_model=depth_of(bundle)[0])
+    win = simulated_windows(entries, bundle.config, recipe.protocol_phases, jobs, tick,
+                            recipe.depth_models, recipe.random_state)
     win = win.take(slice(None, None, recipe.stride))
     meta = {'prior': {'format': PRIOR_FORMAT, 'kind': 'simulated',
                       'simulator_version': SIMULATOR_VERSION, 'recordings': entries},
             'training_stride': recipe.stride, 'protocol_phases': recipe.protocol_phases,
-            **_operating_point(win, recipe, bundle.config, jobs)}
+            **recipe.metadata(), **_operating_point(win, recipe, bundle.config, jobs)}
     one = fit_bundle([], bundle.config, recipe.classifier, recipe.regressor, recipe.preset,
                      random_state=recipe.random_state, n_jobs=jobs, metadata=meta,
-                     windows=win, label=recipe.label)
+                     windows=win, label=recipe.label, params=recipe.params)
     return one, win
 
 
@@ -136,7 +162,7 @@ def learning_curve(bundle_path: Path | str, source: str = 'walk', target: str = 
         raise ModelError(f'learning-curve: the source and target scenario are both {source!r}')
     bundle = load_bundle(bundle_path)
     Recipe.of(bundle.metadata, str(bundle_path))   # a usable recipe, or one clear error
-    camera = camera_of(bundle)
+    camera, depth = camera_of(bundle), depth_of(bundle)[1]
     adapt_minutes = [m for m in minutes if m > 0]
     steps = (sizes.source_recordings + 4 + sizes.test_recordings
              + len(adapt_minutes) * sizes.repeats * (1 + len(weights) * (folds + 1)))
@@ -147,7 +173,7 @@ def learning_curve(bundle_path: Path | str, source: str = 'walk', target: str = 
         bar.update(4)
         test = simulated_windows(
             [_entry(f'test{k:02d}', f't{k}', TEST_SEED + k, sizes.test_minutes, target,
-                    camera, TEST_SEED, False) for k in range(sizes.test_recordings)],
+                    camera, TEST_SEED, False, depth) for k in range(sizes.test_recordings)],
             bundle.config, 'keep', jobs, bar.update)
         if 0 in minutes:
             rows.append({'minutes': 0.0, 'weight': 0, 'repeat': 0, **_score(one, test)})
@@ -155,7 +181,7 @@ def learning_curve(bundle_path: Path | str, source: str = 'walk', target: str = 
             for m in adapt_minutes:
                 user = simulated_windows(
                     [_entry(f'adapt{r}_{m:g}min', f'a{r}', ADAPT_SEED + 100 * r + int(10 * m),
-                            m, target, camera, ADAPT_SEED, False)],
+                            m, target, camera, ADAPT_SEED, False, depth)],
                     bundle.config, 'keep')   # every scene frame's window, as adapt
                 bar.update()
                 for w in weights:

@@ -5,8 +5,9 @@ training recording when all of them were simulated (``recording.json`` of a simu
 recording holds its seed, population seed, minutes, object share, scenario, camera and
 depth model; a recording or entry without ``depth_model`` was simulated with ``clean``, the
 only depth there was before the depth models).
-:func:`simulate_entry` makes the same recordings again; :func:`prior_windows` cuts them
-and cuts them into windows (:func:`simulated_windows`, in parallel processes). No ROS.
+:func:`simulate_entry` makes the same recordings again; :func:`simulated_windows` cuts
+them into windows (in parallel processes), each redrawn by the bundle's ``depth_models``
+first when it has any, as ``train`` did. No ROS.
 """
 
 from __future__ import annotations
@@ -128,19 +129,28 @@ def simulate_entry(entry: dict[str, Any]) -> Recording:
         depth_model=str(entry.get('depth_model', LEGACY_DEPTH_MODEL)))
 
 
-def _entry_windows(entry: dict[str, Any], config: FeatureConfig,
-                   protocol_phases: str) -> LabelledWindows:
+def _entry_windows(entry: dict[str, Any], config: FeatureConfig, protocol_phases: str,
+                   depth_models: Sequence[str], seed: int, k: int) -> list[LabelledWindows]:
+    """Windows of entry ``k``: one part as simulated, or one per redrawn depth model."""
     from gaze_object_detector.core.labels import labelled_windows
+    from gaze_object_detector.learning.training import redraw_one
 
-    return labelled_windows([simulate_entry(entry)], config, protocol_phases)
+    rec = simulate_entry(entry)
+    recs = [redraw_one(rec, m, seed, j, k) for j, m in enumerate(depth_models)] or [rec]
+    return [labelled_windows([r], config, protocol_phases) for r in recs]
 
 
 def simulated_windows(entries: Sequence[dict[str, Any]], config: FeatureConfig,
                       protocol_phases: str, jobs: int = 1,
-                      tick: Callable[[], None] | None = None) -> LabelledWindows:
+                      tick: Callable[[], None] | None = None,
+                      depth_models: Sequence[str] = (), seed: int = 0) -> LabelledWindows:
     """Windows of the simulated recordings ``entries``, in order (``jobs`` processes).
 
-    ``tick`` is called as each recording is done.
+    With ``depth_models`` (a bundle's ``depth_models``; ``seed`` its training seed), every
+    recording is redrawn once per model as ``train --depth-model`` does
+    (:func:`~.training.redraw_depth`: the same streams, the same order, all recordings
+    under the first model, then under the second, ...). ``tick`` is called as each
+    recording is done.
     """
     from joblib import delayed, Parallel
 
@@ -148,8 +158,10 @@ def simulated_windows(entries: Sequence[dict[str, Any]], config: FeatureConfig,
 
     parts = []
     run = Parallel(n_jobs=jobs, return_as='generator')
-    for part in run(delayed(_entry_windows)(e, config, protocol_phases) for e in entries):
+    for part in run(delayed(_entry_windows)(e, config, protocol_phases, list(depth_models),
+                                            seed, k) for k, e in enumerate(entries)):
         parts.append(part)
         if tick:
             tick()
-    return LabelledWindows.concat(parts, config.n_features)
+    ordered = [p[j] for j in range(len(parts[0]) if parts else 0) for p in parts]
+    return LabelledWindows.concat(ordered, config.n_features)

@@ -228,20 +228,27 @@ def redraw_depth(recs: list[Recording], models: list[str], seed: int) -> list[Re
     Raises:
         SimulationError: an unknown model name.
     """
-    import dataclasses
-
-    from gaze_object_detector.data.simulate.depth import apply_depth_model, check_depth_model
+    from gaze_object_detector.data.simulate.depth import check_depth_model
 
     for name in models:
         check_depth_model(name)
-    out = []
-    for j, name in enumerate(models):
-        for k, rec in enumerate(recs):
-            rng = np.random.default_rng([DEPTH_STREAM, seed, j, k])
-            xyz = rec.gaze_xyz.copy()
-            xyz[:, 2] = apply_depth_model(name, rng, xyz[:, 2], rec.gaze_t * 1e-9)
-            out.append(dataclasses.replace(rec, gaze_xyz=xyz))
-    return out
+    return [redraw_one(rec, name, seed, j, k)
+            for j, name in enumerate(models) for k, rec in enumerate(recs)]
+
+
+def redraw_one(rec: Recording, model: str, seed: int, j: int, k: int) -> Recording:
+    """Recording ``k`` of ``train``'s list with its depth redrawn by model ``j`` (``model``).
+
+    The stream :func:`redraw_depth` uses; ``adapt`` redraws its re-simulated prior with it.
+    """
+    import dataclasses
+
+    from gaze_object_detector.data.simulate.depth import apply_depth_model
+
+    rng = np.random.default_rng([DEPTH_STREAM, seed, j, k])
+    xyz = rec.gaze_xyz.copy()
+    xyz[:, 2] = apply_depth_model(model, rng, xyz[:, 2], rec.gaze_t * 1e-9)
+    return dataclasses.replace(rec, gaze_xyz=xyz)
 
 
 def _with_depth_models(recs: list[Recording], depth_models: list[str] | None, seed: int,
