@@ -329,8 +329,10 @@ def test_dims_auto_takes_the_2d_sibling_on_flat_depth(data):
 
 @pytest.fixture(scope='module')
 def recipes(data):
-    """The walking prior trained as the shipped bundles are: 3D with training depth models,
-    2D position-free (make_models.py's options)."""
+    """Train the walking prior as the shipped bundles are (make_models.py's options).
+
+    3D with training depth models, 2D position-free.
+    """
     out = {}
     for dims, extra in (('3', ['--depth-model', 'vergence,constant', '--position-free']),
                         ('2', ['--position-free'])):
@@ -351,8 +353,8 @@ def test_the_prior_is_the_bundles_training_data_under_its_whole_recipe(data, rec
     for win in (adapt.prior_windows(bundle.metadata, bundle.config, recipe, 'w'),
                 adapt.prior_windows(bundle.metadata, bundle.config, recipe, 'w',
                                     datasets=[data / 'walk'])):
-        assert (len(win), int(win.target('frame').sum())) == (training['windows'],
-                                                             training['positive'])
+        counts = (len(win), int(win.target('frame').sum()))
+        assert counts == (training['windows'], training['positive'])
     # adapt's final fit with no user window is train's fit: the same forest (deterministic).
     none = win.take(np.zeros(0, int))
     again = adapt._final_fit(bundle.config, recipe, win, none, win, 1, {}, None)

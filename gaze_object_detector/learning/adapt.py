@@ -31,7 +31,8 @@ from gaze_object_detector.core.labels import LabelledWindows
 from gaze_object_detector.core.metrics import best_threshold, binary_metrics
 from gaze_object_detector.learning.methods import check, make_classifier
 from gaze_object_detector.learning.operating import choose_operating, classifier_scores
-from gaze_object_detector.learning.prior import check_prior, simulated_windows
+from gaze_object_detector.learning.prior import (check_prior, counts_match, expected_counts,
+                                                 simulated_windows)
 from gaze_object_detector.learning.selection import (auc, balanced, best_rule, block_flags,
                                                      CANDIDATE_WEIGHTS, choose_weight,
                                                      rule_threshold, time_order, USER_ONLY,
@@ -102,28 +103,12 @@ class Recipe:
         return recipe
 
     def metadata(self) -> dict[str, Any]:
-        """The recipe's depth models and method parameters as bundle metadata (if any)."""
+        """Return the recipe's depth models and method parameters as bundle metadata."""
         out: dict[str, Any] = {'depth_models': list(self.depth_models)} \
             if self.depth_models else {}
         if any(self.params):
             out['method_params'] = {'classifier': self.params[0], 'regressor': self.params[1]}
         return out
-
-
-def _expected_counts(metadata: dict[str, Any],
-                     prior: dict[str, Any] | None) -> dict[str, Any] | None:
-    """The prior's window counts the bundle stores (a documented prior's, or a trained one's).
-
-    An adapted bundle's training counts include its user's windows: nothing to check then.
-    """
-    if prior is None:
-        return None
-    if prior.get('expect'):
-        return dict(prior['expect'])
-    training = metadata.get('training') or {}
-    if 'adapt' in metadata or 'windows' not in training:
-        return None
-    return {'windows': training['windows'], 'positive': training.get('positive')}
 
 
 def prior_windows(metadata: dict[str, Any], config: FeatureConfig, recipe: Recipe,
@@ -155,11 +140,10 @@ def prior_windows(metadata: dict[str, Any], config: FeatureConfig, recipe: Recip
     digest = hashlib.sha256(json.dumps(key, sort_keys=True, default=str).encode()).hexdigest()
     path = None if cache is None else \
         cache / f'prior_d{config.dims}_g{config.grid}_t{config.window}_{digest[:16]}.npz'
-    expect = _expected_counts(metadata, prior)
+    expect = expected_counts(metadata, prior)
     if path is not None:
         cached = read_cached(path, config.n_features, note)
-        if cached is not None and (not expect or (len(cached), int(
-                cached.target(recipe.label).sum())) == (expect['windows'], expect['positive'])):
+        if cached is not None and counts_match(cached, recipe.label, expect):
             return cached
     if prior is not None:
         win = simulated_windows(prior['recordings'], config, recipe.protocol_phases, jobs,
@@ -170,13 +154,13 @@ def prior_windows(metadata: dict[str, Any], config: FeatureConfig, recipe: Recip
             recs = redraw_depth(recs, list(recipe.depth_models), recipe.random_state)
         win = dataset_windows(recs, config, recipe.protocol_phases)
     win = win.take(slice(None, None, recipe.stride))
-    counts = (len(win), int(win.target(recipe.label).sum()))
-    if expect and counts != (expect['windows'], expect['positive']):
+    if not counts_match(win, recipe.label, expect):
         what = ('stores no prior recipe, and the documented one (models/README.md)'
                 if (prior or {}).get('documented') else 'its re-simulated prior')
         raise BundleError(
-            f'{where}: {what} gives {counts[0]} windows ({counts[1]} positive), not the '
-            f"bundle's {expect['windows']} ({expect['positive']}): it was made otherwise; "
+            f'{where}: {what} gives {len(win)} windows ({int(win.target(recipe.label).sum())} '
+            f"positive), not the bundle's {(expect or {})['windows']} "
+            f"({(expect or {})['positive']}): it was made otherwise; "
             'give its training datasets with --prior DATASET')
     if not len(win):
         raise BundleError(f'{where}: its prior gives no window; nothing to adapt from')

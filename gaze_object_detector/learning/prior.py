@@ -35,6 +35,14 @@ LEGACY_DEPTH_MODEL = 'clean'
 #: stored their prior: 15 x 5 min, 5 subjects, the scenario's seed).
 DOCUMENTED_SEEDS = {'walk': 0, 'tabletop': 1}
 
+#: Offset of the depth redraw's random stream from ``train --seed`` (its own stream).
+DEPTH_STREAM = 0x6465707468
+
+#: How far a re-simulated stored prior's window counts may be from the bundle's: another
+#: CPU changes the last bits of simulated floats, which can move a rare window across a
+#: label edge (make_models.py ``COUNT_RTOL``). A documented prior must match exactly.
+PRIOR_COUNT_RTOL = 0.001
+
 
 def prior_recipe(recordings: Sequence[Recording]) -> dict[str, Any] | None:
     """Return what re-simulates the recordings (``None`` unless every one was simulated)."""
@@ -117,6 +125,31 @@ def check_prior(metadata: dict[str, Any], where: str) -> dict[str, Any]:
     return prior
 
 
+def expected_counts(metadata: dict[str, Any],
+                    prior: dict[str, Any] | None) -> dict[str, Any] | None:
+    """Return the prior's window counts the bundle stores (documented or trained).
+
+    With ``rtol``, the relative difference allowed. An adapted bundle's training counts
+    include its user's windows: nothing to check then.
+    """
+    if prior is None:
+        return None
+    if prior.get('expect'):
+        return {**prior['expect'], 'rtol': 0.0}
+    training = metadata.get('training') or {}
+    if 'adapt' in metadata or 'windows' not in training or 'positive' not in training:
+        return None
+    return {'windows': training['windows'], 'positive': training.get('positive'),
+            'rtol': PRIOR_COUNT_RTOL}
+
+
+def counts_match(win: LabelledWindows, label: str, expect: dict[str, Any] | None) -> bool:
+    """Return whether ``win`` has the expected window counts (no expectation: it has)."""
+    counts = (len(win), int(win.target(label).sum()))
+    return not expect or all(abs(c - int(expect[k])) <= expect['rtol'] * int(expect[k])
+                             for c, k in zip(counts, ('windows', 'positive')))
+
+
 def simulate_entry(entry: dict[str, Any]) -> Recording:
     """Simulate the recording of one ``prior`` entry (id, subject, seed, minutes, ...)."""
     from gaze_object_detector.data.simulate.simulation import simulate_recording
@@ -129,11 +162,28 @@ def simulate_entry(entry: dict[str, Any]) -> Recording:
         depth_model=str(entry.get('depth_model', LEGACY_DEPTH_MODEL)))
 
 
+def redraw_one(rec: Recording, model: str, seed: int, j: int, k: int) -> Recording:
+    """Return recording ``k`` of ``train``'s list, its depth redrawn by model ``j`` (``model``).
+
+    The stream (:data:`DEPTH_STREAM`) :func:`~.training.redraw_depth` uses; ``adapt`` redraws
+    its re-simulated prior with it.
+    """
+    import dataclasses
+
+    import numpy as np
+
+    from gaze_object_detector.data.simulate.depth import apply_depth_model
+
+    rng = np.random.default_rng([DEPTH_STREAM, seed, j, k])
+    xyz = rec.gaze_xyz.copy()
+    xyz[:, 2] = apply_depth_model(model, rng, xyz[:, 2], rec.gaze_t * 1e-9)
+    return dataclasses.replace(rec, gaze_xyz=xyz)
+
+
 def _entry_windows(entry: dict[str, Any], config: FeatureConfig, protocol_phases: str,
                    depth_models: Sequence[str], seed: int, k: int) -> list[LabelledWindows]:
     """Windows of entry ``k``: one part as simulated, or one per redrawn depth model."""
     from gaze_object_detector.core.labels import labelled_windows
-    from gaze_object_detector.learning.training import redraw_one
 
     rec = simulate_entry(entry)
     recs = [redraw_one(rec, m, seed, j, k) for j, m in enumerate(depth_models)] or [rec]

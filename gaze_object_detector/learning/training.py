@@ -22,7 +22,7 @@ from gaze_object_detector.learning.methods import (check, describe_estimator, ex
                                                    regression_rows, TARGETS, with_events)
 from gaze_object_detector.learning.operating import (choose_operating, CLASSIFIER_METRICS,
                                                      classifier_scores, fold_metrics)
-from gaze_object_detector.learning.prior import prior_recipe
+from gaze_object_detector.learning.prior import prior_recipe, redraw_one
 from gaze_object_detector.learning.scoring import predict_recording, Predictions
 from gaze_object_detector.learning.sparse import to_scipy
 from gaze_object_detector.learning.weighting import fit_weighted
@@ -213,17 +213,13 @@ def dataset_windows(recs: list[Recording], config: FeatureConfig,
     return labelled_windows(recs, config, protocol_phases)
 
 
-#: Offset of the depth redraw's random stream from ``train --seed`` (its own stream).
-DEPTH_STREAM = 0x6465707468
-
-
 def redraw_depth(recs: list[Recording], models: list[str], seed: int) -> list[Recording]:
     """Each recording once per depth model, its depth redrawn (``train --depth-model``).
 
     The recorded depth is taken as the noise-free fixated distance and measured again by
     the named model of ``data/simulate/depth.py``; every copy keeps its recording's id and
     subject, so grouped folds keep the copies of a recording together. Recording ``k``
-    under model ``j`` draws from its own stream of ``seed`` (:data:`DEPTH_STREAM`).
+    under model ``j`` draws from its own stream of ``seed`` (:func:`~.prior.redraw_one`).
 
     Raises:
         SimulationError: an unknown model name.
@@ -234,21 +230,6 @@ def redraw_depth(recs: list[Recording], models: list[str], seed: int) -> list[Re
         check_depth_model(name)
     return [redraw_one(rec, name, seed, j, k)
             for j, name in enumerate(models) for k, rec in enumerate(recs)]
-
-
-def redraw_one(rec: Recording, model: str, seed: int, j: int, k: int) -> Recording:
-    """Recording ``k`` of ``train``'s list with its depth redrawn by model ``j`` (``model``).
-
-    The stream :func:`redraw_depth` uses; ``adapt`` redraws its re-simulated prior with it.
-    """
-    import dataclasses
-
-    from gaze_object_detector.data.simulate.depth import apply_depth_model
-
-    rng = np.random.default_rng([DEPTH_STREAM, seed, j, k])
-    xyz = rec.gaze_xyz.copy()
-    xyz[:, 2] = apply_depth_model(model, rng, xyz[:, 2], rec.gaze_t * 1e-9)
-    return dataclasses.replace(rec, gaze_xyz=xyz)
 
 
 def _with_depth_models(recs: list[Recording], depth_models: list[str] | None, seed: int,
