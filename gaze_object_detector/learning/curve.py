@@ -65,8 +65,8 @@ def source_entries(scenario: str, camera: str, sizes: CurveSizes, seed: int = 0,
                    depth_model: str = 'clean') -> list[dict[str, Any]]:
     """Return the recordings ``simulate --scenario S --camera C --seed SEED`` makes.
 
-    As their ``prior`` entries (:func:`~.prior.prior_recipe`): ``simulate`` stores the depth
-    model, ``clean`` unless ``--depth-model`` says otherwise.
+    As their ``prior`` entries (:func:`~.prior.prior_recipe`), with the ``depth_model`` they
+    were simulated with (``--depth-model clean``: make_models.py's datasets).
     """
     from gaze_object_detector.data.simulate.dataset import recording_seed
 
