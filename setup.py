@@ -48,13 +48,13 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
-            'gaze-object-detector = gaze_object_detector.cli.main:main',
-            'detector = gaze_object_detector.ros.detector_node:main',
-            'lifecycle_detector = gaze_object_detector.ros.lifecycle_detector:main',
-            'replay = gaze_object_detector.cli.ros:replay_main',
-            'pupil_core_bridge = gaze_object_detector.ros.bridges.pupil_core:main',
-            'neon_bridge = gaze_object_detector.ros.bridges.neon:main',
-            'scene_overlay = gaze_object_detector.ros.overlay_node:main',
+            'gaze-object-detector = gaze_object_detector.cli.entry:gaze_object_detector',
+            'detector = gaze_object_detector.cli.entry:detector',
+            'lifecycle_detector = gaze_object_detector.cli.entry:lifecycle_detector',
+            'replay = gaze_object_detector.cli.entry:replay',
+            'pupil_core_bridge = gaze_object_detector.cli.entry:pupil_core_bridge',
+            'neon_bridge = gaze_object_detector.cli.entry:neon_bridge',
+            'scene_overlay = gaze_object_detector.cli.entry:scene_overlay',
         ],
     },
 )

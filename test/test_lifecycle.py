@@ -10,6 +10,7 @@ subscribes and publishes, deactivate stops publishing, cleanup frees the bundle.
 from __future__ import annotations
 
 from pathlib import Path
+import time
 
 from gaze_object_detector.core.bundle import save_bundle
 from gaze_object_detector.core.heatmap import FeatureConfig
@@ -156,3 +157,100 @@ def test_bad_bundle_fails_configure_with_its_reason(harness, tmp_path: Path) -> 
     assert not m2.transition(Transition.TRANSITION_CONFIGURE)
     assert 'reset_gap_s' in h2.detector.configure_error
     assert m2.state() == 'unconfigured'
+
+
+def _spin_for(h: Harness, seconds: float) -> None:
+    """Spin the detector and the test node for ``seconds`` (as a person at a terminal waits)."""
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        h.executor.spin_once(timeout_sec=0.05)
+
+
+def test_transitions_seconds_apart(harness, bundle_path: Path) -> None:
+    """Configure, wait 3 s, activate, wait, deactivate, wait: the timer runs in every state.
+
+    As ``ros2 lifecycle set`` is used by hand (each call takes more than a second), the 1 Hz
+    diagnostics timer fires while inactive; it publishes only while active.
+    """
+    h = harness(factory=LifecycleGazeObjectDetector, model_path=str(bundle_path))
+    m = Managed(h)
+    assert m.transition(Transition.TRANSITION_CONFIGURE)
+    _spin_for(h, 3.0)
+    assert m.state() == 'inactive'
+    assert h.got['diagnostics'] == []   # outputs flow only while active
+    assert m.transition(Transition.TRANSITION_ACTIVATE)
+    h.spin_until(lambda: len(h.got['diagnostics']) >= 2)
+    _spin_for(h, 3.0)
+    assert m.state() == 'active'
+    assert m.transition(Transition.TRANSITION_DEACTIVATE)
+    _spin_for(h, 0.5)   # what was in flight
+    seen = len(h.got['diagnostics'])
+    _spin_for(h, 3.0)
+    assert m.state() == 'inactive' and len(h.got['diagnostics']) == seen
+    assert m.transition(Transition.TRANSITION_CLEANUP)
+    _spin_for(h, 3.0)
+    assert m.state() == 'unconfigured'
+
+
+def test_invalid_transitions_are_failures_and_the_node_goes_on(harness, bundle_path: Path,
+                                                               tmp_path: Path) -> None:
+    """Each transition the state does not allow answers success false; the node still serves.
+
+    A failed configure is corrected by setting model_path (settable while unconfigured only).
+    """
+    corrupt = tmp_path / 'corrupt.npz'
+    corrupt.write_bytes(b'not a bundle')
+    h = harness(factory=LifecycleGazeObjectDetector, model_path=str(corrupt))
+    m = Managed(h)
+    T = Transition
+    for transition in (T.TRANSITION_ACTIVATE, T.TRANSITION_DEACTIVATE, T.TRANSITION_CLEANUP,
+                       T.TRANSITION_ACTIVE_SHUTDOWN):
+        assert not m.transition(transition), transition
+        assert m.state() == 'unconfigured'
+    assert not m.transition(T.TRANSITION_CONFIGURE)   # the corrupt bundle
+    assert not m.transition(T.TRANSITION_ACTIVATE)    # after a failed configure
+    assert m.state() == 'unconfigured'
+    assert h.set_parameters(model_path=str(bundle_path))[0].successful
+    assert m.transition(T.TRANSITION_CONFIGURE)
+    assert m.state() == 'inactive' and h.detector.bundle is not None
+    assert not m.transition(T.TRANSITION_CONFIGURE)   # twice
+    assert not m.transition(T.TRANSITION_DEACTIVATE)
+    refused = h.set_parameters(model_path=str(corrupt))[0]
+    assert not refused.successful and 'unconfigured' in refused.reason
+    assert m.transition(T.TRANSITION_ACTIVATE)
+    assert not m.transition(T.TRANSITION_ACTIVATE)
+    assert not m.transition(T.TRANSITION_CLEANUP)
+    assert m.state() == 'active'
+    h.spin_until(lambda: m.topics()['gaze'] == 1 and h.pub.get_subscription_count() == 1)
+    h.feed(*_gaze(100))
+    assert h.detector.online.counts.evaluations > 0
+    assert m.transition(T.TRANSITION_ACTIVE_SHUTDOWN)
+    assert m.state() == 'finalized'
+    for transition in (T.TRANSITION_CONFIGURE, T.TRANSITION_ACTIVATE,
+                       T.TRANSITION_UNCONFIGURED_SHUTDOWN):
+        assert not m.transition(transition), transition
+        assert m.state() == 'finalized'
+
+
+def test_bad_qos_override_fails_activate_with_its_name(harness, bundle_path: Path) -> None:
+    """A malformed standard QoS override of gaze: activate fails naming it; the node goes on."""
+    for policy, value in (('reliability', 'sometimes'), ('depth', -5)):
+        h = harness(factory=LifecycleGazeObjectDetector, model_path=str(bundle_path),
+                    gaze_qos={policy: value})
+        m = Managed(h)
+        assert m.transition(Transition.TRANSITION_CONFIGURE)
+        assert not m.transition(Transition.TRANSITION_ACTIVATE)
+        assert m.state() == 'inactive'
+        assert m.topics()['gaze'] == 0
+        assert not any(pub.is_activated for pub in h.detector._pubs)
+
+
+def test_bad_qos_override_plain_node_names_it(harness, bundle_path: Path) -> None:
+    """The plain node: a GazeDetectorError naming the override (run_node: one [FATAL] line)."""
+    from gaze_object_detector.core.errors import GazeDetectorError
+    from gaze_object_detector.ros.detector_node import GazeObjectDetector
+
+    for policy, value in (('reliability', 'sometimes'), ('depth', -5), ('history', 'x')):
+        with pytest.raises(GazeDetectorError, match=f'gaze.subscription.{policy}:={value}'):
+            harness(factory=GazeObjectDetector, model_path=str(bundle_path),
+                    gaze_qos={policy: value})

@@ -219,6 +219,7 @@ class DetectorLogic:
             f'{self.get_fully_qualified_name()}: gaze object detector',
             self.stats, self.online.counts)
         self._last_input_wall: float | None = None
+        self.lost_event_registered = False   # until _subscribe (the managed node: activate)
         self._diag_timer = self.create_timer(
             1.0, self._publish_diagnostics, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
@@ -253,12 +254,20 @@ class DetectorLogic:
                           ReliabilityPolicy.BEST_EFFORT)
 
     def _subscribe(self) -> None:
-        """Subscribe ``gaze`` (QoS from the overrides, the deprecated aliases, best effort)."""
+        """Subscribe ``gaze`` (QoS from the overrides, the deprecated aliases, best effort).
+
+        Raises:
+            GazeDetectorError: a standard QoS override of ``gaze`` that rclpy rejects, named
+                with its value and what is allowed.
+        """
         events = SubscriptionEventCallbacks(message_lost=self._on_lost)
-        self._gaze_sub = self.create_subscription(
-            PointStamped, 'gaze', self._on_gaze_queue, self._gaze_qos(),
-            event_callbacks=events,
-            qos_overriding_options=QoSOverridingOptions.with_default_policies())
+        try:
+            self._gaze_sub = self.create_subscription(
+                PointStamped, 'gaze', self._on_gaze_queue, self._gaze_qos(),
+                event_callbacks=events,
+                qos_overriding_options=QoSOverridingOptions.with_default_policies())
+        except RuntimeError as err:   # rclpy's own message, or RCLError 'invalid allocator'
+            raise GazeDetectorError(qos_override_problem(self, err)) from None
         lost_event = QoSSubscriptionEventType.RCL_SUBSCRIPTION_MESSAGE_LOST
         self.lost_event_registered = any(
             handler.event_type == lost_event for handler in self._gaze_sub.event_handlers)
@@ -399,10 +408,14 @@ class DetectorLogic:
             image.publish(self._legacy.fill_image(self.heatmap.image().tobytes(), stamp,
                                                   frame_id))
 
+    def _outputs_flow(self) -> bool:
+        """Whether outputs are published now (always; the managed node: only while active)."""
+        return True
+
     def _publish_diagnostics(self) -> None:
         """Publish rates, drops, latency and the model on /diagnostics (steady timer)."""
         online = self.online
-        if online is None:
+        if online is None or not self._outputs_flow():
             return
         info = {'window fill': f'{self.heatmap.fill:.3f}', 'model': self.model_path,
                 'model features': self.model_summary, 'enabled': self.enabled,
@@ -415,6 +428,32 @@ class DetectorLogic:
             last_input=self._last_input_wall, hardware_id=self._frame_id,
             missing=self._timeline.missing)
         self._pub_diag.publish(self._diagnostics.array(status, self.get_clock().now().to_msg()))
+
+
+#: The values rclpy's QoS overrides allow, per policy (rclpy.qos_overriding_options).
+QOS_OVERRIDE_VALUES = {'reliability': 'reliable, best_effort or system_default',
+                       'history': 'keep_last, keep_all or system_default',
+                       'durability': 'volatile, transient_local or system_default',
+                       'depth': 'an integer in [0, 2**31 - 1] (0 = the default)'}
+
+
+def qos_override_problem(node: Node, err: BaseException) -> str:
+    """Name the ``gaze`` QoS override parameters rclpy rejected (``err``), with what is allowed."""
+    prefix = f"qos_overrides.{node.resolve_topic_name('gaze')}.subscription"
+    given = {name: param.value for name, param
+             in node.get_parameters_by_prefix(prefix).items()}
+    bad = [f'{prefix}.{name}:={value} ({QOS_OVERRIDE_VALUES[name]})'
+           for name, value in sorted(given.items()) if name in QOS_OVERRIDE_VALUES
+           and not _qos_value_ok(name, value)]
+    reason = '; '.join(bad) or f'{type(err).__name__}: {err}'
+    return f'bad QoS override of gaze: {reason}'
+
+
+def _qos_value_ok(policy: str, value: object) -> bool:
+    if policy == 'depth':
+        return isinstance(value, int) and 0 <= value < 2 ** 31
+    allowed = QOS_OVERRIDE_VALUES[policy].replace(' or ', ', ').split(', ')
+    return isinstance(value, str) and value.lower() in allowed
 
 
 class GazeObjectDetector(DetectorLogic, Node):

@@ -47,21 +47,23 @@ def run_node(factory: Callable[[], object], name: str, args: list[str] | None = 
     A bad configuration is one ``[FATAL] cannot start: ...`` line and 1: bad ROS arguments
     (``--params-file`` missing or not YAML, ``-p`` without ``:=``), a parameter override of
     the wrong type, or a :class:`GazeDetectorError` from ``factory``. Ctrl-C or an external
-    shutdown is 0.
+    shutdown is 0, at any moment: during start-up too, and a second SIGINT while shutting
+    down (a terminal's Ctrl-C reaches every node of ``ros2 launch``, and launch forwards
+    another) is ignored, so destroying the node is never interrupted.
     """
     import rclpy
     from rclpy.exceptions import ParameterException
     from rclpy.executors import ExternalShutdownException
 
     logger = rclpy.logging.get_logger(name)
-    try:
-        rclpy.init(args=args)
-    except RuntimeError as err:   # rclpy's RCLError: the ROS arguments did not parse
-        logger.fatal(f'cannot start: bad ROS arguments {ros_arguments(args)}: '
-                     f'{rcl_message(err)}')
-        return 1
     node = None
     try:
+        try:
+            rclpy.init(args=args)
+        except RuntimeError as err:   # rclpy's RCLError: the ROS arguments did not parse
+            logger.fatal(f'cannot start: bad ROS arguments {ros_arguments(args)}: '
+                         f'{rcl_message(err)}')
+            return 1
         node = factory()
         rclpy.spin(node)  # type: ignore[arg-type]
     except (GazeDetectorError, ParameterException) as err:
@@ -70,10 +72,20 @@ def run_node(factory: Callable[[], object], name: str, args: list[str] | None = 
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        ignore_interrupts()
         if node is not None:
             node.destroy_node()  # type: ignore[attr-defined]
         rclpy.try_shutdown()
+        ignore_interrupts()   # try_shutdown gave SIGINT back to Python: the process ends now
     return 0
+
+
+def ignore_interrupts() -> None:
+    """Ignore SIGINT from now on (a process that is shutting down; main thread only)."""
+    import signal
+
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 #: Longest text of a foreign error put into a ``[FATAL]`` line.

@@ -1,0 +1,40 @@
+"""The console scripts: a Ctrl-C while the program is still starting ends it quietly.
+
+Importing a verb's modules (rclpy, NumPy, the learning stack) takes a few tenths of a
+second; a Ctrl-C in that time used to print a ``KeyboardInterrupt`` traceback from some
+import. Each script here imports its real ``main`` inside the guard: the command line ends
+with ``interrupted`` and 130 (as :mod:`~gaze_object_detector.cli.run` does later), a node
+with 0 (as :func:`~gaze_object_detector.ros.harness.run_node` does once spinning).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+import importlib
+import sys
+
+
+def _run(target: str, interrupted: int) -> Callable[[], int]:
+    """Return an entry point that imports ``module:function`` and calls it, Ctrl-C guarded."""
+    module, _, function = target.partition(':')
+
+    def entry() -> int:
+        try:
+            code = getattr(importlib.import_module(module), function)()
+        except KeyboardInterrupt:
+            if interrupted:
+                print('interrupted', file=sys.stderr)
+            return interrupted
+        return int(code or 0)
+
+    entry.__doc__ = f'Console script: ``{target}``, Ctrl-C while starting guarded.'
+    return entry
+
+
+gaze_object_detector = _run('gaze_object_detector.cli.main:main', 130)
+replay = _run('gaze_object_detector.cli.ros:replay_main', 130)
+detector = _run('gaze_object_detector.ros.detector_node:main', 0)
+lifecycle_detector = _run('gaze_object_detector.ros.lifecycle_detector:main', 0)
+pupil_core_bridge = _run('gaze_object_detector.ros.bridges.pupil_core:main', 0)
+neon_bridge = _run('gaze_object_detector.ros.bridges.neon:main', 0)
+scene_overlay = _run('gaze_object_detector.ros.overlay_node:main', 0)
