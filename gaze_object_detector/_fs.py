@@ -17,6 +17,7 @@ import contextlib
 import os
 from pathlib import Path
 import shutil
+import stat
 import tempfile
 from typing import Any, IO
 
@@ -50,6 +51,34 @@ def default_mode(path: Path, folder: bool = False) -> None:
     os.chmod(path, (0o777 if folder else 0o666) & ~umask)
 
 
+def special_file(path: Path | str) -> str | None:
+    """What ``path`` is if it exists and is neither a regular file nor a folder, else None.
+
+    A FIFO, a device node or a socket (symlinks followed): no writer may replace one, with
+    ``--force`` or without (``--out /dev/null --force`` as root would replace the machine's
+    ``/dev/null`` by a regular file).
+    """
+    try:
+        mode = os.stat(path).st_mode
+    except OSError:   # missing, a dangling symlink, no permission: not a special file
+        return None
+    if stat.S_ISREG(mode) or stat.S_ISDIR(mode):
+        return None
+    return {stat.S_IFIFO: 'a FIFO (named pipe)', stat.S_IFCHR: 'a character device',
+            stat.S_IFBLK: 'a block device', stat.S_IFSOCK: 'a socket'}.get(
+                stat.S_IFMT(mode), 'not a regular file')
+
+
+def refuse_special(path: Path, what: str = 'output') -> None:
+    """Raise OutputError if ``path`` is a FIFO, a device or a socket (:func:`special_file`)."""
+    kind = special_file(path)
+    if kind is not None:
+        from gaze_object_detector.core.errors import OutputError
+
+        raise OutputError(f'{what} {path} is {kind}, not a regular file: it is never '
+                          f'replaced, even with --force; choose another {what}')
+
+
 def name_target(err: BaseException, path: Path) -> None:
     """Name ``path`` in an OSError that names no file (a write() on a full disk names none)."""
     if isinstance(err, OSError) and err.filename is None:
@@ -65,6 +94,7 @@ def atomic_file(path: Path | str, mode: str = 'w', encoding: str | None = 'utf-8
     removed and ``path`` is untouched.
     """
     path = Path(path)
+    refuse_special(path)
     created = make_parents(path.parent)
     try:
         fd, tmp = tempfile.mkstemp(prefix=f'.{path.name}.', suffix=f'.file{TMP_SUFFIX}',
@@ -80,6 +110,7 @@ def atomic_file(path: Path | str, mode: str = 'w', encoding: str | None = 'utf-8
             fh.flush()
             os.fsync(fh.fileno())
         default_mode(Path(tmp))
+        refuse_special(path)   # made while we wrote: still never replaced
         os.replace(tmp, path)
     except BaseException as err:
         Path(tmp).unlink(missing_ok=True)
@@ -128,6 +159,7 @@ def atomic_dir(target: Path | str, kind: str = 'dir') -> Iterator[Path]:
     exception the temporary is removed and ``target`` is untouched.
     """
     target = Path(target)
+    refuse_special(target)
     created = make_parents(target.parent)
     try:
         tmp = Path(tempfile.mkdtemp(prefix=f'.{target.name}.', suffix=f'.{kind}{TMP_SUFFIX}',
@@ -138,6 +170,7 @@ def atomic_dir(target: Path | str, kind: str = 'dir') -> Iterator[Path]:
     try:
         default_mode(tmp, folder=True)
         yield tmp
+        refuse_special(target)
         replace_folder(tmp, target)
     except BaseException as err:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -183,18 +216,24 @@ def _resolved(path: Path | str) -> Path:
 
 
 def check_output(out: Path | str, inputs: Iterable[Path | str] = (), force: bool = False,
-                 what: str = 'output') -> Path:
-    """Refuse an output that would destroy an input, or an existing one without ``force``.
+                 what: str = 'output', suffixes: tuple[str, ...] = ()) -> Path:
+    """Check an output before any work: the one output rule of every verb that writes.
 
-    ``out`` may not equal, contain, or lie inside any of ``inputs`` (symlinks resolved), and
-    an existing ``out`` needs ``force``. Returns ``out`` as a :class:`Path`.
+    ``out`` may not equal, contain, or lie inside any of ``inputs`` (symlinks resolved); an
+    existing ``out`` needs ``force``; a FIFO, a device or a socket is never replaced, even
+    with ``force``; with ``suffixes``, the name must end in one of them (the format written:
+    PNG bytes are never written to ``.pdf``). Returns ``out`` as a :class:`Path`.
 
     Raises:
-        OutputError: with a message naming both paths and the fix.
+        OutputError: with a message naming the path(s) and the fix.
     """
     from gaze_object_detector.core.errors import OutputError
 
     out = Path(out)
+    if suffixes and out.suffix.lower() not in suffixes:
+        raise OutputError(f'{what} {out}: the file must end in {" or ".join(suffixes)} '
+                          '(the format written)')
+    refuse_special(out, what)
     real_out = _resolved(out)
     for source in inputs:
         real_in = _resolved(source)
@@ -209,3 +248,48 @@ def check_output(out: Path | str, inputs: Iterable[Path | str] = (), force: bool
     if (out.exists() or out.is_symlink()) and not force:
         raise OutputError(f'{what} {out} already exists (use --force to replace it)')
     return out
+
+
+def check_outputs(outputs: dict[str, tuple[Path | str | None, tuple[str, ...]]],
+                  inputs: Iterable[Path | str] = (), force: bool = False) -> None:
+    """:func:`check_output` for each of a verb's outputs, and no two of them the same file.
+
+    ``outputs``: option name (``--out``) -> (path or None when not given, allowed suffixes).
+    """
+    from gaze_object_detector.core.errors import OutputError
+
+    inputs = list(inputs)
+    seen: dict[Path, str] = {}
+    for option, (path, suffixes) in outputs.items():
+        if path is None:
+            continue
+        check_output(path, inputs, force, option, suffixes)
+        real = _resolved(path)
+        if real in seen:
+            raise OutputError(f'{option} {path} is also {seen[real]}: give each output its '
+                              'own file')
+        seen[real] = option
+
+
+@contextlib.contextmanager
+def atomic_files(paths: Iterable[Path | str], mode: str = 'wb') -> Iterator[list[IO[Any]]]:
+    """Open :func:`atomic_file` temporaries for several outputs; all are renamed or none.
+
+    A verb's outputs are written together or not at all: if writing any of them fails, every
+    temporary is removed and no output is touched (the renames at the end follow one another
+    with nothing in between that can fail but the rename itself).
+    """
+    with contextlib.ExitStack() as stack:
+        handles = [stack.enter_context(atomic_file(p, mode)) for p in paths]
+        yield handles
+
+
+@contextlib.contextmanager
+def output_handle(target: Path | str | IO[Any], mode: str = 'wb') -> Iterator[IO[Any]]:
+    """A writer's output: ``target`` itself if it is an open file (from :func:`atomic_files`),
+    else :func:`atomic_file` of the path."""
+    if hasattr(target, 'write'):
+        yield target   # type: ignore[misc]
+        return
+    with atomic_file(target, mode) as fh:   # type: ignore[arg-type]
+        yield fh

@@ -8,7 +8,9 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 import contextlib
+import os
 from pathlib import Path
+import stat
 import subprocess
 
 from gaze_object_detector.cli.main import main
@@ -85,3 +87,85 @@ def test_read_only_output_leaves_nothing(tmp_path: Path,
                      '--minutes', '0.2', '--subjects', '1']) == 1
         _one_error_line(capsys, str(mnt), 'Read-only file system')
         assert list(mnt.iterdir()) == []
+
+
+def _fifo(path: Path) -> Path:
+    os.mkfifo(path)
+    return path
+
+
+@pytest.mark.parametrize('verb', ['predict', 'train', 'features', 'learning-curve', 'demo'])
+def test_special_file_output_is_refused_even_with_force(verb: str, dataset: Path,
+                                                        tmp_path: Path,
+                                                        capsys: pytest.CaptureFixture[str]
+                                                        ) -> None:
+    """A FIFO as the output (as /dev/null would be): one error line, the FIFO unchanged.
+
+    The check comes before any work, so the learning-curve and demo cases run nothing.
+    """
+    from gaze_object_detector.resources import default_bundle_path
+
+    bundle = str(default_bundle_path(3))
+    suffix = {'predict': '.csv', 'train': '.npz', 'features': '.npz',
+              'learning-curve': '.png', 'demo': '.png'}[verb]
+    out = str(_fifo(tmp_path / f'out{suffix}'))
+    args = {'predict': ['predict', bundle, str(dataset), '--out', out],
+            'train': ['train', str(dataset), '--window', '100', '--grid', '5', '--out', out],
+            'features': ['features', str(dataset), '--window', '100', '--grid', '5',
+                         '--out', out],
+            'learning-curve': ['learning-curve', bundle, '--out', out, '--no-progress'],
+            'demo': ['demo', '--plot', out, '--quiet']}[verb]
+    capsys.readouterr()
+    assert main([*args, '--force']) == 1
+    _one_error_line(capsys, out, 'FIFO', 'not a regular file')
+    assert stat.S_ISFIFO(os.stat(out).st_mode)
+    assert sorted(p.name for p in tmp_path.iterdir()) == [Path(out).name]
+
+
+@pytest.mark.parametrize('option', ['--out', '--json'])
+def test_learning_curve_keeps_existing_files_and_names_formats(option: str, tmp_path: Path,
+                                                               capsys: pytest.CaptureFixture[str]
+                                                               ) -> None:
+    """learning-curve: an existing file needs --force; a suffix it does not write is refused."""
+    from gaze_object_detector.resources import default_bundle_path
+
+    bundle = str(default_bundle_path(3))
+    gaze = tmp_path / 'gaze.csv'
+    gaze.write_text('t_ns,x,y,z\n')
+    rows = tmp_path / 'rows.json'
+    rows.write_text('[]')
+    base = ['learning-curve', bundle, '--no-progress']
+    cases = [({'--out': tmp_path / 'a.png', '--json': rows}, 'already exists'),
+             ({'--out': tmp_path / 'a.png', '--json': gaze}, 'must end in .json'),
+             ({'--out': gaze}, '.png'),
+             ({'--out': tmp_path / 'a.pdf'}, 'must end in .png'),
+             ({'--out': tmp_path / 'a.png', '--json': tmp_path / 'a.png'}, 'must end in .json'),
+             ({'--out': tmp_path / 'a', '--json': tmp_path / 'a.json'}, 'must end in .png')]
+    for paths, words in cases:
+        if option not in paths:
+            continue
+        argv = [*base, *(x for k, v in paths.items() for x in (k, str(v)))]
+        capsys.readouterr()
+        assert main(argv) == 1, argv
+        _one_error_line(capsys, words)
+    assert gaze.read_text() == 't_ns,x,y,z\n' and rows.read_text() == '[]'
+    assert sorted(p.name for p in tmp_path.iterdir()) == ['gaze.csv', 'rows.json']
+
+
+def test_demo_keeps_existing_files(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """demo --overlay/--plot/--json: an existing file needs --force (checked before the run)."""
+    gaze = tmp_path / 'gaze.png'
+    gaze.write_bytes(b'a recording file')
+    for option in ('--overlay', '--plot'):
+        capsys.readouterr()
+        assert main(['demo', option, str(gaze), '--quiet']) == 1
+        _one_error_line(capsys, str(gaze), 'already exists', '--force')
+    capsys.readouterr()
+    assert main(['demo', '--json', str(gaze), '--quiet']) == 1
+    _one_error_line(capsys, 'must end in .json')
+    capsys.readouterr()
+    assert main(['demo', '--plot', str(tmp_path / 'p.png'), '--json', str(tmp_path / 'p.png'),
+                 '--quiet']) == 1
+    _one_error_line(capsys, 'must end in .json')
+    assert gaze.read_bytes() == b'a recording file'
+    assert sorted(p.name for p in tmp_path.iterdir()) == ['gaze.png']

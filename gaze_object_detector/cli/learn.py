@@ -169,7 +169,10 @@ def _add_learning_curve(sub: argparse._SubParsersAction) -> None:
                    help=f'adapt --folds ({DEFAULT_FOLDS})')
     p.add_argument('--jobs', type=JOBS, default=1, help='simulation processes (joblib)')
     p.add_argument('--out', type=Path, required=True, help='figure (.png)')
-    p.add_argument('--json', type=Path, default=None, help='also write every row as JSON')
+    p.add_argument('--json', type=Path, default=None,
+                   help='also write every row as JSON (.json)')
+    p.add_argument('--force', action='store_true',
+                   help='replace an existing --out / --json (never a FIFO or a device)')
     p.add_argument('--no-progress', action='store_true')
     p.set_defaults(func=_run_learning_curve)
 
@@ -280,14 +283,14 @@ def _run_adapt(args: argparse.Namespace) -> int:
 def _run_learning_curve(args: argparse.Namespace) -> int:
     import json
 
-    from gaze_object_detector._fs import atomic_write_bytes, check_output
+    from gaze_object_detector._fs import atomic_files, check_outputs
     from gaze_object_detector.learning.adapt import DEFAULT_WEIGHT
     from gaze_object_detector.learning.curve import (curve_table, CurveSizes, learning_curve,
                                                      plot_curve)
 
-    for path in (args.out, args.json):
-        if path is not None:
-            check_output(path, [args.bundle], force=True, what='output')
+    outputs = [path for path in (args.out, args.json) if path is not None]
+    check_outputs({'--out': (args.out, ('.png',)), '--json': (args.json, ('.json',))},
+                  [args.bundle], args.force)
     sizes = CurveSizes(args.source_recordings, args.source_minutes, CurveSizes().subjects,
                        args.test_recordings, args.test_minutes, args.repeats)
     rows = learning_curve(args.bundle, args.source, args.target, args.minutes,
@@ -299,9 +302,11 @@ def _run_learning_curve(args: argparse.Namespace) -> int:
              f'{sizes.test_minutes:g} min; {sizes.repeats} adaptation recordings per length)')
     print(title.replace('\n', ' '))
     print(curve_table(rows))
-    print(f'learning-curve: wrote {plot_curve(rows, args.out, title)}')
-    if args.json is not None:
-        atomic_write_bytes(args.json, json.dumps(rows, indent=1).encode())
+    with atomic_files(outputs) as handles:   # both or neither
+        plot_curve(rows, handles[0], title)
+        if args.json is not None:
+            handles[1].write(json.dumps(rows, indent=1).encode())
+    print('learning-curve: wrote ' + ', '.join(str(p) for p in outputs))
     return 0
 
 

@@ -172,6 +172,9 @@ def _add_bag_commands(sub: argparse._SubParsersAction) -> None:
                    help='draw the first 10 s of the first bag: gaze, the published box, flag '
                         'and score on a synthetic scene (the ground-truth box on grey); '
                         '.png: the first frame showing all of them')
+    p.add_argument('--force', action='store_true',
+                   help='replace an existing --plot / --json / --overlay (never a FIFO or a '
+                        'device)')
     p.add_argument('--quiet', action='store_true', help='no progress line')
     p.set_defaults(func=_run_demo)
 
@@ -230,21 +233,30 @@ def _run_replay(args: argparse.Namespace) -> int:
 
 
 def _run_demo(args: argparse.Namespace) -> int:
+    from gaze_object_detector._fs import atomic_files, check_outputs
     from gaze_object_detector.ros import demo
-    from gaze_object_detector.ros.demo_overlay import check_overlay_path, write_overlay
+    from gaze_object_detector.ros.demo_overlay import (check_overlay_path, SUFFIXES,
+                                                       write_overlay)
 
+    # Every output is checked now, not after the run, and written together or not at all.
+    given = {'--plot': args.plot, '--json': args.json, '--overlay': args.overlay}
+    check_outputs({'--plot': (args.plot, ('.png',)), '--json': (args.json, ('.json',)),
+                   '--overlay': (args.overlay, SUFFIXES)},
+                  [*(args.bag or []), *([args.model] if args.model else [])], args.force)
     if args.overlay:
-        check_overlay_path(args.overlay)   # a bad name fails now, not after the run
+        check_overlay_path(args.overlay)   # PyAV for an MP4, Pillow
     result = demo.run_demo(bags=args.bag, model=args.model, rate=args.rate,
                            eval_rate_hz=args.eval_rate, domain_id=args.domain_id,
                            progress=not args.quiet)
     print(result.summary())
-    if args.plot:
-        print(f'plot: {demo.plot_result(result, args.plot)}')
-    if args.json:
-        print(f'json: {demo.write_json(result, args.json)}')
-    if args.overlay:
-        print(f'overlay: {write_overlay(result, args.overlay)}')
+    writers = {'--plot': demo.plot_result, '--json': demo.write_json,
+               '--overlay': write_overlay}
+    chosen = [(option, path) for option, path in given.items() if path is not None]
+    with atomic_files([path for _, path in chosen]) as handles:
+        for (option, path), fh in zip(chosen, handles):
+            writers[option](result, path, out=fh)   # type: ignore[operator]
+    for option, path in chosen:
+        print(f'{option[2:]}: {path}')
     return 0
 
 

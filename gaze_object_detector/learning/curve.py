@@ -17,7 +17,7 @@ from collections.abc import Callable, Sequence
 import dataclasses
 import math
 from pathlib import Path
-from typing import Any, TYPE_CHECKING
+from typing import Any, IO, TYPE_CHECKING
 
 from gaze_object_detector.core.errors import ModelError
 from gaze_object_detector.core.metrics import binary_metrics
@@ -189,14 +189,18 @@ def curve_table(rows: Sequence[dict[str, Any]]) -> str:
     return '\n'.join(lines)
 
 
-def plot_curve(rows: Sequence[dict[str, Any]], path: Path | str, title: str) -> Path:
-    """Frame AUC against target minutes, one line per weight, the goal dashed (PNG)."""
+def plot_curve(rows: Sequence[dict[str, Any]], path: Path | str | IO[bytes],
+               title: str) -> Path | IO[bytes]:
+    """Frame AUC against target minutes, one line per weight, the goal dashed (PNG).
+
+    ``path``: a file name, or a binary file open for writing (``_fs.atomic_files``).
+    """
     import matplotlib
 
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
 
-    from gaze_object_detector._fs import atomic_file
+    from gaze_object_detector._fs import output_handle
 
     groups = _groups(rows)
     start = [g for (w, m), g in groups.items() if m == 0]
@@ -218,8 +222,9 @@ def plot_curve(rows: Sequence[dict[str, Any]], path: Path | str, title: str) -> 
     ax.set_title(title, fontsize=9)
     ax.legend(fontsize=8, loc='lower right')
     fig.tight_layout()
-    path = Path(path)
-    with atomic_file(path, 'wb') as fh:
-        fig.savefig(fh, format='png', dpi=100)
-    plt.close(fig)
+    try:
+        with output_handle(path if hasattr(path, 'write') else Path(path)) as fh:
+            fig.savefig(fh, format='png', dpi=100)
+    finally:
+        plt.close(fig)
     return path

@@ -15,8 +15,9 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import IO
 
-from gaze_object_detector._fs import atomic_file
+from gaze_object_detector._fs import output_handle
 from gaze_object_detector.core.errors import OutputError
 from gaze_object_detector.data.simulate.scene import render_scene
 from gaze_object_detector.render import codec
@@ -103,10 +104,11 @@ def check_overlay_path(path: Path | str) -> object | None:
 
 
 def write_overlay(result: DemoResult, path: Path | str, seconds: float = 10.0,
-                  fps: float = 10.0, scale: float = 0.5) -> Path:
+                  fps: float = 10.0, scale: float = 0.5, out: IO[bytes] | None = None) -> Path:
     """Write the overlay of the demo's first bag as a GIF, an MP4 or a PNG still; return the path.
 
     The still is the first complete frame of the whole bag (``seconds`` is for GIF and MP4).
+    ``out``: write into this open file instead (``_fs.atomic_files``); ``path`` names it.
 
     Raises:
         OutputError: Another suffix, nothing to draw, or MP4 without PyAV.
@@ -124,17 +126,17 @@ def write_overlay(result: DemoResult, path: Path | str, seconds: float = 10.0,
                           f'{result.bags[0]}')
     if still:
         pil = codec.require_pillow()
-        with atomic_file(path, 'wb') as fh:
+        with output_handle(path if out is None else out) as fh:
             pil.fromarray(frames[0]).save(fh, format='PNG')   # type: ignore[attr-defined]
         return path
     if av is None:
         pil = codec.require_pillow()
         images = [pil.fromarray(f) for f in frames]   # type: ignore[attr-defined]
-        with atomic_file(path, 'wb') as fh:
+        with output_handle(path if out is None else out) as fh:
             images[0].save(fh, format='GIF', save_all=True, append_images=images[1:],
                            duration=int(round(1000 / fps)), loop=0)
         return path
-    with atomic_file(path, 'wb') as fh:
+    with output_handle(path if out is None else out) as fh:
         _write_mp4(av, fh, frames, fps)
     return path
 

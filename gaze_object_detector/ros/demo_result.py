@@ -13,9 +13,9 @@ import dataclasses
 import json
 import math
 from pathlib import Path
-from typing import Any
+from typing import Any, IO
 
-from gaze_object_detector._fs import atomic_file, atomic_write_bytes
+from gaze_object_detector._fs import output_handle
 from gaze_object_detector.core.metrics import binary_metrics, pooled_flips_per_minute
 import numpy as np
 
@@ -208,15 +208,20 @@ class DemoResult:
                 + ('' if smooth is None else f', tau_s / hysteresis: {smooth}'))
 
 
-def write_json(result: DemoResult, path: Path | str) -> Path:
-    """Write the metrics and every received/ground-truth list as JSON (atomically)."""
+def write_json(result: DemoResult, path: Path | str, out: IO[bytes] | None = None) -> Path:
+    """Write the metrics and every received/ground-truth list as JSON (atomically).
+
+    ``out``: write into this open file instead (``_fs.atomic_files``); ``path`` names it.
+    """
     path = Path(path)
     data: dict[str, Any] = {'metrics': result.metrics()}
     for field in dataclasses.fields(result):
         value = getattr(result, field.name)
         data[field.name] = value.tolist() if isinstance(value, np.ndarray) else value
     text = json.dumps(data, default=lambda v: None if math.isnan(v) else v).replace('NaN', 'null')
-    return atomic_write_bytes(path, text.encode())
+    with output_handle(path if out is None else out) as fh:
+        fh.write(text.encode())
+    return path
 
 
 def _shade_phases(axes: Any, offset: np.ndarray, result: DemoResult) -> None:
@@ -252,8 +257,11 @@ def _plot_title(result: DemoResult) -> str:
             f'{d["truth_flips_per_min"]:.1f})\nwhole run: {whole}')
 
 
-def plot_result(result: DemoResult, path: Path | str) -> Path:
-    """Plot the published (filtered) flag, its score and box centres vs ground truth (PNG)."""
+def plot_result(result: DemoResult, path: Path | str, out: IO[bytes] | None = None) -> Path:
+    """Plot the published (filtered) flag, its score and box centres vs ground truth (PNG).
+
+    ``out``: write into this open file instead (``_fs.atomic_files``); ``path`` names it.
+    """
     import matplotlib
 
     matplotlib.use('Agg')
@@ -297,7 +305,7 @@ def plot_result(result: DemoResult, path: Path | str) -> Path:
     fig.suptitle(_plot_title(result), fontsize=10)
     fig.tight_layout()
     try:
-        with atomic_file(path, 'wb') as fh:
+        with output_handle(path if out is None else out) as fh:
             fig.savefig(fh, format='png', dpi=100)
     finally:
         plt.close(fig)
