@@ -255,6 +255,10 @@ OPTIONS = (
     (['bench', 'heatmap', '--seed'], lambda v: 0 <= v < 2**32),
     (['adapt', 'B', 'DS', '--out', 'n.npz', '--jobs'], lambda v: v == -1 or 1 <= v <= 1024),
     (['learning-curve', 'B', '--minutes'], lambda v: 0 <= v <= 600),
+    (['learning-curve', 'B', '--out', 'c.png', '--source-minutes'], lambda v: 0 < v <= 600),
+    (['learning-curve', 'B', '--out', 'c.png', '--test-minutes'], lambda v: 0 < v <= 600),
+    (['predict', 'B', 'DS', '--out', 'p.csv', '--max-bundle-mb'],
+     lambda v: round(v * 1e6) >= 1 and v <= 1e6),
 )
 VALUES = st.one_of(st.sampled_from(HUGE + ('2', '0.5', '1', '100', '101', '-1', '0x10')),
                    st.integers(-2**80, 2**80).map(str),

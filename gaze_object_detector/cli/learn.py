@@ -6,14 +6,11 @@ import argparse
 from pathlib import Path
 import sys
 
-from gaze_object_detector.cli.args import (add_feature_args, feature_config, positive_float,
+from gaze_object_detector.cli.args import (add_feature_args, feature_config,
                                            positive_int, split_methods)
-from gaze_object_detector.core.ranges import (FOLDS, FOLDS_OR_OFF, JOBS, MEGABYTES, NumberRule,
-                                              SEED, UNIT)
+from gaze_object_detector.core.ranges import (FOLDS, FOLDS_OR_OFF, JOBS, MEGABYTES, MINUTES,
+                                              MINUTES_OR_ZERO, SEED, UNIT)
 from gaze_object_detector.learning.registry import CLASSIFIERS, PRESETS, REGRESSORS
-
-#: Minutes of target data per point of the learning curve (0 = the unadapted bundle).
-CURVE_MINUTES = NumberRule(0, 600)
 
 
 def _add_learning_commands(sub: argparse._SubParsersAction) -> None:
@@ -156,15 +153,15 @@ def _add_learning_curve(sub: argparse._SubParsersAction) -> None:
                    help='the scenario the one-scenario bundle is trained on (walk)')
     p.add_argument('--target', choices=list(SCENARIOS), default='tabletop',
                    help='the unseen scenario adapted to and tested on (tabletop)')
-    p.add_argument('--minutes', type=CURVE_MINUTES, nargs='+', default=[0, 1, 2, 5])
+    p.add_argument('--minutes', type=MINUTES_OR_ZERO, nargs='+', default=[0, 1, 2, 5])
     p.add_argument('--weights', type=positive_int, nargs='+', default=None,
                    help='user weights to compare (default: adapt --weight default)')
     p.add_argument('--repeats', type=positive_int, default=d.repeats,
                    help=f'adaptation recordings per length (new subjects; {d.repeats})')
     p.add_argument('--source-recordings', type=positive_int, default=d.source_recordings)
-    p.add_argument('--source-minutes', type=positive_float, default=d.source_minutes)
+    p.add_argument('--source-minutes', type=MINUTES, default=d.source_minutes)
     p.add_argument('--test-recordings', type=positive_int, default=d.test_recordings)
-    p.add_argument('--test-minutes', type=positive_float, default=d.test_minutes)
+    p.add_argument('--test-minutes', type=MINUTES, default=d.test_minutes)
     p.add_argument('--folds', type=positive_int, default=DEFAULT_FOLDS,
                    help=f'adapt --folds ({DEFAULT_FOLDS})')
     p.add_argument('--jobs', type=JOBS, default=1, help='simulation processes (joblib)')
@@ -315,7 +312,7 @@ def _run_predict(args: argparse.Namespace) -> int:
     from gaze_object_detector.learning.training import predict_csv
 
     pred = predict_csv(args.bundle, args.dataset, args.out,
-                       max_bytes=int(args.max_bundle_mb * 1e6), force=args.force,
+                       max_bytes=round(args.max_bundle_mb * 1e6), force=args.force,
                        threshold=args.threshold,
                        allow_resolution_mismatch=args.allow_resolution_mismatch,
                        warn=lambda line: print(f'warning: {line}', file=sys.stderr))
@@ -329,7 +326,7 @@ def _run_bundle(args: argparse.Namespace) -> int:
     from gaze_object_detector.core.errors import BundleError
     from gaze_object_detector.resources import default_bundle_path
 
-    max_bytes = int(args.max_bundle_mb * 1e6)
+    max_bytes = round(args.max_bundle_mb * 1e6)
     if args.write_checksum:
         if not args.bundle:
             raise BundleError('bundle --write-checksum: give the bundle file')

@@ -100,8 +100,9 @@ FOLDS = NumberRule(2, 100, integer=True)
 FOLDS_OR_OFF = NumberRule(2, 100, integer=True, extra=(0,))
 #: Parallel jobs (joblib): a count, or -1 for every CPU.
 JOBS = NumberRule(1, 1024, integer=True, extra=(-1,))
-#: Bundle size limits in MB.
-MEGABYTES = NumberRule(0, 1e6, lo_open=True)
+#: Bundle size limits in MB: at least one byte (a smaller limit would be 0 bytes, which
+#: readers took for 'no limit given' and replaced by the default).
+MEGABYTES = NumberRule(1e-6, 1e6)
 #: Probabilities, confidences, operating thresholds.
 UNIT = NumberRule(0, 1)
 #: Pixel margins.
@@ -119,3 +120,5 @@ DOMAIN_ID = NumberRule(0, 232, integer=True)
 EVAL_RATE_HZ = NumberRule(0.001, 10000, extra=(0,))
 #: Minutes of one simulated recording (at most 10 h: 7.2 million gaze samples at 200 Hz).
 MINUTES = NumberRule(0, 600, lo_open=True)
+#: Minutes of target data per point of the learning curve (0 = the unadapted bundle).
+MINUTES_OR_ZERO = NumberRule(0, MINUTES.hi)
