@@ -302,3 +302,104 @@ print('ok')
     proc = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                           timeout=120)
     assert proc.returncode == 0 and proc.stdout.strip() == 'ok', proc.stderr
+
+
+def _png_chunk(kind: bytes, data: bytes) -> bytes:
+    import struct
+    import zlib
+
+    return (struct.pack('>I', len(data)) + kind + data
+            + struct.pack('>I', zlib.crc32(kind + data) & 0xffffffff))
+
+
+def bad_pngs() -> dict[str, bytes]:
+    """PNGs Pillow rejects with SyntaxError, DecompressionBombError, or that are too large."""
+    import struct
+    import zlib
+
+    sig = b'\x89PNG\r\n\x1a\n'
+    pixels = zlib.compress(b''.join(b'\0' + b'\x80' * 12 for _ in range(4)))
+
+    def header(w: int, h: int) -> bytes:
+        return _png_chunk(b'IHDR', struct.pack('>IIBBBBB', w, h, 8, 2, 0, 0, 0))
+
+    return {'broken PNG': sig + header(4, 4) + _png_chunk(b'IDAT', pixels[:5])
+            + b'\0\0\0\x05\x01\x02\x03\x04' + pixels[5:] + b'\0' * 8,
+            'DecompressionBombError': sig + header(100000, 100000) + _png_chunk(b'IEND', b''),
+            'are not decoded': sig + header(9000, 9000) + _png_chunk(b'IEND', b'')}
+
+
+def test_decode_guard_turns_every_decoder_failure_into_image_error() -> None:
+    """SyntaxError ('broken PNG'), DecompressionBombError, a huge header: all ImageError."""
+    for words, data in bad_pngs().items():
+        with pytest.raises(codec.ImageError, match=words):
+            codec.decode_jpeg(data)
+
+
+def test_trail_far_outside_is_clipped_to_the_image() -> None:
+    """A gaze sample at 1e9 px: the trail given to Pillow stays within the image's margin."""
+    from gaze_object_detector.render.overlay import trail_runs
+
+    bounds = (-10.0, -10.0, 330.0, 250.0)
+    trail = np.array([[40.0, 200.0], [120.0, 200.0], [1e9, 200.0], [120.0, 100.0],
+                      [-1e9, -1e9], [math.nan, 0.0], [5.0, 5.0], [6.0, 6.0]])
+    runs = trail_runs(trail, bounds)
+    assert runs[0][:3] == [(40.0, 200.0), (120.0, 200.0), (330.0, 200.0)]
+    assert runs[-1] == [(5.0, 5.0), (6.0, 6.0)]
+    for run in runs:
+        for x, y in run:
+            assert bounds[0] <= x <= bounds[2] and bounds[1] <= y <= bounds[3], (x, y)
+    scene = np.full((240, 320, 3), 90, np.uint8)
+    out = draw_overlay(scene, OverlayContent(trail, (1e9, 1e9), (150.0, 100.0, 1e9, 1e9),
+                                             True, 0.9))
+    assert tuple(out[200, 300]) == TRAIL and tuple(out[140, 150]) == BOX
+    assert tuple(out[100, 200]) == BOX and tuple(out[180, 200]) == (90, 90, 90)
+
+
+def test_overlay_node_survives_frames_pillow_rejects() -> None:
+    """Compressed frames that Pillow rejects are dropped; the next good frame is drawn."""
+    import rclpy
+    from geometry_msgs.msg import PointStamped
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import qos_profile_sensor_data
+    from sensor_msgs.msg import CompressedImage, Image
+
+    from gaze_object_detector.ros.overlay_node import SceneOverlay
+    from gaze_object_detector.ros.scene_video import compressed_message
+
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=(os.getpid() * 17) % 80 + 102)
+    got: list[Image] = []
+    executor = SingleThreadedExecutor(context=context)
+    try:
+        overlay = SceneOverlay(context=context)
+        io = rclpy.create_node('io', context=context)
+        io.create_subscription(Image, 'scene_overlay', got.append, 10)
+        pub = io.create_publisher(CompressedImage, 'scene_image/compressed',
+                                  qos_profile_sensor_data)
+        pub_gaze = io.create_publisher(PointStamped, 'gaze', qos_profile_sensor_data)
+        for node in (overlay, io):
+            executor.add_node(node)
+        thread = threading.Thread(target=executor.spin, daemon=True)
+        thread.start()
+        deadline = time.monotonic() + 20
+        while pub.get_subscription_count() < 1 or pub_gaze.get_subscription_count() < 1:
+            assert time.monotonic() < deadline
+            time.sleep(0.01)
+        bad = list(bad_pngs().values())
+        good = codec.encode_jpeg(_noise(40, 60, 3), 90)
+        for k, data in enumerate([*bad, good]):
+            pub.publish(compressed_message(data, (k + 1) * MS, 'cam'))
+            time.sleep(0.05)
+        gaze = PointStamped()
+        gaze.header.stamp.nanosec = 10 * MS
+        gaze.point.x = gaze.point.y = math.nan
+        while len(got) < 1 or overlay.bad_frames < len(bad):
+            pub_gaze.publish(gaze)
+            assert time.monotonic() < deadline, (len(got), overlay.bad_frames)
+            time.sleep(0.05)
+        assert got[0].header.stamp.nanosec == (len(bad) + 1) * MS
+        assert overlay._worker.is_alive()
+    finally:
+        executor.shutdown(timeout_sec=1.0)
+        rclpy.try_shutdown(context=context)

@@ -67,19 +67,32 @@ def from_rgb(rgb: np.ndarray, encoding: str = 'bgr8') -> bytes:
     raise ImageError(f'cannot write image encoding {encoding!r} (use bgr8 or rgb8)')
 
 
+#: Most pixels of a compressed image that is decoded (8K, 7680 x 4320: 100 MB as RGB); a
+#: larger header is refused before any pixel is decoded.
+MAX_DECODE_PIXELS = 7680 * 4320
+
+
 def decode_jpeg(data: bytes | bytearray | memoryview) -> np.ndarray:
-    """Decode a JPEG (or PNG) into an RGB array.
+    """Decode a JPEG (or PNG) into an RGB array: the one decode guard of every image.
 
     Raises:
-        ImageError: Not an image Pillow can read, or Pillow is missing.
+        ImageError: Not an image Pillow can read (whatever Pillow raises for it: OSError,
+            SyntaxError for a broken PNG, DecompressionBombError, ...), more than
+            :data:`MAX_DECODE_PIXELS` pixels, or Pillow is missing.
     """
     pil = require_pillow()
     try:
         with pil.open(io.BytesIO(bytes(data))) as img:   # type: ignore[attr-defined]
+            width, height = img.size
+            if width * height > MAX_DECODE_PIXELS:
+                raise ImageError(f'compressed image of {len(data)} bytes is {width}x{height} '
+                                 f'pixels: more than {MAX_DECODE_PIXELS:_} are not decoded')
             return np.asarray(img.convert('RGB'))
-    except (OSError, ValueError) as err:
+    except ImageError:
+        raise
+    except Exception as err:  # noqa: B902 - a decoder's every failure is a bad image
         raise ImageError(f'compressed image of {len(data)} bytes cannot be decoded: '
-                         f'{err}') from None
+                         f'{type(err).__name__}: {err}') from None
 
 
 def encode_jpeg(rgb: np.ndarray, quality: int = 85) -> bytes:

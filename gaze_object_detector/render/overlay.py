@@ -62,14 +62,50 @@ def _font(size: int) -> object:
         return ImageFont.load_default()
 
 
-def _runs(trail: np.ndarray) -> list[list[tuple[float, float]]]:
-    """Split the trail at invalid samples into runs of at least two points."""
+Bounds = tuple[float, float, float, float]
+
+
+def _clip(p: tuple[float, float], q: tuple[float, float], bounds: Bounds
+          ) -> tuple[tuple[float, float], tuple[float, float]] | None:
+    """The part of segment ``p``-``q`` inside ``bounds`` (Liang-Barsky), or None."""
+    (x0, y0), (x1, y1) = p, q
+    dx, dy = x1 - x0, y1 - y0
+    lo, hi = 0.0, 1.0
+    for step, room in ((-dx, x0 - bounds[0]), (dx, bounds[2] - x0),
+                       (-dy, y0 - bounds[1]), (dy, bounds[3] - y0)):
+        if step == 0:
+            if room < 0:
+                return None
+            continue
+        t = room / step
+        if step < 0:
+            lo = max(lo, t)
+        else:
+            hi = min(hi, t)
+        if lo > hi:
+            return None
+    return (x0 + lo * dx, y0 + lo * dy), (x0 + hi * dx, y0 + hi * dy)
+
+
+def trail_runs(trail: np.ndarray, bounds: Bounds) -> list[list[tuple[float, float]]]:
+    """Split the trail into runs of at least two points: at invalid samples, and at ``bounds``.
+
+    Every segment is clipped to ``bounds`` (the image and a margin), so a sample far outside
+    (1e9 px) costs what one on the image costs; what shows on the image is unchanged.
+    """
     runs: list[list[tuple[float, float]]] = [[]]
+    last: tuple[float, float] | None = None
     for x, y in np.asarray(trail, np.float64).reshape(-1, 2).tolist():
-        if math.isfinite(x) and math.isfinite(y):
-            runs[-1].append((x, y))
-        elif runs[-1]:
-            runs.append([])
+        if not (math.isfinite(x) and math.isfinite(y)):
+            last = None
+            continue
+        if last is not None:
+            part = _clip(last, (x, y), bounds)
+            if part is not None:
+                if not runs[-1] or runs[-1][-1] != part[0]:
+                    runs.append([part[0]])
+                runs[-1].append(part[1])
+        last = (x, y)
     return [run for run in runs if len(run) >= 2]
 
 
@@ -86,15 +122,22 @@ def draw_overlay(rgb: np.ndarray, content: OverlayContent) -> np.ndarray:
     img = Image.fromarray(np.ascontiguousarray(rgb, np.uint8))
     draw = ImageDraw.Draw(img)
     draw.fontmode = '1'   # crisp text: every glyph pixel is TEXT
-    for run in _runs(content.trail):
+    ring, dot = 8 * scale, max(3 * scale, 2.0)
+    # Everything is drawn clipped to the image and a margin wider than any stroke or ring:
+    # a coordinate far outside (1e9 px) draws nothing visible, and costs nothing either.
+    edge = 2 * ring + 4 * line
+    bounds = (-edge, -edge, width + edge, height + edge)
+    for run in trail_runs(content.trail, bounds):
         draw.line(run, fill=TRAIL, width=line, joint='curve')
-    if content.box is not None and content.detected is not False:
-        x1, y1, x2, y2 = content.box
+    if content.box is not None and content.detected is not False \
+            and all(math.isfinite(v) for v in content.box):
+        x1, y1, x2, y2 = (min(max(v, lo), hi) for v, lo, hi in zip(
+            content.box, bounds[:2] * 2, bounds[2:] * 2))
         draw.rectangle((min(x1, x2), min(y1, y2), max(x1, x2), max(y1, y2)), outline=BOX,
                        width=max(line, 2))
-    if content.gaze is not None:
+    if content.gaze is not None and bounds[0] <= content.gaze[0] <= bounds[2] \
+            and bounds[1] <= content.gaze[1] <= bounds[3]:
         x, y = content.gaze
-        ring, dot = 8 * scale, max(3 * scale, 2.0)
         draw.ellipse((x - ring, y - ring, x + ring, y + ring), outline=GAZE, width=line)
         draw.ellipse((x - dot, y - dot, x + dot, y + dot), fill=GAZE)
     font = _font(max(int(round(12 * scale)), 10))

@@ -161,19 +161,23 @@ class SceneOverlay(Node):
             item = self._work.get()
             if item is None:
                 return
-            t, (msg, decode), content = item
             try:
-                rgb = decode(msg)
+                self._draw(*item)
             except codec.ImageError as err:
                 self._bad(str(err))
-                continue
-            frame_id = msg.header.frame_id
-            drawn = draw_overlay(rgb, content)
-            self._pub.publish(scene_video.image_message(drawn[:, :, ::-1], 'bgr8', t, frame_id))
-            if self._pub_jpeg is not None:
-                self._pub_jpeg.publish(scene_video.compressed_message(
-                    codec.encode_jpeg(drawn, self.jpeg_quality), t, frame_id))
-            self.frames_out += 1
+            except Exception as err:  # noqa: B902 - one bad frame never ends the drawing
+                self._bad(f'{type(err).__name__}: {err}')
+
+    def _draw(self, t: int, frame: tuple[Any, Any], content: Any) -> None:
+        msg, decode = frame
+        rgb = decode(msg)
+        frame_id = msg.header.frame_id
+        drawn = draw_overlay(rgb, content)
+        self._pub.publish(scene_video.image_message(drawn[:, :, ::-1], 'bgr8', t, frame_id))
+        if self._pub_jpeg is not None:
+            self._pub_jpeg.publish(scene_video.compressed_message(
+                codec.encode_jpeg(drawn, self.jpeg_quality), t, frame_id))
+        self.frames_out += 1
 
     def destroy_node(self) -> None:
         """Stop the drawing thread, then destroy the node."""
