@@ -52,7 +52,7 @@ def default_mode(path: Path, folder: bool = False) -> None:
 
 
 def special_file(path: Path | str) -> str | None:
-    """What ``path`` is if it exists and is neither a regular file nor a folder, else None.
+    """Return what ``path`` is if it is neither a regular file nor a folder, else None.
 
     A FIFO, a device node or a socket (symlinks followed): no writer may replace one, with
     ``--force`` or without (``--out /dev/null --force`` as root would replace the machine's
@@ -286,8 +286,10 @@ def atomic_files(paths: Iterable[Path | str], mode: str = 'wb') -> Iterator[list
 
 @contextlib.contextmanager
 def output_handle(target: Path | str | IO[Any], mode: str = 'wb') -> Iterator[IO[Any]]:
-    """A writer's output: ``target`` itself if it is an open file (from :func:`atomic_files`),
-    else :func:`atomic_file` of the path."""
+    """Open a writer's output: ``target`` itself if it is an open file, else its atomic file.
+
+    An open file comes from :func:`atomic_files` (several outputs written together).
+    """
     if hasattr(target, 'write'):
         yield target   # type: ignore[misc]
         return

@@ -126,7 +126,7 @@ def test_special_file_output_is_refused_even_with_force(verb: str, dataset: Path
 def test_learning_curve_keeps_existing_files_and_names_formats(option: str, tmp_path: Path,
                                                                capsys: pytest.CaptureFixture[str]
                                                                ) -> None:
-    """learning-curve: an existing file needs --force; a suffix it does not write is refused."""
+    """The learning curve: an existing file needs --force; a suffix not written is refused."""
     from gaze_object_detector.resources import default_bundle_path
 
     bundle = str(default_bundle_path(3))
@@ -153,7 +153,7 @@ def test_learning_curve_keeps_existing_files_and_names_formats(option: str, tmp_
 
 
 def test_demo_keeps_existing_files(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    """demo --overlay/--plot/--json: an existing file needs --force (checked before the run)."""
+    """The demo outputs: an existing file needs --force (checked before the run)."""
     gaze = tmp_path / 'gaze.png'
     gaze.write_bytes(b'a recording file')
     for option in ('--overlay', '--plot'):

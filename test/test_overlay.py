@@ -313,7 +313,7 @@ def _png_chunk(kind: bytes, data: bytes) -> bytes:
 
 
 def bad_pngs() -> dict[str, bytes]:
-    """PNGs Pillow rejects with SyntaxError, DecompressionBombError, or that are too large."""
+    """Return PNGs Pillow rejects (SyntaxError, DecompressionBombError) or that are too large."""
     import struct
     import zlib
 
@@ -330,7 +330,7 @@ def bad_pngs() -> dict[str, bytes]:
 
 
 def test_decode_guard_turns_every_decoder_failure_into_image_error() -> None:
-    """SyntaxError ('broken PNG'), DecompressionBombError, a huge header: all ImageError."""
+    """Broken PNG (SyntaxError), DecompressionBombError, a huge header: all ImageError."""
     for words, data in bad_pngs().items():
         with pytest.raises(codec.ImageError, match=words):
             codec.decode_jpeg(data)

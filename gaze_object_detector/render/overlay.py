@@ -67,7 +67,7 @@ Bounds = tuple[float, float, float, float]
 
 def _clip(p: tuple[float, float], q: tuple[float, float], bounds: Bounds
           ) -> tuple[tuple[float, float], tuple[float, float]] | None:
-    """The part of segment ``p``-``q`` inside ``bounds`` (Liang-Barsky), or None."""
+    """Return the part of segment ``p``-``q`` inside ``bounds`` (Liang-Barsky), or None."""
     (x0, y0), (x1, y1) = p, q
     dx, dy = x1 - x0, y1 - y0
     lo, hi = 0.0, 1.0
