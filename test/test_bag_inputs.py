@@ -180,3 +180,27 @@ def test_fuzz_a_flipped_summary_byte_reads_back_equal_or_is_a_bag_error(
         assert str(err).startswith(f'{folder}: ')
     else:
         assert_same(got, rec)
+
+
+@pytest.mark.parametrize('key, value', [('width', 'missing'), ('width', '0'), ('width', 'NaN'),
+                                        ('width', '100000'), ('height', '-5'),
+                                        ('height', '"wide"')])
+def test_bag_scene_size_is_read_by_one_validated_reader(tmp_path, key, value):
+    """The bag's stored width/height: replay --scene-video, demo and convert name it."""
+    import re
+
+    path = bag.write_bag(make_recording(), tmp_path / 'bags')
+    meta = path / 'metadata.yaml'
+    text = meta.read_text()
+    field = r'"width":\d+,' if key == 'width' else r'"height":\d+,'
+    text = re.sub(field, '' if value == 'missing' else f'"{key}":{value},', text, count=1)
+    meta.write_text(text)
+    before = digest(path)
+    out = tmp_path / 'out'
+    for args in (('replay', path, '--scene-video', '--rate', '0', '--wait-for', '0',
+                  '--quiet'),
+                 ('demo', '--bag', path, '--quiet'),
+                 ('convert', '--from', 'bag', path, '--out', out)):
+        done = run(*args)
+        assert_one_error(done, str(path), repr(key))
+        assert digest(path) == before and not out.exists()

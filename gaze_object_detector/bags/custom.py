@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from gaze_object_detector.core.errors import BagError
+from gaze_object_detector.core.ranges import SIDE_PX
 import numpy as np
 
 CUSTOM_KEY = 'gaze_object_detector.recording'
@@ -45,13 +46,30 @@ def encode(recording_id: str, width: int, height: int, subject: str, labels: Seq
 
 
 def decode(text: str, path: Path) -> dict[str, Any]:
-    """Parse the custom-data JSON of the bag at ``path`` into a dict (BagError if it is not)."""
+    """Parse and check the custom-data JSON of the bag at ``path``: the one reader of it.
+
+    ``replay --scene-video``, ``demo`` and ``convert --from bag`` all read the bag's stored
+    recording fields here: ``recording_id`` and ``subject`` strings, ``width`` and ``height``
+    integers in ``core.ranges.SIDE_PX``.
+
+    Raises:
+        BagError: not JSON, not an object, or a field missing or out of range (named).
+    """
     try:
         meta = json.loads(text)
     except (json.JSONDecodeError, RecursionError) as err:
         raise BagError(f'{path}: custom data {CUSTOM_KEY!r} is not JSON: {err}') from err
     if not isinstance(meta, dict):
         raise BagError(f'{path}: custom data {CUSTOM_KEY!r} is not a JSON object')
+    for key in ('recording_id', 'subject'):
+        if not isinstance(meta.get(key), str):
+            raise _bad(path, key, 'missing' if key not in meta else
+                       f'{str(meta[key])[:40]!r} is not a string')
+    for key in ('width', 'height'):
+        if key not in meta:
+            raise _bad(path, key, 'missing (the scene size in pixels)')
+        if not SIDE_PX.allows(meta[key]):
+            raise _bad(path, key, f'{str(meta[key])[:40]} is not {SIDE_PX.describe()}')
     return meta
 
 

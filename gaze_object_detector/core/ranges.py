@@ -109,6 +109,9 @@ UNIT = NumberRule(0, 1)
 PIXELS = NumberRule(0, 65536)
 #: Scene image sides in pixels (``data.recording.MAX_SIDE_PX``).
 SIDE_PX = NumberRule(1, 65536, integer=True)
+#: Pixels of one scene image that is rendered or decoded (8K, 7680 x 4320: 100 MB as RGB).
+#: Larger is refused before any memory is taken (a bag's 100000 x 100000 asked for 28 GiB).
+SCENE_PIXELS = NumberRule(1, 7680 * 4320, integer=True)
 #: Number of the first scene frame in an annotation file (usually 0 or 1).
 FRAME_BASE = NumberRule(0, 2 ** 31, integer=True)
 #: Fraction of simulated frames with an object.
@@ -119,6 +122,8 @@ DOMAIN_ID = NumberRule(0, 232, integer=True)
 #: (``core.detector.schedule_problem``'s rule).
 EVAL_RATE_HZ = NumberRule(0.001, 10000, extra=(0,))
 #: Minutes of one simulated recording (at most 10 h: 7.2 million gaze samples at 200 Hz).
-MINUTES = NumberRule(0, 600, lo_open=True)
+#: The simulator's own rule too (``data.simulate.simulation.check_parameters``), so every
+#: minutes option (simulate, learning-curve) is refused by argparse, naming the option.
+MINUTES = NumberRule(0.1, 600)
 #: Minutes of target data per point of the learning curve (0 = the unadapted bundle).
-MINUTES_OR_ZERO = NumberRule(0, MINUTES.hi)
+MINUTES_OR_ZERO = NumberRule(MINUTES.lo, MINUTES.hi, extra=(0,))

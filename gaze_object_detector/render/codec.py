@@ -8,6 +8,7 @@ from __future__ import annotations
 import io
 
 from gaze_object_detector.core.errors import GazeDetectorError
+from gaze_object_detector.core.ranges import SCENE_PIXELS
 import numpy as np
 
 try:
@@ -67,9 +68,9 @@ def from_rgb(rgb: np.ndarray, encoding: str = 'bgr8') -> bytes:
     raise ImageError(f'cannot write image encoding {encoding!r} (use bgr8 or rgb8)')
 
 
-#: Most pixels of a compressed image that is decoded (8K, 7680 x 4320: 100 MB as RGB); a
+#: Most pixels of a compressed image that is decoded (``core.ranges.SCENE_PIXELS``); a
 #: larger header is refused before any pixel is decoded.
-MAX_DECODE_PIXELS = 7680 * 4320
+MAX_DECODE_PIXELS = int(SCENE_PIXELS.hi)
 
 
 def decode_jpeg(data: bytes | bytearray | memoryview) -> np.ndarray:

@@ -134,6 +134,9 @@ class SyntheticSceneVideo:
         from gaze_object_detector.bags import format as bag_format
         from rclpy.serialization import deserialize_message
 
+        from gaze_object_detector.data.simulate.scene import check_scene_size
+
+        check_scene_size(width, height)
         codec.require_pillow()
         self._bag = bag_format
         self._decode = deserialize_message

@@ -9,7 +9,10 @@ no model ever sees it.
 from __future__ import annotations
 
 import math
+import numbers
 
+from gaze_object_detector.core.errors import GazeDetectorError
+from gaze_object_detector.core.ranges import SCENE_PIXELS
 import numpy as np
 
 #: Background grey and the object's fill and edge (RGB).
@@ -18,13 +21,27 @@ OBJECT_FILL = (70, 110, 170)
 OBJECT_EDGE = (40, 60, 100)
 
 
+def check_scene_size(width: object, height: object) -> None:
+    """Raise GazeDetectorError unless ``width`` x ``height`` is a scene image we can hold."""
+    if not (isinstance(width, numbers.Integral) and isinstance(height, numbers.Integral)
+            and not isinstance(width, bool) and not isinstance(height, bool)
+            and width > 0 and height > 0):
+        raise GazeDetectorError(f'scene image {str(width)[:20]} x {str(height)[:20]}: the '
+                                'sides must be positive integers')
+    SCENE_PIXELS.check(int(width) * int(height), f'scene image {width} x {height} pixels')
+
+
 def render_scene(width: int, height: int,
                  box: tuple[float, float, float, float] | None = None) -> np.ndarray:
     """Return an RGB ``uint8`` image (height, width, 3): grey, with ``box`` filled if given.
 
     The box (x1, y1, x2, y2, pixels) is clipped to the image; a box that is not finite or
     lies outside is not drawn.
+
+    Raises:
+        GazeDetectorError: ``width`` x ``height`` outside ``core.ranges.SCENE_PIXELS``.
     """
+    check_scene_size(width, height)
     img = np.empty((int(height), int(width), 3), np.uint8)
     img[:] = BACKGROUND
     if box is None or not all(math.isfinite(v) for v in box):

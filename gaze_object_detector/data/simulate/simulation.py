@@ -13,6 +13,7 @@ import math
 from typing import Any
 
 from gaze_object_detector.core.errors import SimulationError
+from gaze_object_detector.core.ranges import MINUTES
 from gaze_object_detector.data.recording import Recording
 from gaze_object_detector.data.simulate import gaze
 from gaze_object_detector.data.simulate.camera import Camera, camera, DEFAULT_CAMERA
@@ -84,7 +85,7 @@ def check_parameters(minutes: Any, object_share: Any, options: dict[str, Any]) -
     if not 0.0 <= float(merged['outdoor_fraction']) <= 1.0:
         value = merged['outdoor_fraction']
         raise SimulationError(f'outdoor_fraction must be in [0, 1], got {value!r}')
-    _number(minutes, 'minutes', 0.1, math.inf, 'a number >= 0.1')
+    _number(minutes, 'minutes', MINUTES.lo, MINUTES.hi, MINUTES.describe())
     _number(object_share, 'object_share', 0.0, 1.0, 'in [0, 1]')
     seconds = float(minutes) * 60.0
     free = seconds - 2 * SCENARIOS[merged['scenario']].protocol_seconds(seconds)
