@@ -247,6 +247,46 @@ def check_order(times: np.ndarray, lines: Sequence[int], path: Path, column: str
                          f'{times[i - 1]}); rows must be in time order')
 
 
+#: The scene frame time columns of a world timestamps CSV, in nanoseconds first.
+NS_TIME_COLUMN = 'timestamp [ns]'
+#: Seconds columns: Pupil Player's ``# timestamps [seconds]`` (and any ``... [seconds]``).
+SECONDS_MARK = '[seconds]'
+
+
+def scene_frame_times(path: Path | str, seconds: bool = True) -> np.ndarray:
+    """Read the scene frame times of a world timestamps CSV: the one rule of its columns.
+
+    ``timestamp [ns]`` if present; else (with ``seconds``) the column named ``... [seconds]``
+    (Pupil Player's ``# timestamps [seconds]``), never another column taken for seconds. At
+    least one frame, in strictly increasing time order.
+
+    Raises:
+        RecordingError: no such column (the columns found are named), no frame (a header
+            only), or times out of order; with the file and line.
+    """
+    table = CsvTable(path)
+    if not table.fields:
+        raise RecordingError(f'{table.path}:1: no header')
+    marked = [f for f in table.fields if SECONDS_MARK in f]
+    if table.has(NS_TIME_COLUMN):
+        col = NS_TIME_COLUMN
+        frames, lines = table.times(col)
+    elif seconds and marked:
+        col = marked[0]
+        lines = [line for line, _ in table.rows]
+        frames = np.asarray([seconds_to_ns(v, table.path, line, col) for v, line
+                             in zip(table.floats(col), lines)], dtype=np.int64)
+    else:
+        allowed = repr(NS_TIME_COLUMN) + (" or '# timestamps [seconds]'" if seconds else '')
+        raise RecordingError(f'{table.path}:1: no scene frame time column: expected '
+                             f'{allowed}, found {table.fields}'[:400])
+    if not len(frames):
+        raise RecordingError(f'{table.path}: no scene frames (only a header): a recording '
+                             'needs at least one')
+    check_order(frames, lines, table.path, col)
+    return frames
+
+
 def _no_constant(name: str) -> float:
     raise ValueError(f'{name} is not standard JSON')
 

@@ -17,7 +17,8 @@ from gaze_object_detector.core.errors import RecordingError
 from gaze_object_detector.core.ranges import SIDE_PX
 from gaze_object_detector.data.importers.base import ImportResult
 from gaze_object_detector.data.importers.box_csv import add_box_arguments, attach_boxes
-from gaze_object_detector.data.readers import check_order, CsvTable, present, read_json_object
+from gaze_object_detector.data.readers import (check_order, CsvTable, present, read_json_object,
+                                               scene_frame_times)
 from gaze_object_detector.data.recording import (PUPIL_INVISIBLE_RESOLUTION, PUPIL_NEON_RESOLUTION,
                                                  Recording)
 import numpy as np
@@ -92,9 +93,7 @@ def read_pupil_cloud(export_dir: Path | str, recording_id: str | None = None,
         if off.any():
             dropped.append(f'{int(off.sum())} gaze sample(s) with worn = 0: kept as invalid '
                            'samples')
-    world = CsvTable(export_dir / 'world_timestamps.csv', [TIME])
-    frames, lines = world.times(TIME)
-    check_order(frames, lines, world.path, TIME)
+    frames = scene_frame_times(export_dir / 'world_timestamps.csv', seconds=False)
     if resolution is None:
         is_neon = 'module_serial_number' in info or 'Neon' in str(info.get('frame_name', ''))
         resolution = PUPIL_NEON_RESOLUTION if is_neon else PUPIL_INVISIBLE_RESOLUTION

@@ -21,7 +21,8 @@ from gaze_object_detector.core.ranges import SIDE_PX, UNIT
 from gaze_object_detector.data.importers.base import ImportResult
 from gaze_object_detector.data.importers.box_csv import add_box_arguments, attach_boxes
 from gaze_object_detector.data.importers.pupil_cloud import add_naming_arguments, safe_id
-from gaze_object_detector.data.readers import check_order, CsvTable, seconds_to_ns
+from gaze_object_detector.data.readers import (check_order, CsvTable, scene_frame_times,
+                                               seconds_to_ns)
 from gaze_object_detector.data.recording import MAX_SCENE_FRAMES, Recording
 import numpy as np
 
@@ -98,18 +99,7 @@ def _gaze(path: Path, resolution: tuple[int, int], min_confidence: float,
 def _frames(world_timestamps: Path | str | None, t: np.ndarray,
             scene_rate_hz: float) -> np.ndarray:
     if world_timestamps is not None:
-        table = CsvTable(world_timestamps)
-        if not table.fields:
-            raise RecordingError(f'{world_timestamps}:1: no header')
-        col = 'timestamp [ns]' if table.has('timestamp [ns]') else table.fields[0]
-        if 'ns' in col:
-            frames, lines = table.times(col)
-        else:
-            lines = [line for line, _ in table.rows]
-            frames = np.asarray([seconds_to_ns(v, table.path, line, col) for v, line
-                                 in zip(table.floats(col), lines)], dtype=np.int64)
-        check_order(frames, lines, table.path, col)
-        return frames
+        return scene_frame_times(world_timestamps)
     if not len(t):
         return np.zeros(0, np.int64)
     period = 1e9 / scene_rate_hz

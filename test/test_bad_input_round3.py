@@ -1,0 +1,124 @@
+"""The third adversarial run's classes (issue #29), reproduced through the real entry points.
+
+Importer time columns (D12), Ctrl-C at start-up and a second SIGINT while shutting down
+(D11 and the launch fault). The output, range, bag, overlay and lifecycle classes live
+beside the code they exercise: test_output_faults.py and test_fs.py (D1, D2, D14 outputs),
+test_fuzz_recordings.py (D4, D14 sizes), test_bag_inputs.py (D10), test_overlay.py (D5,
+D13), test_lifecycle.py (D6, D7 and the unactivated timer).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import time
+
+from gaze_object_detector.data.recording import read_dataset
+from test_bad_input_classes import one_error, run, write_csv
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _core_export(folder: Path, world_header: list[str], world_rows: list[list[object]]
+                 ) -> Path:
+    write_csv(folder / 'gaze_positions.csv', ['gaze_timestamp', 'norm_pos_x', 'norm_pos_y',
+                                              'confidence'],
+              [[100 + k / 100, 0.5, 0.5, 0.9] for k in range(200)])
+    write_csv(folder / 'world_timestamps.csv', world_header, world_rows)
+    return folder
+
+
+def test_d12_seconds_column_is_found_by_name_not_position(tmp_path: Path) -> None:
+    """pts first, '# timestamps [seconds]' second: the frames are at the seconds, not pts."""
+    export = _core_export(tmp_path / 'core', ['pts', '# timestamps [seconds]'],
+                          [[k * 512, f'{100 + k / 30:f}'] for k in range(40)])
+    rc, err = run(['import', 'pupil-core', export / 'gaze_positions.csv', '--resolution',
+                   '1280', '720', '--world-timestamps', export / 'world_timestamps.csv',
+                   '--out', tmp_path / 'out'])
+    assert rc == 0, err
+    rec = read_dataset(tmp_path / 'out')[0]
+    assert abs(rec.frame_t[0] / 1e9 - 100.0) < 1e-6 and len(rec.frame_t) == 40
+    assert abs((rec.frame_t[1] - rec.frame_t[0]) / 1e9 - 1 / 30) < 1e-6
+
+
+@pytest.mark.parametrize('header, rows, words', [
+    (['pts'], [[512], [1024]], ["no scene frame time column", "'pts'"]),
+    (['# timestamps [seconds]'], [], ['no scene frames (only a header)']),
+])
+def test_d12_world_timestamps_without_times_or_frames(tmp_path: Path, header, rows,
+                                                      words) -> None:
+    """No time column to read, or a header only: one error naming the file, nothing written."""
+    export = _core_export(tmp_path / 'core', header, rows)
+    one_error(['import', 'pupil-core', export / 'gaze_positions.csv', '--resolution', '1280',
+               '720', '--world-timestamps', export / 'world_timestamps.csv', '--out',
+               tmp_path / 'out'], 'world_timestamps.csv', *words, inputs=(export,))
+    assert not (tmp_path / 'out').exists()
+
+
+def test_d12_pupil_cloud_header_only_world_timestamps(tmp_path: Path) -> None:
+    """pupil-cloud with a header-only world_timestamps.csv is an error, not 0 frames."""
+    import shutil
+
+    export = tmp_path / 'export'
+    shutil.copytree(ROOT / 'test' / 'data' / 'pupil_invisible_example', export)
+    world = export / 'world_timestamps.csv'
+    world.write_text(world.read_text().splitlines()[0] + '\n')
+    one_error(['import', 'pupil-cloud', export, '--out', tmp_path / 'out'],
+              'world_timestamps.csv', 'no scene frames', inputs=(export,))
+    assert not (tmp_path / 'out').exists()
+
+
+def _env() -> dict[str, str]:
+    return {**os.environ, 'ROS_DOMAIN_ID': str(150 + os.getpid() % 50),
+            'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'PYTHONUNBUFFERED': '1'}
+
+
+def _entry(name: str, *args: str) -> subprocess.Popen[str]:
+    code = ('import sys; from gaze_object_detector.cli import entry; '
+            f"print('entry', flush=True); sys.exit(entry.{name}())")
+    return subprocess.Popen([sys.executable, '-c', code, *args], env=_env(), text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+
+
+@pytest.mark.parametrize('name, args, code', [
+    ('gaze_object_detector', ('bundle',), 130),
+    ('detector', (), 0),
+])
+def test_d11_ctrl_c_while_starting_is_quiet(name: str, args: tuple[str, ...], code: int) -> None:
+    """SIGINT at several moments of the start-up (imports, init): no traceback, the code.
+
+    From the console script's first line on (what a generated script runs: the package's
+    two-line ``__init__`` and cli/entry.py before it, which Python cannot guard), the
+    moments spread over the imports of the verb and rclpy.init; whatever the process is
+    doing then, the run ends without a traceback.
+    """
+    for delay in (0.0, 0.05, 0.15, 0.3, 0.6):
+        proc = _entry(name, *args)
+        assert proc.stdout.readline() == 'entry\n'
+        time.sleep(delay)   # not an assertion: where in the start-up the signal lands
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=60)
+        assert 'Traceback' not in err and 'KeyboardInterrupt' not in err, (delay, err)
+        assert proc.returncode in (code, 0), (delay, proc.returncode, err)
+
+
+def test_second_sigint_while_shutting_down_is_ignored() -> None:
+    """Two SIGINTs 2 ms apart (a terminal's Ctrl-C and launch's): no traceback, exit 0."""
+    for _ in range(3):
+        proc = _entry('detector')
+        seen = ''
+        deadline = time.monotonic() + 60
+        while 'model ' not in seen and proc.poll() is None:
+            assert time.monotonic() < deadline, seen
+            seen += proc.stderr.readline()
+        proc.send_signal(signal.SIGINT)
+        time.sleep(0.002)
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=60)
+        assert proc.returncode == 0, seen + err
+        assert 'Traceback' not in seen + err and 'KeyboardInterrupt' not in err, err
