@@ -122,3 +122,41 @@ def test_second_sigint_while_shutting_down_is_ignored() -> None:
         out, err = proc.communicate(timeout=60)
         assert proc.returncode == 0, seen + err
         assert 'Traceback' not in seen + err and 'KeyboardInterrupt' not in err, err
+
+
+def _group_alive(pgid: int) -> list[str]:
+    """Processes of the process group ``pgid`` that are still running (not zombies)."""
+    alive = []
+    for stat_file in Path('/proc').glob('[0-9]*/stat'):
+        try:
+            fields = stat_file.read_text().rsplit(')', 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[2]) == pgid and fields[0] != 'Z':
+            alive.append(stat_file.parent.name)
+    return alive
+
+
+def test_d11_ctrl_c_in_jobs_2_is_quiet_and_leaves_no_worker(tmp_path: Path) -> None:
+    """Ctrl-C to the whole group (as a terminal sends it) while --jobs 2 workers compute."""
+    assert run(['simulate', '--out', tmp_path / 'ds', '--recordings', '2', '--minutes', '0.5',
+                '--subjects', '1'])[0] == 0
+    proc = subprocess.Popen(
+        [sys.executable, '-m', 'gaze_object_detector.cli.main', 'evaluate',
+         str(tmp_path / 'ds'), '--methods', 'clf:knn', 'clf:tree', '--windows', '100', '200',
+         '--grids', '5', '10', '20', '--dims', '2', '3', '--cv', '2', '--group-by', 'none',
+         '--jobs', '2', '--out', str(tmp_path / 'ev'), '--no-progress'],
+        env=_env(), text=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        start_new_session=True)
+    deadline = time.monotonic() + 120
+    while len(_group_alive(proc.pid)) < 2:   # the parent and a worker (maybe starting)
+        assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read()
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGINT)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert 'Traceback' not in err and err.strip().splitlines()[-1] == 'interrupted', err
+    deadline = time.monotonic() + 30
+    while _group_alive(proc.pid):
+        assert time.monotonic() < deadline, _group_alive(proc.pid)
+        time.sleep(0.1)

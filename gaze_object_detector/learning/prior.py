@@ -135,13 +135,11 @@ def simulated_windows(entries: Sequence[dict[str, Any]], config: FeatureConfig,
 
     ``tick`` is called as each recording is done.
     """
-    from joblib import delayed, Parallel
-
     from gaze_object_detector.core.labels import LabelledWindows
+    from gaze_object_detector.learning.runner import parallel
 
     parts = []
-    run = Parallel(n_jobs=jobs, return_as='generator')
-    for part in run(delayed(_entry_windows)(e, config, protocol_phases) for e in entries):
+    for part in parallel(_entry_windows, [(e, config, protocol_phases) for e in entries], jobs):
         parts.append(part)
         if tick:
             tick()

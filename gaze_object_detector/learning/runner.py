@@ -23,6 +23,7 @@ import contextlib
 import dataclasses
 import json
 from pathlib import Path
+import signal
 import time
 import traceback
 from typing import Any, Generic, NamedTuple, Protocol, TypeVar
@@ -61,6 +62,7 @@ class GridTask(Protocol):
 
 
 T = TypeVar('T', bound=GridTask)
+R = TypeVar('R')
 
 
 @dataclasses.dataclass(frozen=True)
@@ -194,12 +196,60 @@ def run_grid(grid: Grid[T], jobs: int = 1, scheduler: str | None = None,
 
 def joblib_results(grid: Grid[T], jobs: int) -> Iterator[dict[str, Any]]:
     """Results on this machine: a configuration's cache first, then its tasks in parallel."""
-    from joblib import delayed, Parallel
-
     for group in by_config(grid.todo).values():
         grid.prepare(group[0])
-        runner = Parallel(n_jobs=jobs, return_as='generator_unordered')
-        yield from runner(delayed(grid.run)(t) for t in group)
+        yield from parallel(grid.run, [(t,) for t in group], jobs, ordered=False)
+
+
+def parallel(function: Callable[..., R], calls: Sequence[tuple[Any, ...]], jobs: int,
+             ordered: bool = True) -> Iterator[R]:
+    """``function(*args)`` for each of ``calls`` in ``jobs`` joblib processes, as they finish.
+
+    The one way the package runs local worker processes. A Ctrl-C is the parent's alone:
+    the workers ignore SIGINT (a terminal sends it to each of them too, which printed a
+    KeyboardInterrupt traceback per worker), and when the parent is interrupted (or the
+    caller stops early) the workers are killed, not left for loky to reuse.
+    """
+    from joblib import delayed, Parallel
+
+    if jobs == 1:
+        for args in calls:
+            yield function(*args)
+        return
+    runner = Parallel(n_jobs=jobs, return_as='generator' if ordered else 'generator_unordered')
+    finished = False
+    try:
+        # The workers start here, with SIGINT blocked: a signal mask is inherited through
+        # fork and exec, so a Ctrl-C while a worker's interpreter starts (before any handler
+        # can exist) no longer kills it with a 'Fatal Python error' traceback.
+        mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        try:
+            results = runner(delayed(_in_worker)(function, *args) for args in calls)
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+        yield from results
+        finished = True
+    finally:
+        if not finished:
+            _kill_workers()
+
+
+def _in_worker(function: Callable[..., R], *args: Any) -> R:
+    import multiprocessing
+
+    if multiprocessing.parent_process() is not None:   # a worker: Ctrl-C is the parent's
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    return function(*args)
+
+
+def _kill_workers() -> None:
+    """Kill joblib's reusable worker processes (an interrupted or abandoned run)."""
+    try:
+        from joblib.externals.loky import get_reusable_executor
+
+        get_reusable_executor().shutdown(wait=True, kill_workers=True)
+    except Exception:  # noqa: B902 - best effort on the way out; the interrupt goes on
+        pass
 
 
 def record(grid: Grid[T], outcome: Outcome[T], tally: Tally) -> None:
