@@ -17,9 +17,8 @@ import sys
 import time
 
 from gaze_object_detector.data.recording import read_dataset
-from test_bad_input_classes import one_error, run, write_csv
-
 import pytest
+from test_bad_input_classes import one_error, run, write_csv
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -34,7 +33,7 @@ def _core_export(folder: Path, world_header: list[str], world_rows: list[list[ob
 
 
 def test_d12_seconds_column_is_found_by_name_not_position(tmp_path: Path) -> None:
-    """pts first, '# timestamps [seconds]' second: the frames are at the seconds, not pts."""
+    """Pupil Core: pts first, '# timestamps [seconds]' second: the frames are at the seconds, not pts."""
     export = _core_export(tmp_path / 'core', ['pts', '# timestamps [seconds]'],
                           [[k * 512, f'{100 + k / 30:f}'] for k in range(40)])
     rc, err = run(['import', 'pupil-core', export / 'gaze_positions.csv', '--resolution',
@@ -125,7 +124,7 @@ def test_second_sigint_while_shutting_down_is_ignored() -> None:
 
 
 def _group_alive(pgid: int) -> list[str]:
-    """Processes of the process group ``pgid`` that are still running (not zombies)."""
+    """Return the processes of the process group ``pgid`` that are still running (not zombies)."""
     alive = []
     for stat_file in Path('/proc').glob('[0-9]*/stat'):
         try:
