@@ -33,7 +33,7 @@ def _core_export(folder: Path, world_header: list[str], world_rows: list[list[ob
 
 
 def test_d12_seconds_column_is_found_by_name_not_position(tmp_path: Path) -> None:
-    """Pupil Core: pts first, '# timestamps [seconds]' second: the frames are at the seconds, not pts."""
+    """Pupil Core: pts first, the seconds column second: frames at the seconds, not pts."""
     export = _core_export(tmp_path / 'core', ['pts', '# timestamps [seconds]'],
                           [[k * 512, f'{100 + k / 30:f}'] for k in range(40)])
     rc, err = run(['import', 'pupil-core', export / 'gaze_positions.csv', '--resolution',
