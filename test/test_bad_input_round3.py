@@ -159,3 +159,35 @@ def test_d11_ctrl_c_in_jobs_2_is_quiet_and_leaves_no_worker(tmp_path: Path) -> N
     while _group_alive(proc.pid):
         assert time.monotonic() < deadline, _group_alive(proc.pid)
         time.sleep(0.1)
+
+
+def test_d14_checksum_that_is_a_fifo_is_not_called_missing(tmp_path: Path) -> None:
+    """A FIFO as BUNDLE.sha256: named as not a regular file (reading it would block)."""
+    import shutil
+
+    from gaze_object_detector.resources import default_bundle_path
+
+    bundle = tmp_path / 'b.npz'
+    shutil.copy(default_bundle_path(2), bundle)
+    os.mkfifo(tmp_path / 'b.npz.sha256')
+    line = one_error(['bundle', bundle], 'b.npz.sha256', 'not a regular file',
+                     inputs=(bundle,))
+    assert 'missing' not in line
+
+
+def test_d14_probe_of_a_window_longer_than_the_probe_says_so(tmp_path: Path) -> None:
+    """bundle --probe with T=1000 (5 s > the 3 s probe): 'n/a' and why; no warning, no nan."""
+    from gaze_object_detector.core.bundle import save_bundle
+    from gaze_object_detector.core.heatmap import FeatureConfig
+    from gaze_object_detector.data.simulate.dataset import simulate_recordings
+    from gaze_object_detector.learning.training import fit_bundle
+
+    recordings = simulate_recordings(n=2, minutes=0.5, subjects=1, seed=5)
+    path = save_bundle(fit_bundle(recordings, FeatureConfig(dims=2, grid=5, window=1000)),
+                       tmp_path / 'long.npz')
+    proc = subprocess.run([sys.executable, '-m', 'gaze_object_detector.cli.main', 'bundle',
+                           str(path), '--probe'], env=_env(), capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert 'Warning' not in proc.stderr and 'warning' not in proc.stderr, proc.stderr
+    assert 'nan' not in proc.stdout and 'longer than the probe' in proc.stdout, proc.stdout

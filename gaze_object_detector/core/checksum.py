@@ -58,6 +58,10 @@ def verify(path: Path | str) -> str:
     side = sidecar_path(path)
     hint = f'`gaze-object-detector bundle --write-checksum {path}`'
     if not side.is_file():
+        if side.exists() or side.is_symlink():   # a FIFO, a device, a folder, a broken link
+            raise BundleError(f'bundle {path}: checksum file {side} is not a regular file '
+                              '(a FIFO, a device, a folder or a broken link); replace it by '
+                              f'the checksum file, e.g. with {hint}')
         raise BundleError(f'bundle {path}: checksum file {side.name} is missing; if you trust '
                           f'the file, create it with {hint}')
     try:

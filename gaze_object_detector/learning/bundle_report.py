@@ -8,6 +8,7 @@ point (its threshold and flag filter: the detector node's defaults). No ROS, no 
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Any
 
@@ -84,13 +85,20 @@ def object_share(bundle: Bundle, kind: str, raw: bool = False, **where: Any) -> 
                                bundle.flag_filter['min_off_s'])
     flags = [p.detection.detected for p in map(detector.push, t.tolist(), *xyz.T.tolist())
              if p.detection is not None]
-    return float(np.mean(flags))
+    return float(np.mean(flags)) if flags else math.nan   # a window longer than the probe
 
 
 def probe_row(path: Path, bundle: Bundle) -> str:
     """Return the probe row of one bundle."""
     shares = {k: (object_share(bundle, k), object_share(bundle, k, raw=True))
               for k in probe.KINDS}
+    if any(math.isnan(v) for s in shares.values() for v in s):
+        seconds = len(probe.stream(probe.KINDS[0], np.random.default_rng(probe.SEED))[0]) \
+            / probe.RATE_HZ
+        return ' | '.join([f'| `{path.name}`', _threshold(bundle), _filter(bundle),
+                           *(['n/a'] * len(shares)),
+                           f'n/a: the window (T={bundle.config.window} samples) is longer '
+                           f'than the probe ({seconds:g} s) |'])
     met = all(probe.meets_goal(k, s[0]) for k, s in shares.items())
     return ' | '.join([f'| `{path.name}`', _threshold(bundle), _filter(bundle),
                        *(f'{100 * s[0]:.1f} % / {100 * s[1]:.1f} %' for s in shares.values()),
