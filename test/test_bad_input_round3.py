@@ -176,7 +176,7 @@ def test_d14_checksum_that_is_a_fifo_is_not_called_missing(tmp_path: Path) -> No
 
 
 def test_d14_probe_of_a_window_longer_than_the_probe_says_so(tmp_path: Path) -> None:
-    """bundle --probe with T=1000 (5 s > the 3 s probe): 'n/a' and why; no warning, no nan."""
+    """The probe with T=1000 (5 s > the 3 s probe): 'n/a' and why; no warning, no nan."""
     from gaze_object_detector.core.bundle import save_bundle
     from gaze_object_detector.core.heatmap import FeatureConfig
     from gaze_object_detector.data.simulate.dataset import simulate_recordings

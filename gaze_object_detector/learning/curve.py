@@ -222,9 +222,10 @@ def plot_curve(rows: Sequence[dict[str, Any]], path: Path | str | IO[bytes],
     ax.set_title(title, fontsize=9)
     ax.legend(fontsize=8, loc='lower right')
     fig.tight_layout()
+    target: Path | IO[bytes] = Path(path) if isinstance(path, (str, Path)) else path
     try:
-        with output_handle(path if hasattr(path, 'write') else Path(path)) as fh:
+        with output_handle(target) as fh:
             fig.savefig(fh, format='png', dpi=100)
     finally:
         plt.close(fig)
-    return path
+    return target

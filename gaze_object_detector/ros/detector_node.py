@@ -35,7 +35,8 @@ from gaze_object_detector.ros.conversions import LegacyMessages, stamp_ns
 from gaze_object_detector.ros.diagnostics import DetectorDiagnostics, NodeStats, Timeline
 from gaze_object_detector.ros.drain import DRAIN_MAX, QueuedMessages
 from gaze_object_detector.ros.harness import run_node
-from gaze_object_detector.ros.parameters import declare_parameter, validate_changes
+from gaze_object_detector.ros.parameters import (declare_parameter, qos_override_problem,
+                                                 validate_changes)
 from geometry_msgs.msg import PointStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
@@ -428,32 +429,6 @@ class DetectorLogic:
             last_input=self._last_input_wall, hardware_id=self._frame_id,
             missing=self._timeline.missing)
         self._pub_diag.publish(self._diagnostics.array(status, self.get_clock().now().to_msg()))
-
-
-#: The values rclpy's QoS overrides allow, per policy (rclpy.qos_overriding_options).
-QOS_OVERRIDE_VALUES = {'reliability': 'reliable, best_effort or system_default',
-                       'history': 'keep_last, keep_all or system_default',
-                       'durability': 'volatile, transient_local or system_default',
-                       'depth': 'an integer in [0, 2**31 - 1] (0 = the default)'}
-
-
-def qos_override_problem(node: Node, err: BaseException) -> str:
-    """Name the ``gaze`` QoS override parameters rclpy rejected (``err``), with what is allowed."""
-    prefix = f"qos_overrides.{node.resolve_topic_name('gaze')}.subscription"
-    given = {name: param.value for name, param
-             in node.get_parameters_by_prefix(prefix).items()}
-    bad = [f'{prefix}.{name}:={value} ({QOS_OVERRIDE_VALUES[name]})'
-           for name, value in sorted(given.items()) if name in QOS_OVERRIDE_VALUES
-           and not _qos_value_ok(name, value)]
-    reason = '; '.join(bad) or f'{type(err).__name__}: {err}'
-    return f'bad QoS override of gaze: {reason}'
-
-
-def _qos_value_ok(policy: str, value: object) -> bool:
-    if policy == 'depth':
-        return isinstance(value, int) and 0 <= value < 2 ** 31
-    allowed = QOS_OVERRIDE_VALUES[policy].replace(' or ', ', ').split(', ')
-    return isinstance(value, str) and value.lower() in allowed
 
 
 class GazeObjectDetector(DetectorLogic, Node):

@@ -64,3 +64,29 @@ def validate_changes(schedule: dict[str, Any], params: list[Parameter]) -> SetPa
     if problem is not None:
         return SetParametersResult(successful=False, reason=problem)
     return SetParametersResult(successful=True)
+
+
+#: The values rclpy's QoS overrides allow, per policy (rclpy.qos_overriding_options).
+QOS_OVERRIDE_VALUES = {'reliability': 'reliable, best_effort or system_default',
+                       'history': 'keep_last, keep_all or system_default',
+                       'durability': 'volatile, transient_local or system_default',
+                       'depth': 'an integer in [0, 2**31 - 1] (0 = the default)'}
+
+
+def qos_override_problem(node: Node, err: BaseException) -> str:
+    """Name the ``gaze`` QoS override parameters rclpy rejected (``err``), with what is allowed."""
+    prefix = f"qos_overrides.{node.resolve_topic_name('gaze')}.subscription"
+    given = {name: param.value for name, param
+             in node.get_parameters_by_prefix(prefix).items()}
+    bad = [f'{prefix}.{name}:={value} ({QOS_OVERRIDE_VALUES[name]})'
+           for name, value in sorted(given.items()) if name in QOS_OVERRIDE_VALUES
+           and not _qos_value_ok(name, value)]
+    reason = '; '.join(bad) or f'{type(err).__name__}: {err}'
+    return f'bad QoS override of gaze: {reason}'
+
+
+def _qos_value_ok(policy: str, value: object) -> bool:
+    if policy == 'depth':
+        return isinstance(value, int) and 0 <= value < 2 ** 31
+    allowed = QOS_OVERRIDE_VALUES[policy].replace(' or ', ', ').split(', ')
+    return isinstance(value, str) and value.lower() in allowed
