@@ -46,7 +46,7 @@ def test_d12_seconds_column_is_found_by_name_not_position(tmp_path: Path) -> Non
 
 
 @pytest.mark.parametrize('header, rows, words', [
-    (['pts'], [[512], [1024]], ["no scene frame time column", "'pts'"]),
+    (['pts'], [[512], [1024]], ['no scene frame time column', "'pts'"]),
     (['# timestamps [seconds]'], [], ['no scene frames (only a header)']),
 ])
 def test_d12_world_timestamps_without_times_or_frames(tmp_path: Path, header, rows,

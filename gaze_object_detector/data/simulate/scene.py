@@ -25,7 +25,7 @@ def check_scene_size(width: object, height: object) -> None:
     """Raise GazeDetectorError unless ``width`` x ``height`` is a scene image we can hold."""
     if not (isinstance(width, numbers.Integral) and isinstance(height, numbers.Integral)
             and not isinstance(width, bool) and not isinstance(height, bool)
-            and width > 0 and height > 0):
+            and int(width) > 0 and int(height) > 0):
         raise GazeDetectorError(f'scene image {str(width)[:20]} x {str(height)[:20]}: the '
                                 'sides must be positive integers')
     SCENE_PIXELS.check(int(width) * int(height), f'scene image {width} x {height} pixels')
