@@ -167,7 +167,9 @@ def test_bad_input_gives_one_error_line_and_writes_nothing(data, tmp_path, capsy
     save_bundle(old, tmp_path / 'old.npz')
     assert 'stores no prior recipe' in _bad(
         ['adapt', str(tmp_path / 'old.npz'), user, '--out', str(out)], capsys)
-    assert 'resolution' in _bad(['adapt', walk, str(data / 'neon'), '--out', str(out)], capsys)
+    line = _bad(['adapt', walk, str(data / 'neon'), '--out', str(out)], capsys)
+    assert 'resolution' in line and walk in line and str(data / 'neon') in line
+    assert 'train' not in line   # adapt's own advice (issue #29 D14)
     assert 'missing' in _bad(['adapt', walk, str(tmp_path / 'missing'), '--out', str(out)],
                              capsys)
     assert '.npz' in _bad(['adapt', walk, user, '--out', str(tmp_path / 'out' / 'x.txt')],

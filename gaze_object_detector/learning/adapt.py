@@ -317,7 +317,7 @@ def adapt_bundle(bundle_path: Path | str, datasets: Sequence[Path | str], out: P
     if not prior_datasets:
         bundle.metadata.setdefault('prior', check_prior(bundle.metadata, where))  # fail early
     recs = read_recordings(list(datasets) if len(datasets) > 1 else datasets[0])
-    user = dataset_windows(recs, bundle.config, recipe.protocol_phases)
+    user = dataset_windows(recs, bundle.config, recipe.protocol_phases, bundle_path, datasets)
     if not len(user):
         raise RecordingError(f'{", ".join(str(d) for d in datasets)}: no scene frame has a '
                              f'full window of {bundle.config.window} samples; nothing to '

@@ -5,7 +5,7 @@ No ROS.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 import csv
 from pathlib import Path
 import time
@@ -175,8 +175,12 @@ def cv_summary(win: LabelledWindows, classifier: str, regressor: str, preset: st
 
 
 def dataset_windows(recs: list[Recording], config: FeatureConfig,
-                    protocol_phases: str = 'drop') -> LabelledWindows:
+                    protocol_phases: str = 'drop', bundle: Path | str | None = None,
+                    datasets: Sequence[Path | str] = ()) -> LabelledWindows:
     """Windows of every recording; one error naming every recording of another resolution.
+
+    ``bundle``: the config is that bundle's (``adapt``, the prior): the error names it, and
+    the ``datasets`` the recordings come from, instead of advising to train.
 
     Raises:
         FeatureConfigError: recordings differ in resolution from the config's.
@@ -185,11 +189,17 @@ def dataset_windows(recs: list[Recording], config: FeatureConfig,
 
     other = [f'{r.recording_id} ({r.width}x{r.height})' for r in recs
              if (r.width, r.height) != (config.width, config.height)]
+    more = f' and {len(other) - 10} more' if len(other) > 10 else ''
+    if other and bundle is not None:
+        where = f' in {", ".join(str(d) for d in datasets)}' if datasets else ''
+        raise FeatureConfigError(
+            f'bundle {bundle} is at resolution {config.width}x{config.height} but recordings '
+            f'{", ".join(other[:10])}{more}{where} are not: give recordings of the '
+            "bundle's camera, or a bundle of theirs")
     if other:
         raise FeatureConfigError(
             f'recordings differ in resolution: {config.width}x{config.height} (from '
-            f'{recs[0].recording_id}) but {", ".join(other[:10])}'
-            f'{f" and {len(other) - 10} more" if len(other) > 10 else ""}; train on one '
+            f'{recs[0].recording_id}) but {", ".join(other[:10])}{more}; train on one '
             'resolution per bundle')
     return labelled_windows(recs, config, protocol_phases)
 
