@@ -254,3 +254,40 @@ def test_bad_qos_override_plain_node_names_it(harness, bundle_path: Path) -> Non
         with pytest.raises(GazeDetectorError, match=f'gaze.subscription.{policy}:={value}'):
             harness(factory=GazeObjectDetector, model_path=str(bundle_path),
                     gaze_qos={policy: value})
+
+
+#: The lifecycle state machine: (state, transition id) -> next state on success.
+_GRAPH = {('unconfigured', Transition.TRANSITION_CONFIGURE): 'inactive',
+          ('unconfigured', Transition.TRANSITION_UNCONFIGURED_SHUTDOWN): 'finalized',
+          ('inactive', Transition.TRANSITION_CLEANUP): 'unconfigured',
+          ('inactive', Transition.TRANSITION_ACTIVATE): 'active',
+          ('inactive', Transition.TRANSITION_INACTIVE_SHUTDOWN): 'finalized',
+          ('active', Transition.TRANSITION_DEACTIVATE): 'inactive',
+          ('active', Transition.TRANSITION_ACTIVE_SHUTDOWN): 'finalized'}
+
+
+def test_fuzz_any_order_of_transitions(harness, bundle_path: Path) -> None:
+    """60 random transition ids (valid, invalid, unknown): answers follow the state machine.
+
+    The node is never ended by a request; outputs exist only while active.
+    """
+    h = harness(factory=LifecycleGazeObjectDetector, model_path=str(bundle_path),
+                min_fill=0.0)
+    m = Managed(h)
+    rng = np.random.default_rng(29)
+    ids = [Transition.TRANSITION_CONFIGURE, Transition.TRANSITION_CLEANUP,
+           Transition.TRANSITION_ACTIVATE, Transition.TRANSITION_DEACTIVATE,
+           Transition.TRANSITION_UNCONFIGURED_SHUTDOWN, Transition.TRANSITION_INACTIVE_SHUTDOWN,
+           Transition.TRANSITION_ACTIVE_SHUTDOWN, 0, 99]
+    weights = np.array([4, 3, 4, 3, 0.2, 0.2, 0.2, 1, 1])
+    state = 'unconfigured'
+    for _ in range(60):
+        transition = int(rng.choice(ids, p=weights / weights.sum()))
+        expected = _GRAPH.get((state, transition))
+        assert m.transition(transition) == (expected is not None), (state, transition)
+        state = expected or state
+        assert m.state() == state
+        assert (h.detector.bundle is not None) == (state in ('inactive', 'active'))
+        assert h.detector._outputs_flow() == (state == 'active')
+        if state == 'finalized':
+            break

@@ -17,6 +17,7 @@ from gaze_object_detector.render import codec
 from gaze_object_detector.render.overlay import (BOX, draw_overlay, GAZE, OverlayContent,
                                                  TEXT, TEXT_BACK, TRAIL)
 from gaze_object_detector.render.pairing import OverlayPairing
+from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
 
@@ -295,6 +296,7 @@ sys.meta_path.insert(0, Block())
 import gaze_object_detector.ros.overlay_node, gaze_object_detector.ros.scene_video
 import gaze_object_detector.data.simulate.scene, gaze_object_detector.ros.bridges.pupil_core
 from gaze_object_detector.render.overlay import draw_overlay, OverlayContent
+from hypothesis import given, settings, strategies as st
 import numpy as np
 draw_overlay(np.zeros((8, 8, 3), np.uint8), OverlayContent(np.zeros((0, 2)), None, None, None))
 print('ok')
@@ -403,3 +405,32 @@ def test_overlay_node_survives_frames_pillow_rejects() -> None:
     finally:
         executor.shutdown(timeout_sec=1.0)
         rclpy.try_shutdown(context=context)
+
+
+@settings(max_examples=200, deadline=None, derandomize=True)
+@given(data=st.one_of(st.binary(max_size=400),
+                      st.tuples(st.sampled_from(['png', 'jpeg']), st.integers(0, 10 ** 6),
+                                st.binary(min_size=1, max_size=8))))
+def test_fuzz_decode_guard_raises_only_image_error(data) -> None:
+    """Random bytes and damaged real PNG / JPEG images: an array, or ImageError, nothing else."""
+    if isinstance(data, tuple):
+        kind, where, junk = data
+        good = bytearray(_encoded(kind))
+        at = where % len(good)
+        good[at:at + len(junk)] = junk
+        data = bytes(good)
+    try:
+        rgb = codec.decode_jpeg(data)
+    except codec.ImageError:
+        return
+    assert rgb.ndim == 3 and rgb.shape[2] == 3
+
+
+def _encoded(kind: str) -> bytes:
+    import io
+
+    from PIL import Image
+
+    out = io.BytesIO()
+    Image.fromarray(_noise(24, 32, 5)).save(out, format=kind.upper())
+    return out.getvalue()
