@@ -231,8 +231,9 @@ def check_output(out: Path | str, inputs: Iterable[Path | str] = (), force: bool
 
     out = Path(out)
     if suffixes and out.suffix.lower() not in suffixes:
-        raise OutputError(f'{what} {out}: the file must end in {" or ".join(suffixes)} '
-                          '(the format written)')
+        names = ', '.join(suffixes[:-1]) + ' or ' + suffixes[-1] if len(suffixes) > 1 \
+            else suffixes[0]
+        raise OutputError(f'{what} {out}: the file must end in {names} (the format written)')
     refuse_special(out, what)
     real_out = _resolved(out)
     for source in inputs:
