@@ -103,7 +103,9 @@ def test_d11_ctrl_c_while_starting_is_quiet(name: str, args: tuple[str, ...], co
         proc.send_signal(signal.SIGINT)
         out, err = proc.communicate(timeout=60)
         assert 'Traceback' not in err and 'KeyboardInterrupt' not in err, (delay, err)
-        assert proc.returncode in (code, 0), (delay, proc.returncode, err)
+        # 0: the command had finished; -SIGINT: the signal came while the interpreter was
+        # exiting (Python gives SIGINT back to the system then): no traceback either way.
+        assert proc.returncode in (code, 0, -signal.SIGINT), (delay, proc.returncode, err)
 
 
 def test_second_sigint_while_shutting_down_is_ignored() -> None:

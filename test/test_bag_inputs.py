@@ -149,7 +149,7 @@ def test_simulate_minutes_has_a_stated_upper_bound(tmp_path, capsys, minutes):
     with pytest.raises(SystemExit) as exit_info:
         main(['simulate', '--out', str(tmp_path / 'ds'), '--minutes', minutes])
     assert exit_info.value.code == 2
-    assert f"argument --minutes: '{minutes}' is not a number in (0, 600]" in \
+    assert f"argument --minutes: '{minutes}' is not a number in [0.1, 600]" in \
         capsys.readouterr().err
     assert not (tmp_path / 'ds').exists()
 
