@@ -108,13 +108,20 @@ def test_d11_ctrl_c_while_starting_is_quiet(name: str, args: tuple[str, ...], co
         assert proc.returncode in (code, 0, -signal.SIGINT), (delay, proc.returncode, err)
 
 
-def test_second_sigint_while_shutting_down_is_ignored() -> None:
+@pytest.mark.parametrize('name, args, ready', [
+    ('detector', (), 'model '),
+    ('pupil_core_bridge', (), 'Pupil Core unavailable'),   # no tracker: it retries, spinning
+    ('scene_overlay', ('--ros-args', '--log-level', 'debug'), 'Initializing wait set'),
+])
+def test_second_sigint_while_shutting_down_is_ignored(name: str, args: tuple[str, ...],
+                                                      ready: str) -> None:
     """Two SIGINTs 2 ms apart (a terminal's Ctrl-C and launch's): no traceback, exit 0."""
     for _ in range(3):
-        proc = _entry('detector')
+        proc = _entry(name, *args)
+        assert proc.stdout.readline() == 'entry\n'
         seen = ''
         deadline = time.monotonic() + 60
-        while 'model ' not in seen and proc.poll() is None:
+        while ready not in seen and proc.poll() is None:
             assert time.monotonic() < deadline, seen
             seen += proc.stderr.readline()
         proc.send_signal(signal.SIGINT)
