@@ -19,7 +19,8 @@ def _add_bench_models(bench: argparse._SubParsersAction) -> None:
     b.add_argument('--grids', type=positive_int, nargs='+', default=None, metavar='G')
     b.add_argument('--dims', type=int, nargs='+', choices=(2, 3), default=[2, 3])
     b.add_argument('--predictions', type=positive_int, default=None)
-    b.add_argument('--out', type=Path, default=None, help='also write the table (Markdown)')
+    b.add_argument('--out', type=Path, default=None, help='also write the table (Markdown, .md)')
+    b.add_argument('--force', action='store_true', help='replace an existing --out')
     b.add_argument('--bundles', type=Path, nargs='*', default=None,
                    help='also time these bundles online (default: the shipped 2D and 3D)')
     b.set_defaults(func=_run_bench_models)
@@ -27,8 +28,10 @@ def _add_bench_models(bench: argparse._SubParsersAction) -> None:
 
 def _run_bench_models(args: argparse.Namespace) -> int:
     from gaze_object_detector.resources import default_bundle_path
+    from gaze_object_detector._fs import atomic_write_text, check_outputs
     from gaze_object_detector.bench.models import bench_bundles, bench_models
 
+    check_outputs({'--out': (args.out, ('.md',))}, args.bundles or [], args.force)
     clf, reg = split_methods(args.methods)
     grids = args.grids or ([10, 30] if args.quick else [10, 20, 30, 40, 50])
     text = bench_models(clf, reg, grids=grids,
@@ -40,7 +43,7 @@ def _run_bench_models(args: argparse.Namespace) -> int:
     text += ''.join('\n\n' + line for line in bench_bundles(bundles))
     print(text)
     if args.out:
-        args.out.write_text(text + '\n')
+        atomic_write_text(args.out, text + '\n')
     return 0
 
 

@@ -127,6 +127,7 @@ def _add_simulate_commands(sub: argparse._SubParsersAction) -> None:
                    help='minutes per simulated recording (5)')
     p.add_argument('--out', type=Path, default=None,
                    help='also write a figure (PNG) here, e.g. docs/figures/simulator_vs_real.png')
+    p.add_argument('--force', action='store_true', help='replace an existing --out')
     p.set_defaults(func=_run_simulate_compare)
 
 
@@ -149,8 +150,11 @@ def _run_simulate(args: argparse.Namespace) -> int:
 
 
 def _run_simulate_compare(args: argparse.Namespace) -> int:
+    from gaze_object_detector._fs import check_outputs
     from gaze_object_detector.data.simulate.compare_real import compare
 
+    check_outputs({'--out': (args.out, ('.png',))}, [args.real] if args.real else [],
+                  args.force)
     real = args.real
     if real is None:
         from gaze_object_detector.resources import SOURCE_ROOT
