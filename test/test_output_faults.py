@@ -94,7 +94,8 @@ def _fifo(path: Path) -> Path:
     return path
 
 
-@pytest.mark.parametrize('verb', ['predict', 'train', 'features', 'learning-curve', 'demo'])
+@pytest.mark.parametrize('verb', ['predict', 'train', 'features', 'learning-curve', 'demo',
+                                  'simulate-compare', 'bench'])
 def test_special_file_output_is_refused_even_with_force(verb: str, dataset: Path,
                                                         tmp_path: Path,
                                                         capsys: pytest.CaptureFixture[str]
@@ -107,14 +108,17 @@ def test_special_file_output_is_refused_even_with_force(verb: str, dataset: Path
 
     bundle = str(default_bundle_path(3))
     suffix = {'predict': '.csv', 'train': '.npz', 'features': '.npz',
-              'learning-curve': '.png', 'demo': '.png'}[verb]
+              'learning-curve': '.png', 'demo': '.png', 'simulate-compare': '.png',
+              'bench': '.md'}[verb]
     out = str(_fifo(tmp_path / f'out{suffix}'))
     args = {'predict': ['predict', bundle, str(dataset), '--out', out],
             'train': ['train', str(dataset), '--window', '100', '--grid', '5', '--out', out],
             'features': ['features', str(dataset), '--window', '100', '--grid', '5',
                          '--out', out],
             'learning-curve': ['learning-curve', bundle, '--out', out, '--no-progress'],
-            'demo': ['demo', '--plot', out, '--quiet']}[verb]
+            'demo': ['demo', '--plot', out, '--quiet'],
+            'simulate-compare': ['simulate-compare', '--out', out],
+            'bench': ['bench', 'models', '--quick', '--out', out]}[verb]
     capsys.readouterr()
     assert main([*args, '--force']) == 1
     _one_error_line(capsys, out, 'FIFO', 'not a regular file')
