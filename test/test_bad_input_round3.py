@@ -200,3 +200,15 @@ def test_d14_probe_of_a_window_longer_than_the_probe_says_so(tmp_path: Path) -> 
     assert proc.returncode == 0, proc.stderr
     assert 'Warning' not in proc.stderr and 'warning' not in proc.stderr, proc.stderr
     assert 'nan' not in proc.stdout and 'longer than the probe' in proc.stdout, proc.stdout
+
+
+@pytest.mark.parametrize('override', ['reliability:=sometimes', 'depth:=-5', 'history:=x'])
+def test_d7_malformed_qos_override_is_one_fatal_line(override: str) -> None:
+    """A standard QoS override rclpy rejects: one [FATAL] line naming it, exit 1, no noise."""
+    proc = _entry('detector', '--ros-args', '-p', f'qos_overrides./gaze.subscription.{override}')
+    assert proc.stdout.readline() == 'entry\n'
+    out, err = proc.communicate(timeout=60)
+    lines = [line for line in err.splitlines() if line.strip() and 'vision_msgs' not in line]
+    assert proc.returncode == 1, err
+    assert len(lines) == 1 and '[FATAL]' in lines[0], err
+    assert f'qos_overrides./gaze.subscription.{override}' in lines[0]

@@ -261,6 +261,9 @@ class DetectorLogic:
             GazeDetectorError: a standard QoS override of ``gaze`` that rclpy rejects, named
                 with its value and what is allowed.
         """
+        problem = qos_override_problem(self)
+        if problem is not None:
+            raise GazeDetectorError(problem)
         events = SubscriptionEventCallbacks(message_lost=self._on_lost)
         try:
             self._gaze_sub = self.create_subscription(
@@ -268,7 +271,7 @@ class DetectorLogic:
                 event_callbacks=events,
                 qos_overriding_options=QoSOverridingOptions.with_default_policies())
         except RuntimeError as err:   # rclpy's own message, or RCLError 'invalid allocator'
-            raise GazeDetectorError(qos_override_problem(self, err)) from None
+            raise GazeDetectorError(str(qos_override_problem(self, err))) from None
         lost_event = QoSSubscriptionEventType.RCL_SUBSCRIPTION_MESSAGE_LOST
         self.lost_event_registered = any(
             handler.event_type == lost_event for handler in self._gaze_sub.event_handlers)

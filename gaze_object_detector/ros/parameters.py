@@ -73,14 +73,27 @@ QOS_OVERRIDE_VALUES = {'reliability': 'reliable, best_effort or system_default',
                        'depth': 'an integer in [0, 2**31 - 1] (0 = the default)'}
 
 
-def qos_override_problem(node: Node, err: BaseException) -> str:
-    """Name the ``gaze`` QoS override parameters rclpy rejected (``err``), with what is allowed."""
+def qos_override_problem(node: Node, err: BaseException | None = None) -> str | None:
+    """Name the ``gaze`` QoS override parameters that are malformed, with what is allowed.
+
+    Before the subscription exists (``err`` None) the overrides are read from what the node
+    was given (rclpy's ``_parameter_overrides``: a bad depth would otherwise make rcl print
+    its error state before failing); after rclpy rejected one (``err``), from the declared
+    parameters. None when nothing is wrong (and no ``err``).
+    """
     prefix = f"qos_overrides.{node.resolve_topic_name('gaze')}.subscription"
-    given = {name: param.value for name, param
-             in node.get_parameters_by_prefix(prefix).items()}
+    if err is None:
+        overrides = getattr(node, '_parameter_overrides', {})
+        given = {name[len(prefix) + 1:]: param.value for name, param in overrides.items()
+                 if name.startswith(prefix + '.')}
+    else:
+        given = {name: param.value for name, param
+                 in node.get_parameters_by_prefix(prefix).items()}
     bad = [f'{prefix}.{name}:={value} ({QOS_OVERRIDE_VALUES[name]})'
            for name, value in sorted(given.items()) if name in QOS_OVERRIDE_VALUES
            and not _qos_value_ok(name, value)]
+    if not bad and err is None:
+        return None
     reason = '; '.join(bad) or f'{type(err).__name__}: {err}'
     return f'bad QoS override of gaze: {reason}'
 
