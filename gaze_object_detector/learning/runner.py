@@ -208,7 +208,9 @@ def parallel(function: Callable[..., R], calls: Sequence[tuple[Any, ...]], jobs:
     The one way the package runs local worker processes. A Ctrl-C is the parent's alone:
     the workers ignore SIGINT (a terminal sends it to each of them too, which printed a
     KeyboardInterrupt traceback per worker), and when the parent is interrupted (or the
-    caller stops early) the workers are killed, not left for loky to reuse.
+    caller stops early) the workers are shut down, not left for loky to reuse: each ends
+    after its current task (killing them mid-task made loky's resource tracker print
+    leaked-semaphore warnings).
     """
     from joblib import delayed, Parallel
 
@@ -231,7 +233,7 @@ def parallel(function: Callable[..., R], calls: Sequence[tuple[Any, ...]], jobs:
         finished = True
     finally:
         if not finished:
-            _kill_workers()
+            _stop_workers()
 
 
 def _in_worker(function: Callable[..., R], *args: Any) -> R:
@@ -242,12 +244,12 @@ def _in_worker(function: Callable[..., R], *args: Any) -> R:
     return function(*args)
 
 
-def _kill_workers() -> None:
-    """Kill joblib's reusable worker processes (an interrupted or abandoned run)."""
+def _stop_workers() -> None:
+    """Shut joblib's reusable worker processes down (an interrupted or abandoned run)."""
     try:
         from joblib.externals.loky import get_reusable_executor
 
-        get_reusable_executor().shutdown(wait=True, kill_workers=True)
+        get_reusable_executor().shutdown(wait=False, kill_workers=False)
     except Exception:  # noqa: B902 - best effort on the way out; the interrupt goes on
         pass
 
