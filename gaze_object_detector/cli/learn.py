@@ -7,15 +7,12 @@ from pathlib import Path
 import sys
 from typing import Any
 
-from gaze_object_detector.cli.args import (add_feature_args, feature_config, positive_float,
+from gaze_object_detector.cli.args import (add_feature_args, feature_config,
                                            positive_int, split_methods)
 from gaze_object_detector.core.predict.moments import DEPTH_SUMMARIES
-from gaze_object_detector.core.ranges import (FOLDS, FOLDS_OR_OFF, JOBS, MEGABYTES, NumberRule,
-                                              SEED, UNIT, USER_WEIGHT)
+from gaze_object_detector.core.ranges import (FOLDS, FOLDS_OR_OFF, JOBS, MEGABYTES, MINUTES,
+                                              MINUTES_OR_ZERO, SEED, UNIT, USER_WEIGHT)
 from gaze_object_detector.learning.registry import CLASSIFIERS, PRESETS, REGRESSORS
-
-#: Minutes of target data per point of the learning curve (0 = the unadapted bundle).
-CURVE_MINUTES = NumberRule(0, 600)
 
 
 def _weight(text: str) -> int | str:
@@ -227,21 +224,24 @@ def _add_learning_curve(sub: argparse._SubParsersAction) -> None:
                    help='the scenario the one-scenario bundle is trained on (walk)')
     p.add_argument('--target', choices=list(SCENARIOS), default='tabletop',
                    help='the unseen scenario adapted to and tested on (tabletop)')
-    p.add_argument('--minutes', type=CURVE_MINUTES, nargs='+', default=[0, 1, 2, 5])
+    p.add_argument('--minutes', type=MINUTES_OR_ZERO, nargs='+', default=[0, 1, 2, 5])
     p.add_argument('--weights', type=_weight, nargs='+', default=None,
                    help=f'user weights to compare ({USER_WEIGHT.describe()}, or auto; '
                         'default: adapt --weight default)')
     p.add_argument('--repeats', type=positive_int, default=d.repeats,
                    help=f'adaptation recordings per length (new subjects; {d.repeats})')
     p.add_argument('--source-recordings', type=positive_int, default=d.source_recordings)
-    p.add_argument('--source-minutes', type=positive_float, default=d.source_minutes)
+    p.add_argument('--source-minutes', type=MINUTES, default=d.source_minutes)
     p.add_argument('--test-recordings', type=positive_int, default=d.test_recordings)
-    p.add_argument('--test-minutes', type=positive_float, default=d.test_minutes)
+    p.add_argument('--test-minutes', type=MINUTES, default=d.test_minutes)
     p.add_argument('--folds', type=FOLDS, default=DEFAULT_FOLDS,
                    help=f'adapt --folds, 2 to 100 ({DEFAULT_FOLDS})')
     p.add_argument('--jobs', type=JOBS, default=1, help='simulation processes (joblib)')
     p.add_argument('--out', type=Path, required=True, help='figure (.png)')
-    p.add_argument('--json', type=Path, default=None, help='also write every row as JSON')
+    p.add_argument('--json', type=Path, default=None,
+                   help='also write every row as JSON (.json)')
+    p.add_argument('--force', action='store_true',
+                   help='replace an existing --out / --json (never a FIFO or a device)')
     p.add_argument('--no-progress', action='store_true')
     p.set_defaults(func=_run_learning_curve)
 
@@ -359,14 +359,14 @@ def _run_adapt(args: argparse.Namespace) -> int:
 def _run_learning_curve(args: argparse.Namespace) -> int:
     import json
 
-    from gaze_object_detector._fs import atomic_write_bytes, check_output
+    from gaze_object_detector._fs import atomic_files, check_outputs
     from gaze_object_detector.learning.adapt import DEFAULT_WEIGHT
     from gaze_object_detector.learning.curve import (curve_table, CurveSizes, learning_curve,
                                                      plot_curve)
 
-    for path in (args.out, args.json):
-        if path is not None:
-            check_output(path, [args.bundle], force=True, what='output')
+    outputs = [path for path in (args.out, args.json) if path is not None]
+    check_outputs({'--out': (args.out, ('.png',)), '--json': (args.json, ('.json',))},
+                  [args.bundle], args.force)
     sizes = CurveSizes(args.source_recordings, args.source_minutes, CurveSizes().subjects,
                        args.test_recordings, args.test_minutes, args.repeats)
     rows = learning_curve(args.bundle, args.source, args.target, args.minutes,
@@ -378,9 +378,11 @@ def _run_learning_curve(args: argparse.Namespace) -> int:
              f'{sizes.test_minutes:g} min; {sizes.repeats} adaptation recordings per length)')
     print(title.replace('\n', ' '))
     print(curve_table(rows))
-    print(f'learning-curve: wrote {plot_curve(rows, args.out, title)}')
-    if args.json is not None:
-        atomic_write_bytes(args.json, json.dumps(rows, indent=1).encode())
+    with atomic_files(outputs) as handles:   # both or neither
+        plot_curve(rows, handles[0], title)
+        if args.json is not None:
+            handles[1].write(json.dumps(rows, indent=1).encode())
+    print('learning-curve: wrote ' + ', '.join(str(p) for p in outputs))
     return 0
 
 
@@ -389,7 +391,7 @@ def _run_predict(args: argparse.Namespace) -> int:
     from gaze_object_detector.learning.training import predict_csv
 
     pred = predict_csv(args.bundle, args.dataset, args.out,
-                       max_bytes=int(args.max_bundle_mb * 1e6), force=args.force,
+                       max_bytes=round(args.max_bundle_mb * 1e6), force=args.force,
                        threshold=args.threshold,
                        allow_resolution_mismatch=args.allow_resolution_mismatch,
                        warn=lambda line: print(f'warning: {line}', file=sys.stderr),
@@ -404,7 +406,7 @@ def _run_bundle(args: argparse.Namespace) -> int:
     from gaze_object_detector.core.errors import BundleError
     from gaze_object_detector.resources import default_bundle_path
 
-    max_bytes = int(args.max_bundle_mb * 1e6)
+    max_bytes = round(args.max_bundle_mb * 1e6)
     if args.write_checksum:
         if not args.bundle:
             raise BundleError('bundle --write-checksum: give the bundle file')

@@ -480,15 +480,18 @@ def check_cache_place(cache: Path | None, datasets: Sequence[Path | str]) -> Non
 
 
 def user_windows(recs: Sequence[Any], config: FeatureConfig, recipe: Recipe,
-                 datasets: Sequence[Path | str], out: Path | str) -> LabelledWindows:
+                 datasets: Sequence[Path | str], out: Path | str,
+                 bundle_path: Path | str | None = None) -> LabelledWindows:
     """Every scene frame's window of the user's recordings (stride 1), ids ``user.<id>``.
+
+    ``bundle_path``: the bundle whose config this is (a resolution error names it).
 
     Raises:
         RecordingError: no scene frame has a full window.
     """
     from gaze_object_detector.learning.training import dataset_windows
 
-    user = dataset_windows(list(recs), config, recipe.protocol_phases)
+    user = dataset_windows(list(recs), config, recipe.protocol_phases, bundle_path, datasets)
     if not len(user):
         raise RecordingError(f'{", ".join(str(d) for d in datasets)}: no scene frame has a '
                              f'full window of {config.window} samples; nothing to '
@@ -546,7 +549,7 @@ def adapt_bundle(bundle_path: Path | str, datasets: Sequence[Path | str], out: P
     recipe = Recipe.of(bundle.metadata, where)
     if not prior_datasets:
         bundle.metadata.setdefault('prior', check_prior(bundle.metadata, where))  # fail early
-    user = user_windows(recs, bundle.config, recipe, datasets, out)
+    user = user_windows(recs, bundle.config, recipe, datasets, out, bundle_path)
     n_sim = 0 if prior_datasets else len(bundle.metadata['prior']['recordings'])
     fits = k * (len(CANDIDATE_WEIGHTS) + 1 if weight == AUTO else 1)
     with tqdm(total=n_sim + fits + 1, desc='adapt', unit='step',

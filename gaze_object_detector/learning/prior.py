@@ -202,14 +202,13 @@ def simulated_windows(entries: Sequence[dict[str, Any]], config: FeatureConfig,
     under the first model, then under the second, ...). ``tick`` is called as each
     recording is done.
     """
-    from joblib import delayed, Parallel
-
     from gaze_object_detector.core.labels import LabelledWindows
+    from gaze_object_detector.learning.runner import parallel
 
     parts = []
-    run = Parallel(n_jobs=jobs, return_as='generator')
-    for part in run(delayed(_entry_windows)(e, config, protocol_phases, list(depth_models),
-                                            seed, k) for k, e in enumerate(entries)):
+    calls = [(e, config, protocol_phases, list(depth_models), seed, k)
+             for k, e in enumerate(entries)]
+    for part in parallel(_entry_windows, calls, jobs):
         parts.append(part)
         if tick:
             tick()

@@ -37,7 +37,8 @@ from gaze_object_detector.ros.conversions import LegacyMessages, stamp_ns
 from gaze_object_detector.ros.diagnostics import DetectorDiagnostics, NodeStats, Timeline
 from gaze_object_detector.ros.drain import DRAIN_MAX, QueuedMessages
 from gaze_object_detector.ros.harness import run_node
-from gaze_object_detector.ros.parameters import declare_parameter, validate_changes
+from gaze_object_detector.ros.parameters import (declare_parameter, qos_override_problem,
+                                                 validate_changes)
 from geometry_msgs.msg import PointStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
@@ -242,6 +243,7 @@ class DetectorLogic:
             f'{self.get_fully_qualified_name()}: gaze object detector',
             self.stats, self.online.counts)
         self._last_input_wall: float | None = None
+        self.lost_event_registered = False   # until _subscribe (the managed node: activate)
         self._diag_timer = self.create_timer(
             1.0, self._publish_diagnostics, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
@@ -276,12 +278,23 @@ class DetectorLogic:
                           ReliabilityPolicy.BEST_EFFORT)
 
     def _subscribe(self) -> None:
-        """Subscribe ``gaze`` (QoS from the overrides, the deprecated aliases, best effort)."""
+        """Subscribe ``gaze`` (QoS from the overrides, the deprecated aliases, best effort).
+
+        Raises:
+            GazeDetectorError: a standard QoS override of ``gaze`` that rclpy rejects, named
+                with its value and what is allowed.
+        """
+        problem = qos_override_problem(self)
+        if problem is not None:
+            raise GazeDetectorError(problem)
         events = SubscriptionEventCallbacks(message_lost=self._on_lost)
-        self._gaze_sub = self.create_subscription(
-            PointStamped, 'gaze', self._on_gaze_queue, self._gaze_qos(),
-            event_callbacks=events,
-            qos_overriding_options=QoSOverridingOptions.with_default_policies())
+        try:
+            self._gaze_sub = self.create_subscription(
+                PointStamped, 'gaze', self._on_gaze_queue, self._gaze_qos(),
+                event_callbacks=events,
+                qos_overriding_options=QoSOverridingOptions.with_default_policies())
+        except RuntimeError as err:   # rclpy's own message, or RCLError 'invalid allocator'
+            raise GazeDetectorError(str(qos_override_problem(self, err))) from None
         lost_event = QoSSubscriptionEventType.RCL_SUBSCRIPTION_MESSAGE_LOST
         self.lost_event_registered = any(
             handler.event_type == lost_event for handler in self._gaze_sub.event_handlers)
@@ -448,10 +461,14 @@ class DetectorLogic:
                     self.bundle.config.dims == 2 else f"off (fallback_model_path '{NO_FALLBACK}')"}
         return {'fallback model': self.fallback_path, **self.fallback.fallback_values()}
 
+    def _outputs_flow(self) -> bool:
+        """Whether outputs are published now (always; the managed node: only while active)."""
+        return True
+
     def _publish_diagnostics(self) -> None:
         """Publish rates, drops, latency and the model on /diagnostics (steady timer)."""
         online = self.online
-        if online is None:
+        if online is None or not self._outputs_flow():
             return
         info = {'window fill': f'{online.heatmap.fill:.3f}', 'model': self.model_path,
                 'model features': self.model_summary, 'enabled': self.enabled,
