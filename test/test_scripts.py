@@ -111,6 +111,14 @@ def _real_fixation_probe(tmp_path, datasets):
                   'outside fixations'):
         assert re.search(rf'\| `gaze_2d.npz`, {group} \| [1-9][0-9]* \| [0-9]+% \| [0-9]+% \|',
                          out), out
+    # The real Neon recording: its eye-state depth, the 3D bundle with the node's fallback.
+    out = _run([sys.executable, SCRIPTS / 'real_fixation_probe.py', '--neon',
+                REPO / 'test' / 'data' / 'neon_demo_recording'])
+    assert 'neon_demo_recording: 1788 gaze samples, 292 scene frames' in out, out
+    depth = float(re.search(r'median eye-state depth within fixations: ([0-9.]+) m', out)[1])
+    assert 0.4 < depth < 1.5, out
+    for name in ('neon_3d.npz', 'neon_2d.npz'):
+        assert re.search(rf'\| `{name}`, in a fixation < 0.5 s old \| [1-9][0-9]* \|', out), out
 
 
 def _probe_fixation_map(tmp_path, datasets):
