@@ -9,6 +9,7 @@ prefix sums over samples and runs and slice extremes, exactly what
 
 from __future__ import annotations
 
+from gaze_object_detector.core.event_depth import robust_depth_windows
 from gaze_object_detector.core.events import (depth_mm, event_names, EventConfig,
                                               finish_window, run_contrib, SampleLabeller)
 import numpy as np
@@ -58,12 +59,12 @@ def window_event_features(t: np.ndarray, xyz: np.ndarray, inv_after: np.ndarray,
             valid sample before it (-1: none), non-decreasing.
         start: First valid sample of each window; ``end``: one past its newest.
         config: The events config.
-        dims: 2 or 3 (3: with the depth features).
+        dims: 2 or 3 (3: with the depth features; ``config.depth_stats`` names which).
 
     Returns:
         ``(n_windows, len(event_names(dims)))`` float64.
     """
-    n_feat = len(event_names(dims))
+    n_feat = len(event_names(dims, config.depth_stats))
     if len(start) == 0:
         return np.zeros((0, n_feat))
     s = label_stream(t, xyz, config)
@@ -96,9 +97,12 @@ def window_event_features(t: np.ndarray, xyz: np.ndarray, inv_after: np.ndarray,
     depth = (np.stack([zq[last], z1[end] - z1[start], z2[end] - z2[start], ext[3][0],
                        ext[3][1]], axis=1).tolist() if dims == 3 else None)
     out = np.empty((len(start), n_feat))
+    n_raw = len(event_names(dims))
+    if n_feat > n_raw:
+        out[:, n_raw:] = robust_depth_windows(t, zq, start, end)
     for w, n in enumerate((end - start).tolist()):
         k = tot[w]
-        out[w] = finish_window(n, n_inv[w], span[w], tuple(ages[last[w]]), k[0], k[1], k[2],
+        out[w, :n_raw] = finish_window(n, n_inv[w], span[w], tuple(ages[last[w]]), k[0], k[1], k[2],
                                k[3], v_peak[w], path[w], disp[w], tuple(lab[w]), idt_n[w],
                                None if depth is None else tuple(depth[w]))
     return out

@@ -32,6 +32,7 @@ import math
 from typing import Any
 
 from gaze_object_detector.core.errors import FeatureConfigError
+from gaze_object_detector.core.event_depth import RobustDepth, ROBUST_NAMES
 import numpy as np
 
 _DEG = 180.0 / math.pi
@@ -52,11 +53,14 @@ _BASE_NAMES = ('fix_age', 'slow_age', 'idt_age', 'fix_count', 'fix_dur_mean', 's
                'sacc_amp_mean', 'v_peak', 'v_mean', 'dispersion', 'path', 'fix_share',
                'pursuit_share', 'sacc_share', 'invalid_share', 'idt_count')
 _DEPTH_NAMES = ('z_last', 'z_mean', 'z_sd', 'z_range')
+#: ``EventConfig.depth_stats``: the depth columns in 3D. ``raw``: mean, sd, range and the
+#: newest sample (the first bundles'); ``robust``: those, then :data:`.event_depth.ROBUST_NAMES`.
+DEPTH_STATS = {'raw': _DEPTH_NAMES, 'robust': _DEPTH_NAMES + ROBUST_NAMES}
 
 
-def event_names(dims: int) -> list[str]:
-    """Names of the window event features (units: s, counts, deg, deg/s, shares, m)."""
-    return list(_BASE_NAMES) + (list(_DEPTH_NAMES) if dims == 3 else [])
+def event_names(dims: int, depth_stats: str = 'raw') -> list[str]:
+    """Names of the window event features (units: s, counts, deg, deg/s, shares, m, 1/s)."""
+    return list(_BASE_NAMES) + (list(DEPTH_STATS[depth_stats]) if dims == 3 else [])
 
 
 _COUNTS = {'idt_min_samples': 2, 'window': 0, 'smooth_samples': 1}   # integers, least values
@@ -80,6 +84,8 @@ class EventConfig:
         smooth_samples: Positions are the mean of the last this many samples (20 ms at
             200 Hz: a tracker's sample noise of 0.3 deg would otherwise read as 85 deg/s);
             velocity is over as many samples. 1: raw positions, the previous sample.
+        depth_stats: The depth columns in 3D (:data:`DEPTH_STATS`): ``raw`` (a config
+            without the key, as the first bundles store it) or ``robust``.
     """
 
     fx: float
@@ -95,10 +101,16 @@ class EventConfig:
     idt_min_samples: int = 20
     window: int = 0
     smooth_samples: int = 4
+    depth_stats: str = 'raw'
 
     def __post_init__(self) -> None:
         """Validate; raise :class:`FeatureConfigError` naming the bad field."""
+        if self.depth_stats not in DEPTH_STATS:
+            raise FeatureConfigError(f'events config: depth_stats={self.depth_stats!r} is '
+                                     f'invalid; use one of {sorted(DEPTH_STATS)}')
         for f in dataclasses.fields(self):
+            if f.name == 'depth_stats':
+                continue
             value = getattr(self, f.name)
             ok = (isinstance(value, (int, float)) and not isinstance(value, bool)
                   and math.isfinite(value))
@@ -341,7 +353,9 @@ class SlidingEvents:
         self._window_ns = (None if window_s is None or config.window
                            else int(round(window_s * _NS)))
         self.depth = depth
-        self.n_features = len(event_names(3 if depth else 2))
+        self.n_features = len(event_names(3 if depth else 2, config.depth_stats))
+        self.robust = (RobustDepth() if depth and config.depth_stats == 'robust'
+                       else None)
         self.reset()
 
     def reset(self) -> None:
@@ -357,6 +371,8 @@ class SlidingEvents:
         self._inv: deque[int] = deque()   # index of the last valid sample before each
         self._idt: deque[int] = deque()   # closing sample of each I-DT fixation
         self._ages = (0, 0, -1)
+        if self.robust is not None:
+            self.robust.reset()
 
     def __len__(self) -> int:
         """Return the number of valid samples in the window."""
@@ -389,6 +405,8 @@ class SlidingEvents:
         self._labels[label + 1] += 1
         self._s1 += zq
         self._s2 += zq * zq
+        if self.robust is not None:
+            self.robust.push(t, zq)
         for q, value in zip(self._mono, (v, a, a, b, b, zq, zq)):
             q.push(k, value)
         if self.labeller.closed is not None:
@@ -408,6 +426,8 @@ class SlidingEvents:
         self._labels[label + 1] -= 1
         self._s1 -= zq
         self._s2 -= zq * zq
+        if self.robust is not None:
+            self.robust.pop()
         run = self._runs[0]
         run[1] -= 1
         if run[1] == 0:
@@ -436,10 +456,13 @@ class SlidingEvents:
         lab = self._labels
         depth = ((samples[-1][4], self._s1, self._s2, int(m[5]), int(m[6]))
                  if self.depth else None)
-        return finish_window(len(samples), len(self._inv), samples[-1][1] - t_first,
-                             self._ages, tot[0], tot[1], tot[2], tot[3], m[0],
-                             self._steps - step0, (m[1] - m[2]) + (m[3] - m[4]),
-                             (lab[1], lab[2], lab[3]), len(self._idt), depth)
+        out = finish_window(len(samples), len(self._inv), samples[-1][1] - t_first,
+                            self._ages, tot[0], tot[1], tot[2], tot[3], m[0],
+                            self._steps - step0, (m[1] - m[2]) + (m[3] - m[4]),
+                            (lab[1], lab[2], lab[3]), len(self._idt), depth)
+        if self.robust is not None:
+            out += self.robust.features()
+        return out
 
 
 def with_events(idx: np.ndarray, val: np.ndarray, n_cells: int,

@@ -114,7 +114,8 @@ class FeatureConfig:
     @property
     def n_events(self) -> int:
         """Event feature columns after the cells (0 without ``events``)."""
-        return 0 if self.events is None else len(event_names(self.dims))
+        return (0 if self.events is None
+                else len(event_names(self.dims, self.events.depth_stats)))
 
     @property
     def n_features(self) -> int:
@@ -127,10 +128,16 @@ class FeatureConfig:
         return self.window_s if self.window_s is not None else self.window / 200.0
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain-JSON form (inverse of :meth:`from_dict`; no ``events`` key without events)."""
+        """Plain-JSON form (inverse of :meth:`from_dict`; no ``events`` key without events).
+
+        The events' ``depth_stats`` is stored only when not ``raw``, so the first bundles'
+        config is written as before.
+        """
         out = dataclasses.asdict(self)
         if self.events is None:
             del out['events']
+        elif out['events']['depth_stats'] == 'raw':
+            del out['events']['depth_stats']
         return out
 
     @classmethod

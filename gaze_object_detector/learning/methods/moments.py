@@ -79,7 +79,10 @@ def summary_forest(role: str, params: dict[str, Any], n_features: int, random_st
         raise ModelError('this method needs the eye-movement event features: train with an '
                          'events config (FeatureConfig.events)')
     exclude = set(params.pop('exclude', ()))
-    names = moment_names(len(shape), depth) + event_names(len(shape))[:max(n_events, 0)]
+    ev_names = event_names(len(shape))
+    if n_events > len(ev_names):   # the robust depth columns (EventConfig.depth_stats)
+        ev_names = event_names(len(shape), 'robust')
+    names = moment_names(len(shape), depth) + ev_names[:max(n_events, 0)]
     unknown = exclude - set(names)
     if unknown:
         raise ModelError(f'exclude: unknown feature(s) {sorted(unknown)}; known: {names}')
