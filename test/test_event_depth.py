@@ -1,4 +1,4 @@
-"""Robust depth columns (``EventConfig.depth_stats='robust'``): NumPy references, online = offline."""
+"""Robust depth columns (``EventConfig.depth_stats``): NumPy references, online = offline."""
 
 from __future__ import annotations
 

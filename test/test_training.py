@@ -1,4 +1,4 @@
-"""``train --depth-model``, ``--depth-summary``, ``--position-free``: what a bundle stores."""
+"""What a bundle stores of train's depth options (model, summary, position-free, depth stats)."""
 
 from __future__ import annotations
 
@@ -87,3 +87,22 @@ def test_train_refuses_bad_depth_options(dataset, tmp_path, capsys) -> None:
     err = capsys.readouterr().err
     assert err.count('error:') == 1 and "the classifier 'tree' has no window summary" in err
     assert not (tmp_path / 'b.npz').exists()
+
+
+def test_train_depth_stats_robust_is_stored_and_predicts(dataset, tmp_path, capsys) -> None:
+    """``--depth-stats robust``: 4 more event columns, stored in the events config."""
+    out = tmp_path / 'robust.npz'
+    base = ['train', str(dataset), '--classifier', 'events_moments', '--regressor', 'moments',
+            '--preset', 'tuned', '--window', '100', '--grid', '6', '--stride', '4']
+    assert main([*base, '--dims', '3', '--depth-stats', 'robust', '--out', str(out)]) == 0
+    b = load_bundle(out)
+    assert b.config.events is not None and b.config.events.depth_stats == 'robust'
+    assert b.config.n_events == 24 and '--depth-stats robust' in b.metadata['command']
+    recs = read_dataset(dataset)
+    score, _, _ = b.predict(labelled_windows(recs, b.config).X)
+    assert np.isfinite(score).all()
+    capsys.readouterr()
+    assert main([*base, '--dims', '2', '--depth-stats', 'robust',
+                 '--out', str(tmp_path / 'b2.npz')]) == 1
+    err = capsys.readouterr().err
+    assert err.count('error:') == 1 and '--depth-stats robust: needs --dims 3' in err

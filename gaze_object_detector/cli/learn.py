@@ -175,6 +175,28 @@ def _add_depth_options(p: argparse.ArgumentParser) -> None:
     p.add_argument('--position-free', action='store_true',
                    help='moments-family classifier: leave out where in the image the window '
                         'lies (mean_x, mean_y)')
+    p.add_argument('--depth-stats', choices=('raw', 'robust'), default='raw',
+                   help="3D event methods: the event columns' depth statistics of the exact "
+                        'samples: raw (mean, sd, range, newest; default) or robust (those, '
+                        'then median and IQR of ln z, the share near the median, the slope)')
+
+
+def _train_config(args: argparse.Namespace, width: int, height: int) -> Any:
+    """Return ``train``'s feature config; ``--depth-stats robust`` sets its events config."""
+    import dataclasses
+
+    from gaze_object_detector.core.errors import ModelError
+    from gaze_object_detector.core.events import EventConfig
+    from gaze_object_detector.learning.registry import EVENT_METHODS
+
+    config = feature_config(args, width, height)
+    if args.depth_stats == 'raw':
+        return config
+    if config.dims != 3 or args.classifier not in EVENT_METHODS:
+        raise ModelError('--depth-stats robust: needs --dims 3 and an event classifier '
+                         f'({", ".join(EVENT_METHODS)})')
+    return dataclasses.replace(config, events=dataclasses.replace(
+        EventConfig.for_camera(width, height), depth_stats='robust'))
 
 
 def _add_adapt(sub: argparse._SubParsersAction) -> None:
@@ -309,7 +331,7 @@ def _report_failures(failed: dict[str, str], out: Path) -> int:
 def _run_train(args: argparse.Namespace) -> int:
     from gaze_object_detector.learning.training import train_bundle
 
-    bundle = train_bundle(args.dataset, lambda w, h: feature_config(args, w, h),
+    bundle = train_bundle(args.dataset, lambda w, h: _train_config(args, w, h),
                           args.classifier, args.regressor, args.preset, args.out,
                           cv=args.cv, seed=args.seed, stride=args.stride,
                           command=_train_command(args), protocol_phases=args.protocol_phases,
@@ -336,6 +358,8 @@ def _train_command(args: argparse.Namespace) -> str:
         parts.insert(-1, f'--depth-summary {args.depth_summary}')
     if args.position_free:
         parts.insert(-1, '--position-free')
+    if args.depth_stats != 'raw':
+        parts.insert(-1, f'--depth-stats {args.depth_stats}')
     return ' '.join(parts)
 
 

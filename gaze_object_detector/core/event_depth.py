@@ -45,7 +45,7 @@ def _log_m(zq: int) -> float:
 
 
 def _quantile(order: list[int], q: float) -> float:
-    """NumPy's linear quantile of ``ln z`` over the sorted depths ``order`` (mm)."""
+    """Return NumPy's linear quantile ``q`` of ``ln z`` over the sorted depths (mm)."""
     h = (len(order) - 1) * q
     lo = math.floor(h)
     y = _log_m(order[lo])
@@ -76,7 +76,7 @@ def finish_robust(order: list[int], sums: tuple[int, int, int, int, int]) -> lis
 class RobustDepth:
     """The robust depth columns of a sliding window: push the newest, pop the oldest."""
 
-    __slots__ = ('_fifo', '_order', '_sums', '_t0')
+    __slots__ = ('_fifo', '_order', '_n', '_st', '_sy', '_stt', '_sty', '_t0')
 
     def __init__(self) -> None:
         """Start empty."""
@@ -86,45 +86,43 @@ class RobustDepth:
         """Empty the window."""
         self._fifo: deque[tuple[int, int, int]] = deque()   # zq, t (us), ln z (micro)
         self._order: list[int] = []
-        self._sums = [0, 0, 0, 0, 0]
+        self._n = self._st = self._sy = self._stt = self._sty = 0
         self._t0: int | None = None
 
     def push(self, t_ns: int, zq: int) -> None:
         """Add a sample at ``t_ns`` with depth ``zq`` (mm)."""
-        t_us = t_ns // 1000
+        t = t_ns // 1000
         if self._t0 is None:
-            self._t0 = t_us
-        t, y = t_us - self._t0, log_micro(zq)
+            self._t0 = t
+        t -= self._t0
+        y = log_micro(zq)
         self._fifo.append((zq, t, y))
         insort(self._order, zq)
-        s = self._sums
-        s[0] += 1
-        s[1] += t
-        s[2] += y
-        s[3] += t * t
-        s[4] += t * y
+        self._n += 1
+        self._st += t
+        self._sy += y
+        self._stt += t * t
+        self._sty += t * y
 
     def pop(self) -> None:
         """Drop the oldest sample."""
         zq, t, y = self._fifo.popleft()
         order = self._order
         del order[bisect_left(order, zq)]
-        s = self._sums
-        s[0] -= 1
-        s[1] -= t
-        s[2] -= y
-        s[3] -= t * t
-        s[4] -= t * y
+        self._n -= 1
+        self._st -= t
+        self._sy -= y
+        self._stt -= t * t
+        self._sty -= t * y
 
     def features(self) -> list[float]:
         """Return the window's robust columns (:data:`ROBUST_NAMES`)."""
-        s = self._sums
-        return finish_robust(self._order, (s[0], s[1], s[2], s[3], s[4]))
+        return finish_robust(self._order, (self._n, self._st, self._sy, self._stt, self._sty))
 
 
 def robust_depth_windows(t: np.ndarray, zq: np.ndarray, start: np.ndarray,
                          end: np.ndarray) -> np.ndarray:
-    """The robust columns of the windows ``[start, end)`` of a stream (offline).
+    """Return the robust columns of the windows ``[start, end)`` of a stream (offline).
 
     Args:
         t: Sample times (ns); zq: their depths (mm, integers).

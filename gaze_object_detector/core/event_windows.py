@@ -102,9 +102,10 @@ def window_event_features(t: np.ndarray, xyz: np.ndarray, inv_after: np.ndarray,
         out[:, n_raw:] = robust_depth_windows(t, zq, start, end)
     for w, n in enumerate((end - start).tolist()):
         k = tot[w]
-        out[w, :n_raw] = finish_window(n, n_inv[w], span[w], tuple(ages[last[w]]), k[0], k[1], k[2],
-                               k[3], v_peak[w], path[w], disp[w], tuple(lab[w]), idt_n[w],
-                               None if depth is None else tuple(depth[w]))
+        out[w, :n_raw] = finish_window(n, n_inv[w], span[w], tuple(ages[last[w]]), k[0], k[1],
+                                       k[2], k[3], v_peak[w], path[w], disp[w],
+                                       tuple(lab[w]), idt_n[w],
+                                       None if depth is None else tuple(depth[w]))
     return out
 
 

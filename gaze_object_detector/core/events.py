@@ -32,7 +32,7 @@ import math
 from typing import Any
 
 from gaze_object_detector.core.errors import FeatureConfigError
-from gaze_object_detector.core.event_depth import RobustDepth, ROBUST_NAMES
+from gaze_object_detector.core.event_depth import ROBUST_NAMES, RobustDepth
 import numpy as np
 
 _DEG = 180.0 / math.pi
