@@ -148,6 +148,11 @@ def _probe_depth_features(tmp_path, datasets):
     for name in ('depth moments', 'robust depth', 'no depth feature'):
         assert re.search(rf'train vergence,constant +{name} +w/clean 0\.\d{{3}} .* '
                          r't/constant 0\.\d{3}$', out, re.M), (name, out)
+    out = _run([sys.executable, SCRIPTS / 'probe_depth_features.py', '--recordings', '2',
+                '--minutes', '0.5', '--robust-events'])
+    for name in ('(a) current', '(b) robust added', '(c) robust for sd/range'):
+        assert re.search(rf'^{re.escape(name)} +tabletop +constant +AUC 0\.\d{{3}} bal '
+                         r'0\.\d{3} acc 0\.\d{3} \(majority 0\.\d{3}\)$', out, re.M), (name, out)
 
 
 def _fixation_prior(tmp_path, datasets):
