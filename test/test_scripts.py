@@ -189,9 +189,17 @@ def _calibrate_depth_watch(tmp_path, datasets):
         'real Neon recording not read' in out, out
 
 
+def _event_depth_cost(tmp_path, datasets):
+    out = _run([sys.executable, SCRIPTS / 'event_depth_cost.py', '--rounds', '1',
+                '--minutes', '0.1'])
+    for name in ('events raw', 'events robust'):
+        assert re.search(rf'^{name} +\d+\.\d\d us per sample$', out, re.M), out
+    assert re.search(r'^events robust / raw \d+\.\d{3}$', out, re.M), out
+
+
 CASES = {'calibrate_vergence.py': _calibrate_vergence, 'eval_events.py': _eval_events,
          'calibrate_depth_watch.py': _calibrate_depth_watch,
-         'fixation_prior.py': _fixation_prior,
+         'fixation_prior.py': _fixation_prior, 'event_depth_cost.py': _event_depth_cost,
          'depth_sweep.py': _depth_sweep, 'probe_depth_features.py': _probe_depth_features,
          'probe_feature_sets.py': _probe_feature_sets, 'node_stages.py': _node_stages,
          'probe_motion_direction.py': _probe_motion_direction,
