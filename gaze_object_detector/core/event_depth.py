@@ -8,9 +8,10 @@ so that the log is finite):
 - ``z_log_iqr``: the interquartile range of ``ln z`` (quartiles by linear interpolation
   between order statistics, NumPy's default ``quantile`` method);
 - ``z_band_share``: the share of the window's samples with ``|ln z - median| <=``
-  :data:`BAND_LOG` (within about -18 % / +22 % of the median depth: wider than the
-  simulator's calibrated vergence noise of one fixation at arm's length, narrower than the
-  step between a table top at 0.6 m and the wall behind it);
+  :data:`BAND_LOG` (within -18 % / +22 % of the median depth: 1.3 to 2 sd of the
+  calibrated vergence depth error at 0.8 / 0.5 m, 16 / 10 %, docs/simulator.md, so one
+  fixation's samples mostly fall inside; narrower than the step from a table top at 0.6 m
+  to a wall 1 m or more away);
 - ``z_log_slope``: the least-squares slope of ``ln z`` over time (1/s) within the window.
 
 :class:`RobustDepth` keeps a sorted list (``bisect``: O(log T) search, an O(T) memmove at
