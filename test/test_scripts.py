@@ -156,6 +156,11 @@ def _probe_depth_features(tmp_path, datasets):
     for name in ('depth moments', 'robust depth', 'no depth feature'):
         assert re.search(rf'train vergence,constant +{name} +w/clean 0\.\d{{3}} .* '
                          r't/constant 0\.\d{3}$', out, re.M), (name, out)
+    out = _run([sys.executable, SCRIPTS / 'probe_depth_features.py', '--recordings', '2',
+                '--minutes', '0.5', '--robust-events'])
+    for name in ('(a) current', '(b) robust added', '(c) robust for sd/range'):
+        assert re.search(rf'^{re.escape(name)} +tabletop +constant +AUC 0\.\d{{3}} bal '
+                         r'0\.\d{3} acc 0\.\d{3} \(majority 0\.\d{3}\)$', out, re.M), (name, out)
 
 
 def _fixation_prior(tmp_path, datasets):
@@ -192,9 +197,17 @@ def _calibrate_depth_watch(tmp_path, datasets):
         'real Neon recording not read' in out, out
 
 
+def _event_depth_cost(tmp_path, datasets):
+    out = _run([sys.executable, SCRIPTS / 'event_depth_cost.py', '--rounds', '1',
+                '--minutes', '0.1'])
+    for name in ('events raw', 'events robust'):
+        assert re.search(rf'^{name} +\d+\.\d\d us per sample$', out, re.M), out
+    assert re.search(r'^events robust / raw \d+\.\d{3}$', out, re.M), out
+
+
 CASES = {'calibrate_vergence.py': _calibrate_vergence, 'eval_events.py': _eval_events,
          'calibrate_depth_watch.py': _calibrate_depth_watch,
-         'fixation_prior.py': _fixation_prior,
+         'fixation_prior.py': _fixation_prior, 'event_depth_cost.py': _event_depth_cost,
          'depth_sweep.py': _depth_sweep, 'probe_depth_features.py': _probe_depth_features,
          'probe_feature_sets.py': _probe_feature_sets, 'node_stages.py': _node_stages,
          'probe_motion_direction.py': _probe_motion_direction,
