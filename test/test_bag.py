@@ -532,7 +532,8 @@ def _craft(tmp_path, name, edit_meta=None, corners=None):
      "key 'box_labels_rle': run 3 is"),
     ('rle_type', lambda m: m.__setitem__('box_labels_rle', 'cup'), None,
      "key 'box_labels_rle': expected a list"),
-    ('width', lambda m: m.__setitem__('width', 'wide'), None, 'do not form a recording'),
+    ('width', lambda m: m.__setitem__('width', 'wide'), None,
+     "key 'width': wide is not an integer in [1, 65536]"),
 ])
 def test_crafted_bags_are_one_bag_error_naming_bag_and_key(tmp_path, capsys, name, edit,
                                                            corners, named):
