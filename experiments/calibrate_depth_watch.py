@@ -1,6 +1,6 @@
 """How ``core/depth_signal`` judges each kind of depth a tracker gives: the calibration table.
 
-    .venv/bin/python scripts/calibrate_depth_watch.py [--minutes 1] [--seeds 101 102 103] \
+    .venv/bin/python experiments/calibrate_depth_watch.py [--minutes 1] [--seeds 101 102 103] \
         [--cameras neon pupil-core] [--recording test/data/neon_demo_recording]
 
 For every camera, scenario (walk, tabletop) and depth model of the simulator

@@ -1,7 +1,7 @@
 """The simulator's ``vergence`` depth model beside the real Neon recording it is calibrated on.
 
-    .venv/bin/python scripts/calibrate_vergence.py [--recording test/data/neon_demo_recording] \
-        [--repeats 40] [--seed 0]
+    .venv/bin/python experiments/calibrate_vergence.py \
+        [--recording test/data/neon_demo_recording] [--repeats 40] [--seed 0]
 
 Reads the real Neon recording (Pupil Labs' demo recording, MIT; see its README) through
 ``pupil_labs.neon_recording``: the eye state (eyeball centres, optical axes) of both eyes at

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Time ``evaluate --scheduler local:N`` against ``--jobs 1`` and Dask's overhead per task.
 
-Usage: ``.venv/bin/python scripts/cluster_bench.py [--out DIR] [--workers 2]``. Prints the
+Usage: ``.venv/bin/python experiments/cluster_bench.py [--out DIR] [--workers 2]``. Prints the
 exact commands, wall-clock and CPU seconds of both runs (same grid, same dataset, this
 run), whether their tables are byte-identical, and the overhead per task: trivial tasks
 (no fit, but each writes its result file) through the Dask path on a running

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """How a 3D bundle and its 2D sibling do as the depth gets worse: a sweep on a new world.
 
-    .venv/bin/python scripts/depth_sweep.py models/neon_3d.npz [--sibling models/neon_2d.npz]
+    .venv/bin/python experiments/depth_sweep.py models/neon_3d.npz [--sibling models/neon_2d.npz]
         [--recordings 2] [--minutes 2] [--seeds 900 901] [--levels 0 0.08 0.16 0.3 0.5]
 
 Simulates an independent world of the bundle's camera (the camera whose resolution the

@@ -1,6 +1,6 @@
 """Frame-level figures of the moments, events and events_moments classifiers (simulated data).
 
-    .venv/bin/python scripts/eval_events.py --recordings 10 --minutes 2 --stride 3 \
+    .venv/bin/python experiments/eval_events.py --recordings 10 --minutes 2 --stride 3 \
         --out eval_events.json
 
 Per camera (Pupil Invisible, Neon, Pupil Core) two simulated datasets, ``walk`` (seed 0)

@@ -1,6 +1,6 @@
-"""Which heatmap summary features transfer between scenarios (docs/evaluation.md, section 6).
+"""Which heatmap summary features transfer between scenarios (docs/results.md, section 6).
 
-    .venv/bin/python scripts/feature_subsets.py DATA/walk_pupil-invisible \
+    .venv/bin/python experiments/feature_subsets.py DATA/walk_pupil-invisible \
         DATA/tabletop_pupil-invisible [--stride 16]
 
 Builds the 3D G=20 T=100 windows of both datasets (protocol phases dropped, every

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """How often a held fixation is an object in simulated training windows (the 2D probe question).
 
-    .venv/bin/python scripts/fixation_prior.py DATA/walk_pupil-invisible \
+    .venv/bin/python experiments/fixation_prior.py DATA/walk_pupil-invisible \
         DATA/tabletop_pupil-invisible [--stride 4]
 
 Per dataset and for all together: windows of the shipped 2D recipe (T = 100, protocol phases

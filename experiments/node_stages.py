@@ -18,7 +18,7 @@ sibling, both windows fed, the 3D one in use: the stream's depth made to vary) a
 the stream's depth taken away (the 2D one in use, the 3D one rejecting every sample),
 each in rounds alternating with the plain ``OnlineDetector`` (its ratio to it).
 
-    python scripts/node_stages.py [--model BUNDLE.npz] [--samples 1500] [--gap-ms 5]
+    python experiments/node_stages.py [--model BUNDLE.npz] [--samples 1500] [--gap-ms 5]
                                   [--whole-only] [--fallback]
 """
 

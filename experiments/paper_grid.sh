@@ -3,7 +3,7 @@
 # (Dask)"): methods knn tree svm gpr moments, windows 100..500, grids 5 10 20 30 40 50,
 # dims 2 and 3, random folds and recordings held out; 1080 tasks.
 #
-#   scripts/paper_grid.sh [SCHEDULER] [OUT] [DATASET] [ARGS...]
+#   experiments/paper_grid.sh [SCHEDULER] [OUT] [DATASET] [ARGS...]
 #     SCHEDULER  local:N (N worker processes here; default local:2) or tcp://HOST:PORT
 #     OUT        output folder (default /tmp/evalruns/paper_grid); resumable: run again
 #                with the same OUT and it skips every finished task
@@ -12,9 +12,9 @@
 #                --methods knn --windows 100 --grids 5 runs a corner of the grid (the test
 #                suite does, on a small dataset)
 #   STRIDE=K     every K-th window (default 12: about 10,500 windows per configuration;
-#                the run in docs/evaluation.md used STRIDE=120: 48 min on 2 cores)
+#                the run in docs/results.md, section 11, used STRIDE=120: 48 min on 2 cores)
 #
-# In the background: nohup scripts/paper_grid.sh local:2 > paper_grid.log 2>&1 &
+# In the background: nohup experiments/paper_grid.sh local:2 > paper_grid.log 2>&1 &
 # Needs the cluster extra (scripts/setup.sh --test, or pip install '.[cluster]').
 set -euo pipefail
 cd "$(dirname "$0")/.."

@@ -1,6 +1,6 @@
 """Is the shipped classifier short of capacity? Other learners on the same window summary.
 
-    .venv/bin/python scripts/probe_capacity.py [--recordings 15] [--minutes 5] [--dims 3 2]
+    .venv/bin/python experiments/probe_capacity.py [--recordings 15] [--minutes 5] [--dims 3 2]
 
 The shipped classifier (``events_moments``, ``tuned``) is a 20-tree forest, depth <= 10,
 min. leaf 20, on the window summary (heatmap moments and the eye-movement event features
@@ -10,7 +10,7 @@ extremely randomised trees and scikit-learn's histogram gradient boosting, with 
 defaults or the settings named in :data:`LEARNERS`, nothing tuned on the test folds.
 Simulated Pupil Invisible data, walk (seed 0) and tabletop (seed 1), the shipped sizes by
 default (15 x 5 min, 5 subjects), T = 100, 3D G = 20, 2D G = 30, protocol phases dropped,
-every 3rd window, frame label (``scripts/eval_events.py``'s set-up). Prints the frame ROC
+every 3rd window, frame label (``experiments/eval_events.py``'s set-up). Prints the frame ROC
 AUC within each scenario (5 folds, recordings held out, mean) and across (trained on one,
 tested on the other), and the fit time (noisy here; only the order of magnitude counts).
 """

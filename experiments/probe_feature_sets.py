@@ -1,6 +1,6 @@
 """Which summary features read the probes right: forests on subsets, fixation and scan shares.
 
-    .venv/bin/python scripts/probe_feature_sets.py 3     # or 2 (dims)
+    .venv/bin/python experiments/probe_feature_sets.py 3     # or 2 (dims)
 
 Simulated Pupil Invisible data, 5 walk (seed 0) + 5 tabletop (seed 1) recordings of 1.5 min,
 T = 100, the shipped grid, protocol phases dropped, every 3rd window, frame label. Per

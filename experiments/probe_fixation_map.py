@@ -1,6 +1,6 @@
 """Where in the image, and how far away, a steady fixation reads "object": the probe moved.
 
-    .venv/bin/python scripts/probe_fixation_map.py [models/gaze_2d.npz ...] [--depths 0.5 1.5]
+    .venv/bin/python experiments/probe_fixation_map.py [models/gaze_2d.npz ...] [--depths 0.5 1.5]
 
 The fixation probe (``data/simulate/probe.py``; ``bundle --probe``) holds one 3 s fixation
 near the image centre at 1.5 m. This moves it: to the nine points of a 3 x 3 grid of the

@@ -1,6 +1,6 @@
 """Does the direction of gaze motion add to the window summary? Frame AUCs with and without.
 
-    .venv/bin/python scripts/probe_motion_direction.py [--recordings 8] [--minutes 2]
+    .venv/bin/python experiments/probe_motion_direction.py [--recordings 8] [--minutes 2]
 
 A walker who keeps looking at a thing being passed follows it outwards from the scene
 centre (the focus of expansion); looking ahead, gaze stays near the centre. The window

@@ -1,6 +1,7 @@
 """Does the newest part of the window add to the summary? Frame AUCs with and without.
 
-    .venv/bin/python scripts/probe_recent_samples.py [--recordings 15] [--minutes 5] [--last 20]
+    .venv/bin/python experiments/probe_recent_samples.py [--recordings 15] [--minutes 5] \
+        [--last 20]
 
 The classifier answers "looking at an object now" (the newest frame's box), but the
 heatmap summary weighs every sample of its T = 100 (0.5 s) alike, and of the event

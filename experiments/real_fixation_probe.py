@@ -1,7 +1,7 @@
 """What the 2D bundles answer on real gaze: the fixations of the real Pupil Invisible example.
 
-    .venv/bin/python scripts/real_fixation_probe.py [--export test/data/pupil_invisible_example] \
-        [--bundles models/gaze_2d.npz]
+    .venv/bin/python experiments/real_fixation_probe.py \
+        [--export test/data/pupil_invisible_example] [--bundles models/gaze_2d.npz]
 
 The only real gaze the project has (17.6 s, a wearer looking from target to target on a
 glassesValidator poster; MIT, see its README) has no object boxes, so no AUC can be

@@ -223,7 +223,7 @@ def test_bad_operating_parameters_stop_startup(operating_bundle):
 
 #: The shipped bundles: (resolution, camera, dims), every camera of the table in 2D and 3D,
 #: with each probe. Through the node's flag filter the 2D bundles read the scan right but
-#: miss the fixation (docs/evaluation.md, section 7: without depth no feature set tried
+#: miss the fixation (docs/results.md, section 7: without depth no feature set tried
 #: reads both right at one threshold): a strict xfail, so a 2D bundle that meets it turns
 #: the test red until the mark is removed.
 MISSED_2D = pytest.mark.xfail(strict=True, reason='2D bundles miss the fixation goal')
@@ -234,8 +234,8 @@ SHIPPED = [pytest.param(size, camera, dims, kind,
 
 
 # The goal, over DDS through each shipped bundle's own threshold and flag filter: a steady
-# fixation reads "object", a scan across the scene does not (docs/evaluation.md, "Eye-movement
-# events", for the figures and the experiments behind them).
+# fixation reads "object", a scan across the scene does not (docs/results.md, section 7,
+# "Eye-movement events", for the figures and the experiments behind them).
 @pytest.mark.parametrize('size,camera,dims,kind', SHIPPED)
 def test_shipped_bundle_fixation_reads_object_and_scan_does_not(harness, size, camera, dims,
                                                                 kind):

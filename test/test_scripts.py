@@ -1,8 +1,10 @@
-"""Every script in ``scripts/`` runs, on a small input, in the test suite or in CI.
+"""Every script in ``scripts/`` and ``experiments/`` runs, on a small input, in the tests or CI.
 
-The shell scripts that make up CI itself (``setup.sh``, ``test.sh`` and the steps it calls)
-run on every CI run; every other script has a case here that runs it end to end and checks
-what it prints. A new script without a case fails :func:`test_every_script_is_run`.
+``scripts/`` holds CI and set-up steps only (``setup.sh``, ``test.sh`` and the steps it
+calls), run on every CI run; every research probe and benchmark in ``experiments/`` has a
+case here that runs it end to end and checks what it prints, and a row in
+``experiments/README.md``. A new file in either folder without its run fails
+:func:`test_every_script_is_run`.
 """
 
 from pathlib import Path
@@ -15,10 +17,10 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 SCRIPTS = REPO / 'scripts'
+EXPERIMENTS = REPO / 'experiments'
 #: Run by scripts/test.sh, which is .ci/run: each is named there.
 CI_STEPS = ('setup.sh', 'test.sh', 'build_test_interfaces.sh', 'colcon_check.sh',
             'check_portability.sh', 'make_models.py')
-BIN = Path(sys.executable).parent
 
 
 def _run(argv, cwd=REPO, timeout=600):
@@ -41,21 +43,21 @@ def datasets(tmp_path_factory):
 
 
 def _cluster_bench(tmp_path, datasets):
-    out = _run([sys.executable, SCRIPTS / 'cluster_bench.py', '--out', tmp_path / 'cb',
+    out = _run([sys.executable, EXPERIMENTS / 'cluster_bench.py', '--out', tmp_path / 'cb',
                 '--workers', '2', '--trivial', '10'])
     assert 'tables.md identical: True' in out, out
     assert '10 trivial tasks: Dask' in out, out
 
 
 def _feature_subsets(tmp_path, datasets):
-    out = _run([sys.executable, SCRIPTS / 'feature_subsets.py', datasets['walk'],
+    out = _run([sys.executable, EXPERIMENTS / 'feature_subsets.py', datasets['walk'],
                 datasets['tabletop'], '--stride', '8'])
     assert 'all ten' in out and 'walk -> tabletop' in out.replace('→', '->'), out
 
 
 def _paper_grid(tmp_path, datasets):
     out_dir = tmp_path / 'grid'
-    _run(['bash', SCRIPTS / 'paper_grid.sh', 'local:2', out_dir, datasets['walk'],
+    _run(['bash', EXPERIMENTS / 'paper_grid.sh', 'local:2', out_dir, datasets['walk'],
           '--methods', 'knn', 'tree', '--windows', '100', '--grids', '5', '--dims', '2',
           '--no-progress'], timeout=900)
     tables = (out_dir / 'tables.md').read_text()
@@ -63,7 +65,7 @@ def _paper_grid(tmp_path, datasets):
 
 
 def _eval_events(tmp_path, datasets):
-    out = _run([sys.executable, SCRIPTS / 'eval_events.py', '--recordings', '5', '--minutes',
+    out = _run([sys.executable, EXPERIMENTS / 'eval_events.py', '--recordings', '5', '--minutes',
                 '0.5', '--stride', '6', '--cameras', 'neon', '--dims', '2', '--methods',
                 'events', '--folds', '2'])
     for case in ('within walk', 'within tabletop', 'walk -> tabletop', 'tabletop -> walk'):
@@ -71,12 +73,12 @@ def _eval_events(tmp_path, datasets):
 
 
 def _probe_feature_sets(tmp_path, datasets):
-    out = _run([sys.executable, SCRIPTS / 'probe_feature_sets.py', '2'])
+    out = _run([sys.executable, EXPERIMENTS / 'probe_feature_sets.py', '2'])
     assert '2D | moments only | across-scenario AUC' in out, out
 
 
 def _node_stages(tmp_path, datasets):
-    out = _run([sys.executable, SCRIPTS / 'node_stages.py', '--samples', '50', '--gap-ms',
+    out = _run([sys.executable, EXPERIMENTS / 'node_stages.py', '--samples', '50', '--gap-ms',
                 '0'])
     assert '50 samples, 0 ms apart' in out, out
     for stage in ('heatmap push', 'events push', 'summary + classifier', 'regressor',
@@ -86,7 +88,7 @@ def _node_stages(tmp_path, datasets):
 
 
 def _probe_motion_direction(tmp_path, datasets):
-    out = _run([sys.executable, SCRIPTS / 'probe_motion_direction.py', '--recordings', '2',
+    out = _run([sys.executable, EXPERIMENTS / 'probe_motion_direction.py', '--recordings', '2',
                 '--minutes', '0.5'])
     for dims in ('2D', '3D'):
         assert f'{dims} walk, each feature alone: radial_speed ' in out, out
@@ -95,7 +97,7 @@ def _probe_motion_direction(tmp_path, datasets):
 
 
 def _probe_capacity(tmp_path, datasets):
-    out = _run([sys.executable, SCRIPTS / 'probe_capacity.py', '--recordings', '2',
+    out = _run([sys.executable, EXPERIMENTS / 'probe_capacity.py', '--recordings', '2',
                 '--minutes', '0.5', '--dims', '2', '--folds', '2'])
     assert '2D: 19 summary columns' in out, out
     for name in ('(shipped)', 'forest 200 trees, leaf 20', 'gradient boosting (defaults)'):
@@ -104,7 +106,7 @@ def _probe_capacity(tmp_path, datasets):
 
 
 def _real_fixation_probe(tmp_path, datasets):
-    out = _run([sys.executable, SCRIPTS / 'real_fixation_probe.py', '--bundles',
+    out = _run([sys.executable, EXPERIMENTS / 'real_fixation_probe.py', '--bundles',
                 REPO / 'models' / 'gaze_2d.npz'])
     assert 'pupil_invisible_example: 3385 gaze samples, 516 scene frames' in out, out
     for group in ('in a fixation >= 0.5 s old', 'in a fixation < 0.5 s old',
@@ -114,15 +116,16 @@ def _real_fixation_probe(tmp_path, datasets):
 
 
 def _probe_fixation_map(tmp_path, datasets):
-    out = _run([sys.executable, SCRIPTS / 'probe_fixation_map.py', REPO / 'models' / 'gaze_3d.npz',
-                REPO / 'models' / 'gaze_2d.npz', '--depths', '1.5'])
+    out = _run([sys.executable, EXPERIMENTS / 'probe_fixation_map.py',
+                REPO / 'models' / 'gaze_3d.npz', REPO / 'models' / 'gaze_2d.npz',
+                '--depths', '1.5'])
     for head in ('gaze_3d.npz 1.5 m: probe point ', 'gaze_2d.npz no depth: probe point '):
         line = next(x for x in out.splitlines() if x.startswith(head))
         assert re.fullmatch(r'.*: probe point \d+%; map( +\d+%){3}( /( +\d+%){3}){2}', line), line
 
 
 def _probe_recent_samples(tmp_path, datasets):
-    out = _run([sys.executable, SCRIPTS / 'probe_recent_samples.py', '--recordings', '2',
+    out = _run([sys.executable, EXPERIMENTS / 'probe_recent_samples.py', '--recordings', '2',
                 '--minutes', '0.5', '--dims', '2'])
     for what in ('summary', 'with recent samples'):
         assert re.search(rf'2D {what}: frame AUC within walk 0\.\d{{3}}, within tabletop '
@@ -131,7 +134,7 @@ def _probe_recent_samples(tmp_path, datasets):
 
 
 def _depth_sweep(tmp_path, datasets):
-    out = _run([sys.executable, SCRIPTS / 'depth_sweep.py', REPO / 'models' / 'neon_3d.npz',
+    out = _run([sys.executable, EXPERIMENTS / 'depth_sweep.py', REPO / 'models' / 'neon_3d.npz',
                 '--recordings', '1', '--minutes', '0.5', '--levels', '0', '0.3'])
     assert 'neon_3d.npz (2D sibling: neon_2d.npz) on SIMULATED neon worlds' in out, out
     figures = r'AUC (0\.\d{3}|nan)  flag accuracy 0\.\d{3} \(majority 0\.\d{3}\)  balanced '
@@ -143,7 +146,7 @@ def _depth_sweep(tmp_path, datasets):
 
 
 def _probe_depth_features(tmp_path, datasets):
-    out = _run([sys.executable, SCRIPTS / 'probe_depth_features.py', '--recordings', '2',
+    out = _run([sys.executable, EXPERIMENTS / 'probe_depth_features.py', '--recordings', '2',
                 '--minutes', '0.5', '--train-models', 'vergence,constant'])
     for name in ('depth moments', 'robust depth', 'no depth feature'):
         assert re.search(rf'train vergence,constant +{name} +w/clean 0\.\d{{3}} .* '
@@ -151,7 +154,7 @@ def _probe_depth_features(tmp_path, datasets):
 
 
 def _fixation_prior(tmp_path, datasets):
-    out = _run([sys.executable, SCRIPTS / 'fixation_prior.py', datasets['walk'],
+    out = _run([sys.executable, EXPERIMENTS / 'fixation_prior.py', datasets['walk'],
                 datasets['tabletop'], '--stride', '8'])
     for name in ('walk', 'tabletop', 'all'):
         assert f'{name}: ' in out and 'with an object' in out, out
@@ -159,7 +162,7 @@ def _fixation_prior(tmp_path, datasets):
 
 
 def _calibrate_vergence(tmp_path, datasets):
-    out = _run([sys.executable, SCRIPTS / 'calibrate_vergence.py', '--repeats', '5'])
+    out = _run([sys.executable, EXPERIMENTS / 'calibrate_vergence.py', '--repeats', '5'])
     assert 'neon_demo_recording: 23 fixations, median vergence depth within them' in out, out
     row = re.search(r'\| sd of the angle within a fixation, median \(deg\) \| ([0-9.]+) \| '
                     r'([0-9.]+) \|', out)
@@ -172,7 +175,7 @@ def _calibrate_vergence(tmp_path, datasets):
 
 
 def _calibrate_depth_watch(tmp_path, datasets):
-    out = _run([sys.executable, SCRIPTS / 'calibrate_depth_watch.py', '--minutes', '0.5',
+    out = _run([sys.executable, EXPERIMENTS / 'calibrate_depth_watch.py', '--minutes', '0.5',
                 '--seeds', '7', '--cameras', 'neon'])
     assert out.startswith('| source | scenario | depth | kinds |'), out
     for scenario in ('walk', 'tabletop'):
@@ -202,10 +205,17 @@ def test_every_script_is_run():
     ci = (SCRIPTS / 'test.sh').read_text()
     for name in CI_STEPS:
         assert name == 'test.sh' or f'scripts/{name}' in ci, name
-    present = {p.name for p in SCRIPTS.iterdir() if p.is_file()}
-    assert present == set(CI_STEPS) | set(CASES), \
-        f'scripts without a run in CI: {sorted(present - set(CI_STEPS) - set(CASES))}; ' \
-        f'cases without a script: {sorted(set(CASES) - present)}'
+    scripts = {p.name for p in SCRIPTS.iterdir() if p.is_file()}
+    assert scripts == set(CI_STEPS), \
+        f'scripts/ holds CI and set-up steps only: {sorted(scripts - set(CI_STEPS))} ' \
+        f'belong in experiments/ (with a case here); missing: {sorted(set(CI_STEPS) - scripts)}'
+    present = {p.name for p in EXPERIMENTS.iterdir() if p.is_file()} - {'README.md'}
+    assert present == set(CASES), \
+        f'experiments without a case: {sorted(present - set(CASES))}; ' \
+        f'cases without an experiment: {sorted(set(CASES) - present)}'
+    table = (EXPERIMENTS / 'README.md').read_text()
+    unlisted = sorted(n for n in present if f'| [`{n}`]({n}) |' not in table)
+    assert not unlisted, f'experiments/README.md has no row for {unlisted}'
 
 
 @pytest.mark.parametrize('name', sorted(CASES))

@@ -65,7 +65,7 @@ def test_vergence_error_grows_with_distance_as_calibrated():
     """The relative depth error is about sd(angle) / vergence angle (within 25 %).
 
     sd(angle) is the model's stationary sd, VERGENCE_SD_DEG (calibrated on the real Neon
-    recording by scripts/calibrate_vergence.py); the vergence angle that of the wearer's IED.
+    recording by experiments/calibrate_vergence.py); the vergence angle that of the wearer's IED.
     Beyond that the angle can cross zero: those samples have no depth (NaN).
     """
     errors = []

@@ -7,7 +7,7 @@ the depth an eye tracker would report (``PointStamped.z``):
   smooth 6 % Ornstein-Uhlenbeck part with a 0.5 s time constant times 3 % white noise);
 - ``vergence``: the depth a binocular tracker computes from the vergence angle of the two
   visual axes, with the angular noise measured on the real Neon recording of
-  ``test/data/neon_demo_recording`` (``scripts/calibrate_vergence.py``): the depth error grows
+  ``test/data/neon_demo_recording`` (``experiments/calibrate_vergence.py``): the depth error grows
   with distance (about sd(angle) / vergence angle) and a measured angle at or below zero
   (the axes parallel or diverging) gives no depth (NaN);
 - ``constant``: one distance per recording with a small jitter, as Pupil Core's monocular
@@ -38,7 +38,7 @@ CAMERA_DEFAULT_DEPTH: dict[str, str] = {'pupil-invisible': 'none', 'neon': 'verg
 #: Prefix of the sweep model ``lognormal:SD``.
 LOGNORMAL_PREFIX = 'lognormal:'
 
-# --- vergence: calibrated on the real Neon recording (scripts/calibrate_vergence.py) -----
+# --- vergence: calibrated on the real Neon recording (experiments/calibrate_vergence.py) -----
 # The real recording's horizontal vergence angle within its 23 fixations: about 35-50 % of
 # its variance is white (the autocorrelation is 0.48 at one 5 ms sample, 0.30 at 5, 0.18 at
 # 10); within a fixation it is Gaussian (excess kurtosis 0.00 once scaled by the fixation's

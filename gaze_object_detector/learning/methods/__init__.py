@@ -2,8 +2,8 @@
 
 A method module (``knn``, ``tree``, ``svm``, ``gpr``, ``moments``) has ``ROLES``,
 ``PARAMS[preset][role]`` (``paper`` mirrors MATLAB R2021b's defaults, ``tuned`` is the best
-of a grouped-CV search, see ``docs/evaluation.md``), ``make(role, params, n_features, ...)``
-returning the scikit-learn pipeline and
+of a grouped-CV search, see ``docs/results.md``, section 3),
+``make(role, params, n_features, ...)`` returning the scikit-learn pipeline and
 ``export(fitted, n_features)`` returning the lean form that ``core.predict`` evaluates.
 ``learning.registry`` lists the modules. This package's functions dispatch through it;
 tuned parameters are data (``params=``), never patched globals. No ROS.
