@@ -22,11 +22,11 @@ from collections.abc import Callable
 import time
 from typing import Any
 
+from _probes import auc_cells, scenario_aucs
 from gaze_object_detector.core.events import EventConfig
 from gaze_object_detector.core.heatmap import FeatureConfig
 from gaze_object_detector.core.labels import labelled_windows
 from gaze_object_detector.data.simulate.dataset import simulate_recordings
-from gaze_object_detector.learning.cv import auc_cells, scenario_aucs
 from gaze_object_detector.learning.methods import make_classifier
 from gaze_object_detector.learning.sparse import to_scipy
 from sklearn.ensemble import (ExtraTreesClassifier, HistGradientBoostingClassifier,

@@ -22,12 +22,13 @@ from __future__ import annotations
 
 import argparse
 
+from _probes import summary_classifier
 from gaze_object_detector.core.events import event_names, EventConfig
 from gaze_object_detector.core.heatmap import FeatureConfig
 from gaze_object_detector.core.labels import labelled_windows, LabelledWindows
 from gaze_object_detector.core.predict.moments import moment_names, moments_of
 from gaze_object_detector.data.simulate.dataset import simulate_recordings
-from gaze_object_detector.learning.methods.moments import SACCADE_SIZE, summary_classifier
+from gaze_object_detector.learning.methods.moments import SACCADE_SIZE
 from gaze_object_detector.learning.training import redraw_depth
 from sklearn.metrics import roc_auc_score
 

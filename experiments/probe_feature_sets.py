@@ -15,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 import sys
 
+from _probes import summary_classifier
 from gaze_object_detector.core.bundle import Bundle
 from gaze_object_detector.core.detector import OnlineDetector
 from gaze_object_detector.core.events import event_names, EventConfig
@@ -26,7 +27,7 @@ from gaze_object_detector.data.simulate.dataset import simulate_recordings
 from gaze_object_detector.learning.cv import folds
 from gaze_object_detector.learning.estimators import HeatmapMoments
 from gaze_object_detector.learning.methods import make_regressor, regression_rows
-from gaze_object_detector.learning.methods.moments import export, summary_classifier
+from gaze_object_detector.learning.methods.moments import export
 from gaze_object_detector.learning.sparse import to_scipy
 import numpy as np
 from sklearn.metrics import roc_auc_score

@@ -20,14 +20,13 @@ from __future__ import annotations
 
 import argparse
 
+from _probes import auc_cells, scenario_aucs, summary_classifier
 from gaze_object_detector.core.events import EventConfig
 from gaze_object_detector.core.heatmap import FeatureConfig
 from gaze_object_detector.core.labels import labelled_windows
 from gaze_object_detector.data.recording import Recording
 from gaze_object_detector.data.simulate.dataset import simulate_recordings
-from gaze_object_detector.learning.cv import auc_cells, scenario_aucs
 from gaze_object_detector.learning.methods import make_classifier
-from gaze_object_detector.learning.methods.moments import summary_classifier
 from gaze_object_detector.learning.sparse import to_scipy
 import numpy as np
 

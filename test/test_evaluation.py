@@ -392,25 +392,3 @@ def test_evaluate_event_methods_use_the_cameras_events_config(dataset, tmp_path)
                          shape=config.shape, full=True)
     np.testing.assert_allclose(result['fold_scores'], expect, rtol=0, atol=1e-12,
                                equal_nan=True)
-
-
-def test_scenario_aucs_against_a_hand_loop() -> None:
-    from gaze_object_detector.learning.cv import folds, scenario_aucs
-    from sklearn.linear_model import LogisticRegression
-    from sklearn.metrics import roc_auc_score
-
-    rng = np.random.default_rng(3)
-    sets = {}
-    for sc, sign in (('walk', 1.0), ('tabletop', -1.0)):
-        x = rng.normal(size=(120, 2))
-        y = (sign * x[:, 0] + rng.normal(0, 1, 120) > 0).astype(int)
-        sets[sc] = (x, y, np.repeat([f'{sc}{i}' for i in range(6)], 20))
-    got = scenario_aucs(sets, LogisticRegression, k=3)
-    assert list(got) == ['within walk', 'within tabletop', 'walk -> tabletop',
-                         'tabletop -> walk']
-    x, y, g = sets['walk']
-    hand = np.mean([roc_auc_score(y[te], LogisticRegression().fit(x[tr], y[tr])
-                                  .predict_proba(x[te])[:, 1])
-                    for tr, te in folds(len(y), g, 'recording', 3)])
-    assert abs(got['within walk'] - hand) < 1e-12
-    assert got['within walk'] > 0.7 and got['walk -> tabletop'] < 0.3   # the sign flips

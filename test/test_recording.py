@@ -229,13 +229,6 @@ def _written(tmp_path):
     return tmp_path / 'rec_a'
 
 
-def _edit_meta(folder, **changes):
-    path = folder / 'recording.json'
-    meta = json.loads(path.read_text())
-    meta.update(changes)
-    path.write_text(json.dumps(meta))
-
-
 def test_folder_without_recording_json_is_named(tmp_path):
     _written(tmp_path)
     (tmp_path / '.rec_b.x.rec.tmp').mkdir()               # hidden: a writer's temporary

@@ -13,6 +13,7 @@ import subprocess
 import sys
 
 from gaze_object_detector.data.simulate.dataset import simulate_dataset
+import numpy as np
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
@@ -209,7 +210,8 @@ def test_every_script_is_run():
     assert scripts == set(CI_STEPS), \
         f'scripts/ holds CI and set-up steps only: {sorted(scripts - set(CI_STEPS))} ' \
         f'belong in experiments/ (with a case here); missing: {sorted(set(CI_STEPS) - scripts)}'
-    present = {p.name for p in EXPERIMENTS.iterdir() if p.is_file()} - {'README.md'}
+    present = {p.name for p in EXPERIMENTS.iterdir()
+               if p.is_file() and not p.name.startswith('_')} - {'README.md'}
     assert present == set(CASES), \
         f'experiments without a case: {sorted(present - set(CASES))}; ' \
         f'cases without an experiment: {sorted(set(CASES) - present)}'
@@ -221,3 +223,28 @@ def test_every_script_is_run():
 @pytest.mark.parametrize('name', sorted(CASES))
 def test_script_runs_on_a_small_input(name, tmp_path, datasets):
     CASES[name](tmp_path, datasets)
+
+
+def test_scenario_aucs_against_a_hand_loop(monkeypatch):
+    """experiments/_probes.scenario_aucs equals a hand loop over the same folds."""
+    monkeypatch.syspath_prepend(str(EXPERIMENTS))
+    from _probes import scenario_aucs
+    from gaze_object_detector.learning.cv import folds
+    from sklearn.linear_model import LogisticRegression
+    from sklearn.metrics import roc_auc_score
+
+    rng = np.random.default_rng(3)
+    sets = {}
+    for sc, sign in (('walk', 1.0), ('tabletop', -1.0)):
+        x = rng.normal(size=(120, 2))
+        y = (sign * x[:, 0] + rng.normal(0, 1, 120) > 0).astype(int)
+        sets[sc] = (x, y, np.repeat([f'{sc}{i}' for i in range(6)], 20))
+    got = scenario_aucs(sets, LogisticRegression, k=3)
+    assert list(got) == ['within walk', 'within tabletop', 'walk -> tabletop',
+                         'tabletop -> walk']
+    x, y, g = sets['walk']
+    hand = np.mean([roc_auc_score(y[te], LogisticRegression().fit(x[tr], y[tr])
+                                  .predict_proba(x[te])[:, 1])
+                    for tr, te in folds(len(y), g, 'recording', 3)])
+    assert abs(got['within walk'] - hand) < 1e-12
+    assert got['within walk'] > 0.7 and got['walk -> tabletop'] < 0.3   # the sign flips

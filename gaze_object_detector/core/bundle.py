@@ -325,9 +325,9 @@ def _read_member(zf: zipfile.ZipFile, info: zipfile.ZipInfo) -> NDArray[np.gener
     bio = io.BytesIO(raw)
     version = np.lib.format.read_magic(bio)
     if version == (1, 0):
-        shape, fortran, dtype = np.lib.format.read_array_header_1_0(bio)
+        shape, _fortran, dtype = np.lib.format.read_array_header_1_0(bio)
     else:
-        shape, fortran, dtype = np.lib.format.read_array_header_2_0(bio)
+        shape, _fortran, dtype = np.lib.format.read_array_header_2_0(bio)
     if dtype.hasobject:
         raise ValueError(f'{info.filename}: holds Python objects (pickled data)')
     need = int(np.prod(shape, dtype=object)) * dtype.itemsize

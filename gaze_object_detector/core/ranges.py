@@ -19,9 +19,6 @@ from gaze_object_detector.core.errors import GazeDetectorError
 
 _V = TypeVar('_V')
 
-#: Largest magnitude of an integer option or import number (int64 sums stay exact).
-MAX_INT = 2 ** 62
-
 
 def _text(value: float) -> str:
     return f'{value:,}'.replace(',', '_') if isinstance(value, int) and abs(value) >= 10 ** 6 \

@@ -14,7 +14,7 @@ import dataclasses
 import hashlib
 import json
 from pathlib import Path
-from typing import Any, TYPE_CHECKING
+from typing import TYPE_CHECKING
 
 from gaze_object_detector.core.errors import ModelError, RecordingError
 from gaze_object_detector.core.heatmap import FeatureConfig
@@ -196,32 +196,6 @@ def folds(n: int, groups: np.ndarray, scheme: str, k: int,
         raise ModelError(f'grouped cross-validation by {scheme} needs 2 or more groups, '
                          f'got {n_groups}')
     return list(GroupKFold(min(k, n_groups)).split(np.zeros(n), groups=groups))
-
-
-def scenario_aucs(sets: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]],
-                  make_model: Callable[[], Any], k: int = 5) -> dict[str, float]:
-    """Frame ROC AUC of fresh ``make_model()`` fits within and across scenarios.
-
-    ``sets`` maps a scenario to its features, 0/1 labels and recording per row. Within a
-    scenario: the mean over ``k`` folds with whole recordings held out; across: trained
-    on all of one scenario, tested on all of each other. Keys ``within A`` and ``A -> B``.
-    """
-    from sklearn.metrics import roc_auc_score
-
-    def auc(x: np.ndarray, y: np.ndarray, x_test: np.ndarray, y_test: np.ndarray) -> float:
-        return float(roc_auc_score(y_test, make_model().fit(x, y).predict_proba(x_test)[:, 1]))
-
-    out = {f'within {sc}': float(np.mean([auc(x[tr], y[tr], x[te], y[te]) for tr, te in
-                                          folds(len(y), g, 'recording', k)]))
-           for sc, (x, y, g) in sets.items()}
-    out.update({f'{a} -> {b}': auc(*sets[a][:2], *sets[b][:2])
-                for a in sets for b in sets if a != b})
-    return out
-
-
-def auc_cells(aucs: dict[str, float]) -> str:
-    """Return :func:`scenario_aucs` as one line: ``within walk 0.810, ...``."""
-    return ', '.join(f'{case} {value:.3f}' for case, value in aucs.items())
 
 
 def groups_of(win: LabelledWindows, scheme: str) -> np.ndarray:

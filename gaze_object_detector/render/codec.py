@@ -59,15 +59,6 @@ def to_rgb(data: bytes | bytearray | memoryview, width: int, height: int, step: 
     return np.ascontiguousarray(pixels)
 
 
-def from_rgb(rgb: np.ndarray, encoding: str = 'bgr8') -> bytes:
-    """Write an RGB array as raw pixels in ``encoding`` (bgr8 or rgb8), rows without padding."""
-    if encoding == 'bgr8':
-        return np.ascontiguousarray(rgb[:, :, ::-1]).tobytes()
-    if encoding == 'rgb8':
-        return np.ascontiguousarray(rgb).tobytes()
-    raise ImageError(f'cannot write image encoding {encoding!r} (use bgr8 or rgb8)')
-
-
 #: Most pixels of a compressed image that is decoded (``core.ranges.SCENE_PIXELS``); a
 #: larger header is refused before any pixel is decoded.
 MAX_DECODE_PIXELS = int(SCENE_PIXELS.hi)

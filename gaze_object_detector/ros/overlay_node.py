@@ -56,7 +56,7 @@ class SceneOverlay(Node):
             raise
         self.pairing = OverlayPairing(self.trail_s, self.max_wait_s, self.detection_max_age_s,
                                       wait_for_detections=False)
-        self.frames_in = self.frames_out = self.bad_frames = 0
+        self.bad_frames = 0
         self._score = math.nan
         self._pub = self.create_publisher(Image, 'scene_overlay', 5)
         self._pub_jpeg = self.create_publisher(CompressedImage, 'scene_overlay/compressed', 5) \
@@ -75,7 +75,6 @@ class SceneOverlay(Node):
         # Decoding and drawing run in a worker thread: the executor takes one message per
         # subscription per round, so slow callbacks would hold the gaze back.
         self._work: queue.Queue = queue.Queue(maxsize=10)   # at most 10 frames behind
-        self.frames_skipped = 0
         self._worker = threading.Thread(target=self._draw_loop, daemon=True)
         self._worker.start()
         self.create_timer(0.01, self._flush, clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -139,7 +138,6 @@ class SceneOverlay(Node):
         if t is None:
             self._bad(f'stamp nanosec {msg.header.stamp.nanosec} is out of range')
             return
-        self.frames_in += 1
         self.pairing.add_frame(t, (msg, decode), time.monotonic())
 
     def _bad(self, why: str) -> None:
@@ -154,7 +152,7 @@ class SceneOverlay(Node):
             try:
                 self._work.put_nowait(item)
             except queue.Full:   # drawing is behind: skip this frame
-                self.frames_skipped += 1
+                pass
 
     def _draw_loop(self) -> None:
         while True:
@@ -177,7 +175,6 @@ class SceneOverlay(Node):
         if self._pub_jpeg is not None:
             self._pub_jpeg.publish(scene_video.compressed_message(
                 codec.encode_jpeg(drawn, self.jpeg_quality), t, frame_id))
-        self.frames_out += 1
 
     def destroy_node(self) -> None:
         """Stop the drawing thread, then destroy the node."""

@@ -36,14 +36,6 @@ EVENT_PARAMS: dict[str, dict[str, dict[str, Any]]] = {
              for role in ROLES} for preset in ('paper', 'tuned')}
 
 
-def summary_classifier(random_state: int = 0) -> Any:
-    """Return an unfitted forest with the shipped classifier's parameters (for summaries)."""
-    from sklearn.ensemble import RandomForestClassifier
-
-    params = {k: v for k, v in _BEST['classifier'].items() if k != 'depth'}
-    return RandomForestClassifier(random_state=random_state, **params)
-
-
 def cube(n_features: int) -> tuple[int, ...]:
     """Return the grid shape of a cubic 3D or square 2D heatmap of ``n_features`` cells."""
     for dims in (3, 2):
