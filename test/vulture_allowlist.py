@@ -30,3 +30,5 @@ _.showwarning  # noqa: F821 - vulture's notation for an attribute of any object
 _.fontmode  # noqa: F821
 _.pix_fmt  # noqa: F821
 _.sdp  # noqa: F821
+# The parameter of warnings.showwarning's signature that cli/run.py's hook must keep.
+file  # noqa: F821

@@ -19,7 +19,7 @@ def main(argv: list[str]) -> int:
     from rclpy.executors import ExternalShutdownException
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-    from gaze_object_detector.core.detector import Detection
+    from gaze_object_detector.core.detection import Detection
     from gaze_object_detector.ros.conversions import DetectionMessages
 
     own = argv[:argv.index('--ros-args')] if '--ros-args' in argv else argv

@@ -68,7 +68,7 @@ def run_command(parser: argparse.ArgumentParser, argv: Sequence[str]) -> int:
 
 
 def _one_line_warning(message: Warning | str, category: type[Warning], filename: str,
-                      lineno: int, _file: TextIO | None = None, line: str | None = None) -> None:
+                      lineno: int, file: TextIO | None = None, line: str | None = None) -> None:
     """Print a Python warning (e.g. NumPy's RuntimeWarning) as one ``warning:`` line."""
     text = str(message).splitlines()[0] if str(message) else ''
     print(f'warning: {category.__name__}: {text}', file=sys.stderr)

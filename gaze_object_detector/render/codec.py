@@ -14,7 +14,7 @@ import numpy as np
 try:
     from PIL import Image
 except ImportError:   # the detector never needs it; the overlay and scene video do
-    Image = None
+    Image = None  # type: ignore[assignment]  # require_pillow() before first use
 
 #: ``sensor_msgs/Image`` encodings read and written: bytes per pixel.
 ENCODINGS = {'bgr8': 3, 'rgb8': 3, 'mono8': 1}

@@ -17,7 +17,7 @@ import numpy as np
 try:
     from PIL import Image, ImageDraw, ImageFont
 except ImportError:   # codec's ImageError says how to install it
-    Image = ImageDraw = ImageFont = None
+    Image = ImageDraw = ImageFont = None  # type: ignore[assignment]  # require_pillow() first
 
 TRAIL = (255, 220, 0)
 GAZE = (230, 30, 30)
@@ -55,7 +55,7 @@ class OverlayContent:
         return flag + score
 
 
-def _font(size: int) -> object:
+def _font(size: int) -> ImageFont.ImageFont | ImageFont.FreeTypeFont:
     try:
         return ImageFont.load_default(size=size)
     except TypeError:   # Pillow without FreeType: the fixed bitmap font

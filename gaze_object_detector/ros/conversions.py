@@ -16,7 +16,8 @@ import math
 from typing import Any, Protocol, TypeVar
 
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: F401 - the node's publisher type
-from gaze_object_detector.core.detector import Detection, NS_PER_S
+from gaze_object_detector.core.detection import Detection
+from gaze_object_detector.core.detector import NS_PER_S
 from geometry_msgs.msg import Point32, PolygonStamped
 from sensor_msgs.msg import Image, RegionOfInterest
 from std_msgs.msg import Bool, Float32

@@ -242,7 +242,7 @@ def _shade_phases(axes: Any, offset: np.ndarray, result: DemoResult) -> None:
     inside = np.asarray(result.gt_protocol, bool)
     if not len(inside) or not inside.any():
         return
-    label = 'calibration / validation (labelled "no object")'
+    label: str | None = 'calibration / validation (labelled "no object")'
     for k in range(len(result.bags)):
         sel = np.flatnonzero(inside & (result.gt_recording == k))
         for run in np.split(sel, np.flatnonzero(np.diff(sel) != 1) + 1):

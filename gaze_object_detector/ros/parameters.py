@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, cast
 
 from gaze_object_detector.core.detector import check_operating, schedule_problem
 from gaze_object_detector.core.errors import GazeDetectorError
@@ -87,8 +87,10 @@ def qos_override_problem(node: Node, err: BaseException | None = None) -> str | 
         given = {name[len(prefix) + 1:]: param.value for name, param in overrides.items()
                  if name.startswith(prefix + '.')}
     else:
-        given = {name: param.value for name, param
-                 in node.get_parameters_by_prefix(prefix).items()}
+        # rclpy annotates the values as raw parameter values; they are Parameter objects
+        # (its own ``_parameters``).
+        declared = cast('dict[str, Parameter]', node.get_parameters_by_prefix(prefix))
+        given = {name: param.value for name, param in declared.items()}
     bad = [f'{prefix}.{name}:={value} ({QOS_OVERRIDE_VALUES[name]})'
            for name, value in sorted(given.items()) if name in QOS_OVERRIDE_VALUES
            and not _qos_value_ok(name, value)]

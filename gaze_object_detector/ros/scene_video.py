@@ -5,8 +5,9 @@
 (sensor_msgs/CompressedImage, ``format`` ``'jpeg'``), and the raw image on ``scene_image``
 (sensor_msgs/Image) only when asked, because raw video is heavy (a Neon's 1600 x 1200 bgr8 at
 30 Hz is about 170 MB/s). Frames are stamped with their own time on the ROS clock (the gaze
-mapping) and use the sensor-data QoS (best effort). :func:`declare_scene_video` declares a
-bridge's scene parameters. The conversions from messages to RGB arrays serve the overlay.
+mapping) and use the sensor-data QoS (best effort); a bridge declares its scene parameters
+with ``BridgeNode.declare_scene_video``. The conversions from messages to RGB arrays serve
+the overlay.
 """
 
 from __future__ import annotations
@@ -96,27 +97,6 @@ class ScenePublisher:
         if self.raw is not None:
             self.raw.publish(image_message(pixels, encoding, t_ns, self.frame_id))
         self.published += 1
-
-
-def declare_scene_video(node: Node, frame_id: str) -> ScenePublisher | None:
-    """Declare ``publish_scene_video``, ``scene_video_raw``, ``jpeg_quality`` on a bridge.
-
-    ``node.declare(name, default, description, low, high)`` is the bridge's declaring
-    method (read-only parameters with descriptors). Returns the publisher, or None when
-    the scene video is off.
-    """
-    on = node.declare('publish_scene_video', False, 'also publish the scene camera on '
-                      'scene_image/compressed (sensor_msgs/CompressedImage, JPEG, stamped '
-                      'with the frame time on the gaze clock)')
-    raw = node.declare('scene_video_raw', False, 'with publish_scene_video: also publish the '
-                       'raw frames on scene_image (sensor_msgs/Image; heavy)')
-    quality = node.declare('jpeg_quality', 85, 'JPEG quality where the bridge encodes a '
-                           'frame (a Pupil Core JPEG frame is passed on as it is)', low=1,
-                           high=100)
-    if not on:
-        return None
-    codec.require_pillow()
-    return ScenePublisher(node, frame_id, raw=bool(raw), quality=int(quality))
 
 
 class SyntheticSceneVideo:

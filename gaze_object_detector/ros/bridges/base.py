@@ -22,7 +22,9 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from gaze_object_detector.core.detector import NS_PER_S
 from gaze_object_detector.core.errors import GazeDetectorError
 from gaze_object_detector.ros.bridges.clock import ClockOffsetEstimator
+from gaze_object_detector.render import codec
 from gaze_object_detector.ros.parameters import declare_parameter
+from gaze_object_detector.ros.scene_video import ScenePublisher
 from geometry_msgs.msg import PointStamped
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -158,6 +160,24 @@ class BridgeNode(Node):
         """
         return declare_parameter(self, name, default, description, True, low, high,
                                  BridgeError)
+
+    def declare_scene_video(self) -> ScenePublisher | None:
+        """Declare ``publish_scene_video``, ``scene_video_raw``, ``jpeg_quality``.
+
+        Returns the scene publisher (on ``frame_id``), or None when the scene video is off.
+        """
+        on = self.declare('publish_scene_video', False, 'also publish the scene camera on '
+                          'scene_image/compressed (sensor_msgs/CompressedImage, JPEG, stamped '
+                          'with the frame time on the gaze clock)')
+        raw = self.declare('scene_video_raw', False, 'with publish_scene_video: also publish '
+                           'the raw frames on scene_image (sensor_msgs/Image; heavy)')
+        quality = self.declare('jpeg_quality', 85, 'JPEG quality where the bridge encodes a '
+                               'frame (a Pupil Core JPEG frame is passed on as it is)', low=1,
+                               high=100)
+        if not on:
+            return None
+        codec.require_pillow()
+        return ScenePublisher(self, self.frame_id, raw=bool(raw), quality=int(quality))
 
     # ------------------------------------------------------------------ reader thread
 

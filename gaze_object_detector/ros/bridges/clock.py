@@ -84,6 +84,13 @@ class ClockOffsetEstimator:
         self.estimate: ClockEstimate | None = None
         self.rounds = 0
 
+    def current(self) -> ClockEstimate:
+        """Return the current estimate; raise ``ValueError`` before the first round."""
+        if self.estimate is None:
+            raise ValueError('no clock offset estimate yet (no round measured since the '
+                             'connection)')
+        return self.estimate
+
     def due(self, now_ns: int) -> bool:
         """Tell whether it is time for a round: none yet, or the last is ``period_s`` old."""
         est = self.estimate

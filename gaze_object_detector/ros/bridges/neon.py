@@ -35,7 +35,6 @@ from gaze_object_detector.ros.bridges.base import (BridgeError, BridgeNode, NAN,
 from gaze_object_detector.ros.bridges.clock import (best_round_trip, ClockEstimate,
                                                     ClockOffsetEstimator)
 from gaze_object_detector.ros.harness import run_node
-from gaze_object_detector.ros.scene_video import declare_scene_video
 
 NODE_NAME = 'neon_bridge'
 #: Scene camera size by the Real-Time API's ``Hardware.version``.
@@ -151,7 +150,7 @@ class NeonBridge(BridgeNode):
         self.discover = self.declare('discover', False, 'find the device by mDNS when '
                                      'address is empty (off by default)')
         try:
-            self.scene = declare_scene_video(self, self.frame_id)
+            self.scene = self.declare_scene_video()
         except ImageError as err:
             raise BridgeError(str(err)) from None
         if not self.address.strip() and not self.discover:
@@ -207,8 +206,9 @@ class NeonBridge(BridgeNode):
                                                                 self.clock)))
                 done, _ = await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
                 for task in done:
-                    if task.exception() is not None:
-                        raise task.exception()
+                    failed = task.exception()
+                    if failed is not None:
+                        raise failed
         finally:
             for task in tasks:
                 task.cancel()
@@ -243,7 +243,7 @@ class NeonBridge(BridgeNode):
             if self.stopping:
                 return
             try:
-                t_ns, x, y, z = gaze_sample(datum, clock.estimate)
+                t_ns, x, y, z = gaze_sample(datum, clock.current())
             except Exception as err:  # noqa: B902 - a bad datum must never stop the stream
                 self.stats.malformed += 1
                 self.get_logger().warning(f'gaze datum dropped ({type(err).__name__}: '
@@ -266,7 +266,10 @@ class NeonBridge(BridgeNode):
     async def consume_scene(self, frames: AsyncIterator[Any],
                             clock: ClockOffsetEstimator) -> None:
         """Publish the frames of a library video iterator (``VideoFrame``) as scene video."""
-        busy: asyncio.Future | None = None
+        scene = self.scene
+        if scene is None:
+            return
+        busy: asyncio.Future[None] | None = None
         async for frame in frames:
             est = clock.estimate
             if self.stopping:
@@ -282,17 +285,18 @@ class NeonBridge(BridgeNode):
                 continue
             self._last_frame_t = t_ns
             busy = asyncio.ensure_future(asyncio.to_thread(
-                self.scene.publish_pixels, t_ns, frame.bgr_buffer(), 'bgr8'))
+                scene.publish_pixels, t_ns, frame.bgr_buffer(), 'bgr8'))
         if busy is not None:
             await busy
 
     def diagnostic_values(self) -> dict[str, Any]:
         """Add the device, its model and scene size."""
         info = self.info
-        values = {'device': f'{self.address or "(mDNS)"}:{self.port}',
-                  'model': info.model if info else 'unknown',
-                  'image size': f'{info.width}x{info.height}' if info else 'unknown',
-                  'depth': DEPTH_SOURCE[self.eye_state]}
+        values: dict[str, Any] = {
+            'device': f'{self.address or "(mDNS)"}:{self.port}',
+            'model': info.model if info else 'unknown',
+            'image size': f'{info.width}x{info.height}' if info else 'unknown',
+            'depth': DEPTH_SOURCE[self.eye_state]}
         if self.scene is not None:
             values['scene frames published'] = self.scene.published
             values['scene frames skipped (encoder busy)'] = self.stats.scene_skipped

@@ -31,14 +31,14 @@ from gaze_object_detector.render.codec import ImageError
 from gaze_object_detector.ros.bridges.base import (BridgeError, BridgeNode, NAN,
                                                    TrackerUnavailable)
 from gaze_object_detector.ros.harness import run_node
-from gaze_object_detector.ros.scene_video import declare_scene_video
+from gaze_object_detector.ros.scene_video import ScenePublisher
 import numpy as np
 
 try:
     import msgpack
     import zmq
 except ImportError:   # the detector runs without them; the bridge says what is missing
-    msgpack = zmq = None
+    msgpack = zmq = None  # type: ignore[assignment]  # checked before first use
 
 NODE_NAME = 'pupil_core_bridge'
 WORLD_TOPIC = b'frame.world'
@@ -108,7 +108,7 @@ class PupilCoreBridge(BridgeNode):
             raise BridgeError(f'parameter frame_format: {self.frame_format!r} is not one of '
                               "jpeg, bgr, gray or ''")
         try:
-            self.scene = declare_scene_video(self, self.frame_id)
+            self.scene = self.declare_scene_video()
         except ImageError as err:
             raise BridgeError(str(err)) from None
         self._last_frame_t = -1
@@ -176,7 +176,7 @@ class PupilCoreBridge(BridgeNode):
                 sub.setsockopt(zmq.SUBSCRIBE, WORLD_TOPIC)
             self.stats.connects += 1
             self.state = 'streaming'
-            est = self.clock.estimate
+            est = self.clock.current()
             self.get_logger().info(
                 f'connected to Pupil Remote {self.endpoint} (SUB port {sub_port}); clock '
                 f'offset {est.offset_ns / 1e9:.6f} s +- {est.uncertainty_ns / 1e6:.3f} ms')
@@ -212,7 +212,7 @@ class PupilCoreBridge(BridgeNode):
         try:
             topic = frames[0]
             datum = msgpack.unpackb(frames[1], raw=False)
-            t_ns = self.clock.estimate.to_ros(int(round(float(datum['timestamp']) * 1e9)))
+            t_ns = self.clock.current().to_ros(int(round(float(datum['timestamp']) * 1e9)))
             x, y, z = gaze_to_pixels(datum, self.width, self.height, self.min_confidence)
         except Exception as err:  # noqa: B902 - a bad message must never stop the reader
             self.stats.malformed += 1
@@ -229,15 +229,16 @@ class PupilCoreBridge(BridgeNode):
 
     def handle_frame(self, frames: list[bytes]) -> None:
         """Publish one ``frame.world`` message as a scene frame (drops bad ones)."""
-        if self.scene is None:
+        scene = self.scene
+        if scene is None:
             return
         try:
             header = msgpack.unpackb(frames[1], raw=False)
-            t_ns = self.clock.estimate.to_ros(int(round(float(header['timestamp']) * 1e9)))
+            t_ns = self.clock.current().to_ros(int(round(float(header['timestamp']) * 1e9)))
             if t_ns <= self._last_frame_t:
                 self.stats.duplicates += 1
                 return
-            self._publish_frame(t_ns, header, frames[2])
+            self._publish_frame(scene, t_ns, header, frames[2])
             self._last_frame_t = t_ns
         except Exception as err:  # noqa: B902 - a bad frame must never stop the reader
             self.stats.malformed += 1
@@ -245,10 +246,11 @@ class PupilCoreBridge(BridgeNode):
                 f'scene frame dropped ({type(err).__name__}: {err}); {self.stats.malformed} '
                 'malformed messages so far', throttle_duration_sec=5.0)
 
-    def _publish_frame(self, t_ns: int, header: dict, data: bytes) -> None:
+    def _publish_frame(self, scene: ScenePublisher, t_ns: int, header: dict[str, Any],
+                       data: bytes) -> None:
         fmt = header.get('format')
         if fmt == 'jpeg':
-            self.scene.publish_jpeg(t_ns, bytes(data))
+            scene.publish_jpeg(t_ns, bytes(data))
             return
         if fmt not in ('bgr', 'gray'):
             raise ImageError(f'Frame Publisher format {fmt!r} is not supported (set it to '
@@ -256,7 +258,7 @@ class PupilCoreBridge(BridgeNode):
         width, height = int(header['width']), int(header['height'])
         shape = (height, width, 3) if fmt == 'bgr' else (height, width)
         pixels = np.frombuffer(data, np.uint8, count=math.prod(shape)).reshape(shape)
-        self.scene.publish_pixels(t_ns, pixels, 'bgr8' if fmt == 'bgr' else 'mono8')
+        scene.publish_pixels(t_ns, pixels, 'bgr8' if fmt == 'bgr' else 'mono8')
 
     def diagnostic_values(self) -> dict[str, Any]:
         """Add the Pupil Remote endpoint, the image size and the scene frames published."""
