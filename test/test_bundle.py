@@ -9,6 +9,7 @@ import zipfile
 from gaze_object_detector import resources
 from gaze_object_detector.core import bundle as bd
 from gaze_object_detector.core.checksum import sha256_of
+from gaze_object_detector.core.detector import window_cells
 from gaze_object_detector.core.errors import BundleError, FeatureConfigError
 from gaze_object_detector.core.heatmap import FeatureConfig, SlidingHeatmap
 from gaze_object_detector.core.labels import labelled_windows
@@ -35,6 +36,31 @@ def saved(recs, tmp_path_factory) -> tuple:
     return bundle, path
 
 
+def one_window(bundle, idx, val, threshold=None, box=True):
+    """One row of the offline windows through ``Bundle.predict_window``, the node's path.
+
+    The row's cells and its event columns (dense) go in apart, as ``OnlineDetector``
+    gives them. Returns the score, the raw flag and the box (NaN: the regressor did not run:
+    ``box`` False and nothing detected).
+    """
+    idx, val = np.asarray(idx, np.intp), np.asarray(val, np.float32)
+    n, n_events = bundle.config.n_cells, bundle.config.n_events
+    cells = idx < n
+    events = None
+    if n_events:
+        events = [0.0] * n_events
+        for i, v in zip(idx[~cells].tolist(), val[~cells].tolist()):
+            events[i - n] = v
+    raw = []
+
+    def decide(flag, score):
+        raw.append(flag)
+        return flag or box
+
+    score, _flag, out = bundle.predict_window(idx[cells], val[cells], events, threshold,
+                                              decide)
+    return score, raw[0], np.full(4, np.nan) if out is None else out
+
 def test_round_trip_predicts_the_same(saved, recs) -> None:
     bundle, path = saved
     loaded = bd.load_bundle(path)
@@ -48,10 +74,8 @@ def test_round_trip_predicts_the_same(saved, recs) -> None:
         np.testing.assert_array_equal(x, y)
     clf, _reg = bundle.estimators  # KNN ties: see test_models
     np.testing.assert_array_equal(b[1], clf.predict(to_scipy(win.X)) == 1)
-    dense = win.X[5].toarray().ravel()
-    one = loaded.predict_one(dense)
-    sparse = loaded.predict_sparse_one(win.X[5].indices, win.X[5].data)
-    assert one[0] == sparse[0] == b[0][5] and one[1] == sparse[1] == b[1][5]
+    one = one_window(loaded, win.X[5].indices, win.X[5].data)
+    assert one[0] == b[0][5] and one[1] == b[1][5]
     np.testing.assert_array_equal(one[2], b[2][5])
     text = loaded.describe()
     assert 'knn' in text and 'forest' in text and 'simulated=True' in text
@@ -61,20 +85,20 @@ def test_round_trip_predicts_the_same(saved, recs) -> None:
     assert digest[1] == 'model.npz' and len(digest[0]) == 64
 
 
-def test_online_heatmap_feeds_predict_sparse_one(saved, recs) -> None:
+def test_online_heatmap_feeds_predict_window(saved, recs) -> None:
     bundle, path = saved
     loaded = bd.load_bundle(path)
     rec = recs[2]
     hm = SlidingHeatmap(loaded.config)
     for t, (x, y, z) in zip(rec.gaze_t[:400], rec.gaze_xyz[:400]):
         hm.push(int(t), x, y, z)
-    idx, val = hm.sparse()
-    score, detected, box = loaded.predict_sparse_one(idx, val)
+    idx, val = window_cells(hm, loaded)
+    score, detected, box = one_window(loaded, idx, val)
     ref = bundle.predict(hm.features()[None, :])
     assert score == ref[0][0] and detected == ref[1][0]
     np.testing.assert_array_equal(box, ref[2][0])
     with pytest.raises(FeatureConfigError, match='cells'):
-        loaded.predict_one(np.zeros(7, np.float32))
+        loaded.predict(np.zeros((1, 7), np.float32))
 
 
 def _copy(path: Path, tmp: Path, data: bytes | None = None) -> Path:
@@ -175,7 +199,7 @@ def test_shipped_default_bundles_load_and_predict(dims) -> None:
     score, detected, box = bundle.predict(win.X[:50])
     assert score.shape == (50,) and box.shape == (50, 4) and np.isfinite(box).all()
     for i in (3, 17, 41):
-        one = bundle.predict_sparse_one(win.X[i].indices, win.X[i].data)
+        one = one_window(bundle, win.X[i].indices, win.X[i].data)
         assert one[0] == score[i] and one[1] == detected[i]
         np.testing.assert_array_equal(one[2], box[i])
     with pytest.raises(BundleError, match='dims'):
@@ -209,9 +233,9 @@ def test_threshold_from_metadata_setter_and_argument(saved, recs, tmp_path) -> N
     np.testing.assert_array_equal(s2, score)
     np.testing.assert_array_equal(detected, score > cut)
     i = int(np.argmax(score > cut))
-    one = loaded.predict_sparse_one(win.X[i].indices, win.X[i].data)
-    assert one[1] is True and loaded.predict_sparse_one(
-        win.X[i].indices, win.X[i].data, threshold=1.0)[1] is False
+    one = one_window(loaded, win.X[i].indices, win.X[i].data)
+    assert one[1] is True and one_window(
+        loaded, win.X[i].indices, win.X[i].data, threshold=1.0)[1] is False
     np.testing.assert_array_equal(loaded.predict(win.X, threshold=-1.0)[1], True)
     loaded.threshold = None
     np.testing.assert_array_equal(loaded.predict(win.X)[1], default)
@@ -392,7 +416,7 @@ def test_box_skipped_when_nothing_detected(saved, recs) -> None:
     assert detected.any() and not detected.all()
     for i in range(0, len(detected), max(1, len(detected) // 40)):
         row = win.X[i]
-        s, d, b = bundle.predict_sparse_one(row.indices, row.data, box_if_negative=False)
+        s, d, b = one_window(bundle, row.indices, row.data, box=False)
         assert s == score[i] and d == detected[i]
         if d:
             np.testing.assert_array_equal(b, box[i])

@@ -49,10 +49,19 @@ def events_bundle():
     return fit_bundle(recs, config, 'events_moments', 'moments', label='frame')
 
 
-@pytest.fixture(params=['shipped', 'events'])
-def any_bundle(request, bundle, events_bundle):
-    """Return the shipped bundle, or one whose windows carry the event features."""
-    return bundle if request.param == 'shipped' else events_bundle
+@pytest.fixture(scope='module')
+def cells_bundle():
+    """Train a small bundle on the heatmap's cells (bagged trees + KNN, 2D, T=100)."""
+    recs = [simulate_recording(f'c{k}', f's{k}', seed=60 + k, minutes=0.5) for k in range(2)]
+    return fit_bundle(recs, FeatureConfig(dims=2, grid=10, window=100), 'tree', 'knn')
+
+
+@pytest.fixture(params=['shipped', 'shipped_2d', 'events', 'cells'])
+def any_bundle(request, bundle, events_bundle, cells_bundle):
+    """The shipped 3D and 2D bundles (moments forests: the window summary's path), one whose
+    windows carry the event features, and one on the cells (the sparse cells' path)."""
+    return {'shipped': bundle, 'shipped_2d': load_bundle(default_bundle_path(2)),
+            'events': events_bundle, 'cells': cells_bundle}[request.param]
 
 
 def _feed(detector: OnlineDetector, t: np.ndarray, xyz: np.ndarray) -> list[Detection]:
@@ -64,14 +73,12 @@ def _feed(detector: OnlineDetector, t: np.ndarray, xyz: np.ndarray) -> list[Dete
     return out
 
 
-@pytest.mark.parametrize('dense_max_cells', [0, 10**6], ids=['sparse', 'dense'])
-def test_online_equals_offline_predict(any_bundle, rec, dense_max_cells):
+def test_online_equals_offline_predict(any_bundle, rec):
     bundle = any_bundle
     windows = recording_windows(rec, bundle.config)
     score, detected, box = bundle.predict(windows.X)
     assert len(windows) > 100 and detected.any() and not detected.all()
-    online = OnlineDetector(bundle, dense_max_cells=dense_max_cells)
-    assert online.dense is (dense_max_cells > 0)
+    online = OnlineDetector(bundle)
     got = {d.stamp_ns: d for d in _feed(online, rec.gaze_t, rec.gaze_xyz)}
     n_valid = int((cell_indices(rec.gaze_xyz, bundle.config) >= 0).sum())
     assert online.counts.evaluations == n_valid - bundle.config.window + 1

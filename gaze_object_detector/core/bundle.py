@@ -32,7 +32,7 @@ from gaze_object_detector.core.predict.base import (as_rows, FloatArray, Matrix,
 from gaze_object_detector.core.predict.forest import LeanForest
 from gaze_object_detector.core.sparse import Csr
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
 
 FORMAT = 'gaze-object-detector-bundle'
 FORMAT_VERSION = 1
@@ -119,58 +119,34 @@ class Bundle:
             raise BundleError(f'bundle {self.path or "(in memory)"}: models swapped')
         return scored[0], self._detect_many(scored[0], scored[1], threshold), box
 
-    def predict_one(self, features: ArrayLike,
-                    threshold: float | None = None) -> tuple[float, bool, FloatArray]:
-        """Score, detection and normalised box of one dense feature vector."""
-        features = np.asarray(features).ravel()
-        if features.shape[0] != self.config.n_features:
-            raise FeatureConfigError(f'feature vector has {features.shape[0]} cells; expected '
-                                     f'{self.config.n_features} ({self.config.describe()})')
-        idx = np.flatnonzero(features)
-        return self.predict_sparse_one(idx, features[idx], threshold)
-
-    def predict_sparse_one(self, idx: ArrayLike, val: ArrayLike,
-                           threshold: float | None = None,
-                           box_if_negative: bool = True) -> tuple[float, bool, FloatArray]:
-        """Score, detection and normalised box of one window given by its non-zero cells.
-
-        Args:
-            idx: Sorted cell indices (``SlidingHeatmap.sparse()``), int.
-            val: Their values.
-            threshold: Overrides :attr:`threshold` for this call.
-            box_if_negative: False: skip the regressor (box NaN) when nothing is detected.
-        """
-        cells, values = np.asarray(idx, dtype=np.intp), np.asarray(val, dtype=np.float64)
-        x = None if self._moments is None else self._moments[0].moment_features(cells, values)
-        score, detected, box = self._score_box(x, (cells, values), threshold,
-                                               lambda flag, _: flag, box_if_negative)
-        return score, detected, np.full(4, np.nan) if box is None else box
-
     def predict_window(self, idx: NDArray[np.integer] | list[int],
                        val: NDArray[np.floating] | list[float],
                        events: list[float] | None, threshold: float | None,
                        decide: Callable[[bool, float], bool]
                        ) -> tuple[float, bool, FloatArray | None]:
-        """Score, flag and box of one window of the online detector, the box only if needed.
+        """Score, flag and box of one window: the one per-window path, the box only if needed.
 
-        The numbers of :meth:`predict_sparse_one` on the window's row (its cells, then its
-        non-zero event features, float32), without building that row when both models read
-        the window summary. ``idx``, ``val``: ``SlidingHeatmap.sparse()`` (``shares()`` if
-        :attr:`reads_summary`); ``events``: ``SlidingEvents.features()`` (None without);
-        ``decide(raw flag, score)``: the flag to publish; the box is None when it is off.
+        The numbers of :meth:`predict` on the window's row (its cells, then its event
+        features, float32; ``test_detector`` checks it), without building that row when both
+        models read the window summary (moments forests: every shipped bundle).
+        ``idx``, ``val``: the window's non-zero cells, sorted
+        (``core.detector.window_cells``: ``SlidingHeatmap.shares()`` if
+        :attr:`reads_summary`, else ``sparse()``); ``events``: ``SlidingEvents.features()``
+        (None without); ``threshold``: overrides :attr:`threshold`; ``decide(raw flag,
+        score)``: the flag to publish; the box is None when it is off.
         """
         if self._moments is not None:
             x = self._moments[0].window_features(idx, val, events)
-            return self._score_box(x, None, threshold, decide, False)
+            return self._score_box(x, None, threshold, decide)
         if events is not None:
             idx, val = with_events(np.asarray(idx), np.asarray(val), self.config.n_cells, events)
         return self._score_box(None, (np.asarray(idx, dtype=np.intp), np.asarray(
-            val, dtype=np.float64)), threshold, decide, False)
+            val, dtype=np.float64)), threshold, decide)
 
     def _score_box(self, x: list[int] | None,
                    row: tuple[NDArray[np.intp], FloatArray] | None, threshold: float | None,
-                   decide: Callable[[bool, float], bool],
-                   box_always: bool) -> tuple[float, bool, FloatArray | None]:
+                   decide: Callable[[bool, float], bool]
+                   ) -> tuple[float, bool, FloatArray | None]:
         """Both models on the window summary ``x`` (moments forests) or its sparse ``row``."""
         box: Callable[[], OneOut]
         if x is not None and self._moments is not None:
@@ -183,7 +159,7 @@ class Bundle:
         # __init__ checked that the classifier scores (a tuple) and the regressor boxes.
         score, detected = cast('tuple[float, bool]', scored)
         flag = decide(self._detect(score, detected, threshold), score)
-        if not (flag or box_always):
+        if not flag:
             return float(score), flag, None
         return float(score), flag, cast('FloatArray', box())
 

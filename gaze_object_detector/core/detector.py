@@ -35,10 +35,6 @@ from gaze_object_detector.core.heatmap import FeatureConfig, SlidingHeatmap
 import numpy as np
 from numpy.typing import NDArray
 
-#: Dense features (a reused buffer) up to this many cells; above, the window's non-zero
-#: cells go to :meth:`Bundle.predict_window` straight from the heatmap (the bundle works on
-#: them anyway; with the shipped 8,000-cell bundle this saves about 30 us per evaluation).
-DENSE_MAX_CELLS = 1024
 #: Nanoseconds per second (the one definition; stamps are int ns).
 NS_PER_S = 1_000_000_000
 #: The slowest schedule: one evaluation per 1000 s of sample time (0 = every sample).
@@ -51,6 +47,17 @@ MAX_RESET_GAP_S = 3600.0
 #: The sample rate the paper's windows assume (``FeatureConfig.seconds`` = T / 200).
 DEFAULT_RATE_HZ = 200.0
 MIN_RATE_HZ, MAX_RATE_HZ = 1.0, 1e5
+
+
+def window_cells(heatmap: SlidingHeatmap, bundle: Bundle
+                 ) -> tuple[NDArray[np.integer] | list[int], NDArray[np.floating] | list[float]]:
+    """Return the window's non-zero cells as ``bundle.predict_window`` takes them.
+
+    A bundle of moments forests (every shipped one, 2D and 3D) reads the window summary:
+    the cells and shares as Python lists (:meth:`SlidingHeatmap.shares`, no NumPy call);
+    any other bundle the arrays of :meth:`SlidingHeatmap.sparse`.
+    """
+    return heatmap.shares() if bundle.reads_summary else heatmap.sparse()
 
 
 def schedule_problem(eval_rate_hz: float, min_fill: float, reset_gap_s: float,
@@ -100,7 +107,6 @@ class OnlineDetector:
 
     def __init__(self, bundle: Bundle, width: int | None = None, height: int | None = None,
                  eval_rate_hz: float = 0.0, min_fill: float = 1.0, reset_gap_s: float = 0.0,
-                 dense_max_cells: int = DENSE_MAX_CELLS,
                  expected_rate_hz: float = DEFAULT_RATE_HZ, threshold: float | None = None,
                  flag_filter: FlagFilter | None = None) -> None:
         """Create an empty window for ``bundle``.
@@ -114,7 +120,6 @@ class OnlineDetector:
             min_fill: Minimum filled share of the window before evaluating.
             reset_gap_s: A jump in sample time longer than this resets the window;
                 0 = the window length.
-            dense_max_cells: Feed dense features up to this many cells, sparse above.
             expected_rate_hz: The tracker's sample rate: gaps in the sample timeline longer
                 than 1.5 periods count as ``missed`` samples; the shortest ``reset_gap_s``.
             threshold: Operating threshold (None: the bundle's stored one, else the model's
@@ -130,8 +135,6 @@ class OnlineDetector:
                                           height=cfg.height if height is None else height)
         self.width, self.height = self.config.width, self.config.height
         self.heatmap = SlidingHeatmap(self.config)
-        self.dense = self.config.n_cells <= dense_max_cells
-        self._features = np.zeros(self.config.n_cells, dtype=np.float32)
         ev = self.config.events
         self.events = None if ev is None else SlidingEvents(ev, self.config.window,
                                                             self.config.window_s,
@@ -224,6 +227,14 @@ class OnlineDetector:
         self._t_eval = t_ns
         return Pushed(Outcome.EVALUATED, self.evaluate(), jump)
 
+    def reset(self) -> None:
+        """Start over, as for a new recording: :meth:`_reset`, and no sample time kept.
+
+        The next sample is then the first (no time check against the last one).
+        """
+        self._reset()
+        self._t_prev = None
+
     def _reset(self) -> None:
         """Empty the window (a time jump): heatmap, events, schedule, the flag's history."""
         self.heatmap.reset()
@@ -241,16 +252,7 @@ class OnlineDetector:
         published with no other.
         """
         heatmap, events = self.heatmap, self.events
-        idx: NDArray[np.integer] | list[int]
-        val: NDArray[np.floating] | list[float]
-        if self.dense:
-            dense = heatmap.features(out=self._features)
-            idx = np.flatnonzero(dense)
-            val = dense[idx]
-        elif self.bundle.reads_summary:   # the summary's input, with no NumPy call
-            idx, val = heatmap.shares()
-        else:
-            idx, val = heatmap.sparse()
+        idx, val = window_cells(heatmap, self.bundle)
         self._t_flag = heatmap.t_last or 0
         score, detected, box = self.bundle.predict_window(
             idx, val, None if events is None else events.features(), self.threshold,

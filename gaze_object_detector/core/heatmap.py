@@ -208,7 +208,7 @@ class SlidingHeatmap:
         >>> hm.push(0, 10.0, 10.0); hm.push(5_000_000, 1000.0, 10.0)
         True
         True
-        >>> hm.features().reshape(4, 4)[0, 0]
+        >>> float(hm.features().reshape(4, 4)[0, 0])
         0.5
     """
 
@@ -229,10 +229,6 @@ class SlidingHeatmap:
         # The binning's numbers, looked up once (cell_of runs for every sample).
         self._bins = (float(config.width), float(config.height), config.grid,
                       float(config.depth_max), config.gz if config.dims == 3 else 0)
-        self._dense = np.zeros(config.n_cells, dtype=np.float32)
-        # ``_dense`` holds counts / n for n == ``_dense_n``; a full count window keeps it
-        # current in O(1) per push (n stays T), otherwise it is recomputed on demand.
-        self._dense_n = -1
         self.n_invalid = 0
         self.n_pushed = 0
 
@@ -287,17 +283,9 @@ class SlidingHeatmap:
             return False
         self._add(cell, int(t_ns))
         if self._window_ns is None:
-            window = self.config.window
-            if len(self._cells) > window:
-                evicted = self._evict()
-                if self._dense_n == window:
-                    nonzero, dense = self._nonzero, self._dense
-                    dense[cell] = nonzero.get(cell, 0) / window
-                    dense[evicted] = nonzero.get(evicted, 0) / window
-            else:
-                self._dense_n = -1
+            if len(self._cells) > self.config.window:
+                self._evict()
         else:
-            self._dense_n = -1
             horizon = int(t_ns) - self._window_ns
             while self._times and self._times[0] <= horizon:
                 self._evict()
@@ -326,7 +314,6 @@ class SlidingHeatmap:
         self._nonzero.clear()
         self._cells.clear()
         self._times.clear()
-        self._dense_n = -1
 
     def _count_array(self) -> NDArray[np.int64]:
         """Return the counts as the array ``_counts``, updated here (O(occupied cells))."""
@@ -346,27 +333,20 @@ class SlidingHeatmap:
     def features(self, out: NDArray[np.float32] | None = None) -> NDArray[np.float32]:
         """Normalised dense feature vector (float32); all zeros for an empty window.
 
-        Without ``out`` the returned array is the heatmap's own buffer: it is valid until
-        the next ``push`` or ``reset`` (copy it to keep it). A full count window keeps that
-        buffer current in O(1) per push, so this is cheap even for 125,000 cells.
+        O(cells): for display, tests and offline use; the online detector reads
+        :meth:`shares` or :meth:`sparse` (``core.detector.window_cells``).
 
         Args:
             out: Optional float32 array of ``n_cells`` to write into (no allocation).
         """
+        if out is None:
+            out = np.empty(self.config.n_cells, dtype=np.float32)
         n = len(self._cells)
-        if out is not None:
-            if n == 0:
-                out[:] = 0.0
-            else:
-                np.divide(self._count_array(), n, out=out, casting='unsafe')
-            return out
-        if self._dense_n != n:
-            if n == 0:
-                self._dense[:] = 0.0
-            else:
-                np.divide(self._count_array(), n, out=self._dense, casting='unsafe')
-            self._dense_n = n
-        return self._dense
+        if n == 0:
+            out[:] = 0.0
+        else:
+            np.divide(self._count_array(), n, out=out, casting='unsafe')
+        return out
 
     def sparse(self) -> tuple[NDArray[np.int64], NDArray[np.float32]]:
         """Non-zero cells: ``(indices int64 sorted, values float32)``, at most T entries."""

@@ -22,8 +22,7 @@ from gaze_object_detector.core.predict.base import (as_rows, batch_rows, BatchOu
                                                     gather, join_batches, LeanModel, Matrix,
                                                     OneOut, RowsIn)
 from gaze_object_detector.core.predict.moments import (moment_list, moment_names,
-                                                       moments_of, ROBUST_DEPTH,
-                                                       window_summary)
+                                                       moments_of, ROBUST_DEPTH)
 from gaze_object_detector.core.sparse import Csr
 import numpy as np
 from numpy.typing import NDArray
@@ -81,7 +80,8 @@ class LeanForest(LeanModel):
         self.depth = 'moments'
         if self.moments:  # the window summary: moments, then the event columns
             self.shape = tuple(int(v) for v in params['shape'])
-            self.n_events = n_features - int(np.prod(self.shape))
+            self.n_cells = int(np.prod(self.shape))
+            self.n_events = n_features - self.n_cells
             if self.n_events < 0:
                 raise ValueError(f'moments of shape {self.shape} but {n_features} cells')
             # Bundles from before the robust depth features have no ``depth_summary``.
@@ -174,32 +174,20 @@ class LeanForest(LeanModel):
         out: FloatArray = total / self.counts
         return out
 
-    def moment_features(self, idx: NDArray[np.intp], val: FloatArray) -> list[int]:
-        """Return the :func:`order_keys` of one window's summary (for :meth:`predict_keys`)."""
-        if not val.all():   # (NaN counts as non-zero, as in ``val != 0``)
-            keep = val != 0
-            idx, val = idx[keep], val[keep]
-        return order_keys(window_summary(idx, val, self.shape, self.n_events,
-                                         self.depth).tolist())
-
     def window_features(self, idx: NDArray[np.integer] | list[int],
                         val: NDArray[np.floating] | list[float],
                         events: list[float] | None) -> list[int]:
-        """:meth:`moment_features` of a window given apart: its cells and its event features.
+        """The :func:`order_keys` of one window's summary, for :meth:`predict_keys`.
 
         ``idx`` sorted, ``val`` their non-zero shares (float32, or as floats in a list);
-        ``events`` dense, the ``n_events`` event columns (None or empty without). The same keys as
-        :meth:`moment_features` of the window's sparse row, without building it.
+        ``events`` dense, the ``n_events`` event columns (None or empty without). The same
+        numbers as the batch path's :func:`.moments.moments_of` of the window's row.
         """
         if len(events or ()) != self.n_events:
             raise ValueError(f'{len(events or ())} event features, the forest reads '
                              f'{self.n_events}')
         row = moment_list(idx, val, self.shape, self.depth)
         return order_keys(row + events if events else row)
-
-    def predict_features(self, x: list[float]) -> OneOut:
-        """One window given by its moment features (a moments forest only)."""
-        return self.predict_keys(order_keys(x))
 
     def predict_keys(self, keys: list[int]) -> OneOut:
         """One window given by the :func:`order_keys` of its moment features."""
@@ -243,8 +231,15 @@ class LeanForest(LeanModel):
 
     def predict_sparse(self, idx: NDArray[np.intp], val: FloatArray) -> OneOut:
         """One window given by its non-zero cells (sorted indices)."""
-        if self.moments:
-            return self.predict_keys(self.moment_features(idx, val))
+        if self.moments:   # the row split into its cells and its dense event columns
+            if not val.all():   # (NaN counts as non-zero, as in ``val != 0``)
+                keep = val != 0
+                idx, val = idx[keep], val[keep]
+            split = int(np.searchsorted(idx, self.n_cells))
+            events = [0.0] * self.n_events
+            for i, v in zip(idx[split:].tolist(), val[split:].tolist()):
+                events[i - self.n_cells] = v
+            return self.predict_keys(self.window_features(idx[:split], val[:split], events))
         leaves = self._leaves_sparse(idx, val.astype(np.float32))
         total = np.cumsum(self.value[leaves], axis=0)[-1]  # tree order, as scikit-learn
         out = self._finish(total)
