@@ -10,15 +10,12 @@ measured in the same run, one after the other, with the same topics, QoS and dri
 * the detector node (``python -m gaze_object_detector.ros.detector_node``) with its default
   parameters (with vision_msgs: ``detections`` only), evaluating at every sample
   (``eval_rate_hz`` 0): one ``detections`` per sample;
-* with ``plain_rclpy``, the same node without its fast path (``ros/drain.py``: queued gaze
-  taken past the executor; ``GAZE_OBJECT_DETECTOR_FAST_PATHS=``), to show what it buys over
-  the plain rclpy path in the same run;
 * the detector evaluating at 30 Hz of message time (once per scene frame), which shows the
   input rate the node takes when the model is not run for every sample.
 
 Without ``vision_msgs`` in this process (it is not a wheel; the test suite builds a
-stand-in, scripts/build_test_interfaces.sh) the node's defaults publish the legacy topics
-(four messages per evaluation): the bench says so and times ``object_bbox_stamped``, which
+stand-in, scripts/build_test_interfaces.sh) the node runs with ``publish_legacy`` on (its
+one output then: four messages per evaluation): the bench says so and times ``object_bbox_stamped``, which
 only detected windows get, against an echo that answers with a PolygonStamped.
 
 Latency is end to end: from just before the driver publishes a gaze sample to the receipt
@@ -43,10 +40,9 @@ import time
 from typing import Any, TYPE_CHECKING
 
 from gaze_object_detector.bags.format import header_stamp_ns
-from gaze_object_detector.bench.node_summary import PLAIN, summary
+from gaze_object_detector.bench.node_summary import summary
 from gaze_object_detector.bench.rates import RateResult, stop
 from gaze_object_detector.core.errors import GazeDetectorError
-from gaze_object_detector.ros.drain import FAST_PATHS_ENV
 from gaze_object_detector.ros.harness import BackgroundNode, localhost_by_default
 import numpy as np
 
@@ -200,25 +196,24 @@ class _Driver(BackgroundNode):
 
 
 def _start_child(eval_rate: float | None, model_path: str, reliable: bool, depth: int,
-                 namespace: str, domain_id: int, log: Path, plain: bool = False
-                 ) -> subprocess.Popen:
+                 namespace: str, domain_id: int, log: Path) -> subprocess.Popen:
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), PYTHONUNBUFFERED='1')
-    env.pop(FAST_PATHS_ENV, None)
-    if plain:
-        env[FAST_PATHS_ENV] = ''   # no fast path: plain rclpy
     ros = ['--ros-args', '-r', f'__ns:={namespace}', '--log-level', 'warn']
     if eval_rate is None:
         cmd = [sys.executable, '-m', 'gaze_object_detector.bench.echo',
                '--depth', str(depth)] + (['--reliable'] if reliable else []) + ros
     else:
         qos = f'qos_overrides.{namespace}/gaze.subscription'
+        answers = f'qos_overrides.{namespace}/{answer_kind()[1]}.publisher'
         cmd = [sys.executable, '-m', 'gaze_object_detector.ros.detector_node', *ros,
                '-p', f'model_path:={model_path}', '-p', f'eval_rate_hz:={float(eval_rate)!r}',
                '-p', 'min_fill:=1.0']
+        if not answer_kind()[2]:   # no vision_msgs: the node needs the legacy topics
+            cmd += ['-p', 'publish_legacy:=true']
         if reliable:
             cmd += ['-p', f'{qos}.reliability:=reliable']
         if depth != 10:
-            cmd += ['-p', f'{qos}.depth:={depth}', '-p', f'qos_depth:={depth}']
+            cmd += ['-p', f'{qos}.depth:={depth}', '-p', f'{answers}.depth:={depth}']
     with open(log, 'ab') as out:
         return subprocess.Popen(cmd, env=env, stdout=out, stderr=subprocess.STDOUT)
 
@@ -274,7 +269,7 @@ def run_node_bench(model_path: str | os.PathLike | None = None,
                    rates: Sequence[float] | None = None, seconds: float = 3.0,
                    reliable: bool = False, domain_id: int | None = None,
                    depth: int = 10, eval_rate_hz: float = 30.0,
-                   plain_rclpy: bool = False, rounds: int = 1) -> str:
+                   rounds: int = 1) -> str:
     """Measure the detector node against the echo floor; return the report as text.
 
     Args:
@@ -287,7 +282,6 @@ def run_node_bench(model_path: str | os.PathLike | None = None,
         depth: QoS history depth on both sides.
         eval_rate_hz: Also measure the detector evaluating at this rate of message time
             (30: once per scene frame); 0 to skip.
-        plain_rclpy: Also measure the detector without its fast path (see the module).
         rounds: Measure every target this many times, interleaved; the summary takes the
             median over the rounds.
     """
@@ -304,12 +298,9 @@ def run_node_bench(model_path: str | os.PathLike | None = None,
     rates = sorted(float(r) for r in (rates or DEFAULT_RATES))
     if 200.0 not in rates:
         rates.insert(0, 200.0)
-    targets: list[tuple[str, float | None, bool]] = [('echo', None, False),
-                                                     ('detector', 0.0, False)]
-    if plain_rclpy:
-        targets.append((PLAIN, 0.0, True))
+    targets: list[tuple[str, float | None]] = [('echo', None), ('detector', 0.0)]
     if eval_rate_hz > 0:
-        targets.append((f'detector@{eval_rate_hz:g}Hz', float(eval_rate_hz), False))
+        targets.append((f'detector@{eval_rate_hz:g}Hz', float(eval_rate_hz)))
     domain = domain_id if domain_id is not None else 120 + os.getpid() % 100
     namespace = f'/bench_node_{os.getpid()}'
     warmup = 2.0
@@ -332,16 +323,15 @@ def run_node_bench(model_path: str | os.PathLike | None = None,
                    seconds, domain)
 
 
-def _run_targets(driver: _Driver, targets: list[tuple[str, float | None, bool]], rounds: int,
+def _run_targets(driver: _Driver, targets: list[tuple[str, float | None]], rounds: int,
                  path: str, reliable: bool, depth: int, namespace: str, domain: int,
                  log: Path, xyz: np.ndarray, detects: np.ndarray, rates: Sequence[float],
                  seconds: float, warmup: float) -> list[RateResult]:
     """Measure every target in turn, ``rounds`` times (a change of load hits all alike)."""
     results: list[RateResult] = []
     for k in range(rounds):
-        for target, eval_rate, plain in targets:
-            child = _start_child(eval_rate, path, reliable, depth, namespace, domain, log,
-                                 plain)
+        for target, eval_rate in targets:
+            child = _start_child(eval_rate, path, reliable, depth, namespace, domain, log)
             try:
                 driver.wait_matched(child)
                 driver.publish(xyz, 200.0, warmup)   # fills the window, warms caches

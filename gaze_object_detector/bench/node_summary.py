@@ -11,10 +11,6 @@ import numpy as np
 if TYPE_CHECKING:
     from gaze_object_detector.bench.rates import RateResult
 
-#: The detector without its fast path, in the tables.
-PLAIN = 'detector(plain)'
-
-
 def _median(values: list[float]) -> float:
     return float(np.median(values)) if values else math.nan
 
@@ -30,9 +26,8 @@ def paired_gaps(results: Sequence[RateResult], rate: float = 200.0) -> list[floa
 def summary(results: Sequence[RateResult]) -> list[str]:
     """Compare the targets of ``bench node`` (a list of ``RateResult``).
 
-    The detector with the echo floor, and with itself without its fast path (medians over
-    the rounds of the p50 at 200 Hz and of the highest sustained rate); then the highest
-    sustained rate of every target.
+    The detector with the echo floor (medians over the rounds of the p50 at 200 Hz); then
+    the highest sustained rate of every target.
     """
     def at(target: str, rate: float) -> RateResult | None:
         rows = sorted((r for r in results if r.target == target and r.rate == rate),
@@ -60,16 +55,6 @@ def summary(results: Sequence[RateResult]) -> list[str]:
             lines.append('  per round, detector - echo of the same round: ' + ', '.join(
                 f'{d:+.3f}' for d in pairs) + f' ms; median {_median(pairs):+.3f} ms (each '
                 'pair shares its load: the steadier figure on a shared machine)')
-    plain, fast_top, fast = best(PLAIN), best('detector'), at(PLAIN, 200.0)
-    if det and fast:
-        rates = (f'{fast_top.rate / plain.rate - 1:+.0%} ({fast_top.rate:.0f} vs '
-                 f'{plain.rate:.0f} Hz)') if fast_top and plain else 'n/a'
-        share = [_median([r.input_share for r in results if r.target == t and
-                          r.rate == 1000.0]) for t in ('detector', PLAIN)]
-        lines.append(f'  fast path (ros/drain.py): p50 {det.p50_ms - fast.p50_ms:+.3f} ms at '
-                     f'200 Hz, sustained rate {rates}, input taken at 1000 Hz '
-                     f'{100 * share[0]:.1f}% vs {100 * share[1]:.1f}%, vs {PLAIN} (worth '
-                     'keeping at <= -0.2 ms or >= +20%)')
     for name in dict.fromkeys(r.target for r in results):
         last = [r for r in results if r.target == name][-1]
         top = best(name)

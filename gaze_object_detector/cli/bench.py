@@ -68,9 +68,6 @@ def _add_bench_node(bench: argparse._SubParsersAction) -> None:
     b.add_argument('--eval-rate-hz', type=EVAL_RATE_HZ, default=30.0,
                    help='also measure the detector evaluating at this rate of message time '
                         '(default 30, once per scene frame; 0 to skip)')
-    b.add_argument('--plain-rclpy', action='store_true',
-                   help='also measure the detector without its fast path (queued gaze taken '
-                        'past the executor), in the same run (see docs/node.md)')
     b.add_argument('--rounds', type=positive_int, default=1,
                    help='measure every node this many times, interleaved (default 1); the '
                         'summary takes medians')
@@ -83,7 +80,7 @@ def _run_bench_node(args: argparse.Namespace) -> int:
     print(run_node_bench(model_path=args.model, rates=args.rates, seconds=args.seconds,
                          reliable=args.reliable, domain_id=args.domain_id,
                          depth=args.depth, eval_rate_hz=args.eval_rate_hz,
-                         plain_rclpy=args.plain_rclpy, rounds=args.rounds))
+                         rounds=args.rounds))
     return 0
 
 
