@@ -48,16 +48,14 @@
     # The tracker's gaze rate (1.0 .. 100000.0 Hz): /diagnostics compares the input rate and
     # the gaps between stamps with it; it also sets the shortest reset_gap_s.
     expected_rate_hz: 200.0
-    # The gaze subscription's QoS: rclpy's standard overrides, e.g.
-    # qos_overrides./gaze.subscription.reliability: reliable (and .depth, .history).
-    # Deprecated aliases of them (a warning when set):
-    # reliable: false
-    # qos_depth: 10
+    # QoS: rclpy's standard overrides (gaze best effort, outputs reliable, depth 10), e.g.
+    # qos_overrides./gaze.subscription.reliability: reliable (and .depth, .history);
+    # qos_overrides./detections.publisher.depth: 100.
     # Also publish object_detected (Bool), object_score (Float32), object_bbox
     # (RegionOfInterest) and object_bbox_stamped (PolygonStamped) beside the stamped
-    # detections (vision_msgs/Detection2DArray). Default: false when vision_msgs is
-    # installed (detections is the primary output), true without it. Read-only.
-    # publish_legacy: false
+    # detections (vision_msgs/Detection2DArray). Without vision_msgs installed they are
+    # the only outputs and this must be true. Read-only.
+    publish_legacy: false
     # Publish the window as a mono8 image on gaze_heatmap (for rqt_image_view).
     publish_heatmap: false
     # Evaluate and publish; also switchable with the enable service (std_srvs/SetBool).

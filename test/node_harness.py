@@ -31,8 +31,8 @@ QOS = QoSProfile(depth=DEPTH, reliability=ReliabilityPolicy.RELIABLE)
 FRAME = 'scene_camera_test'
 #: Reliable, deep gaze input (the standard QoS overrides; the node defaults to best effort).
 GAZE_QOS = {'reliability': 'reliable', 'depth': DEPTH}
-#: Deep publishers too (``qos_depth``, which for gaze is a deprecated alias of the above).
 #: output key -> (topic, message type); detections only where vision_msgs imports.
+#: The node's publishers of these are made deep too (their standard QoS overrides).
 OUTPUTS = {'detected': ('object_detected', Bool), 'score': ('object_score', Float32),
            'roi': ('object_bbox', RegionOfInterest),
            'polygon': ('object_bbox_stamped', PolygonStamped),
@@ -46,12 +46,20 @@ def gaze_qos_overrides(namespace: str, **policies: object) -> dict[str, object]:
             for policy, value in policies.items()}
 
 
+def output_depth_overrides(namespace: str, depth: int = DEPTH) -> dict[str, object]:
+    """Return the rclpy QoS override parameters that make the node's outputs ``depth`` deep."""
+    topics = ['detections'] + [topic for topic, _ in OUTPUTS.values()
+                               if not topic.startswith('/')]
+    return {f'qos_overrides.{namespace}/{topic}.publisher.depth': depth for topic in topics}
+
+
 class Harness:
     """A private context, the detector, and a test node that publishes and collects.
 
     ``params`` are the detector's parameter overrides; the harness adds reliable, deep gaze
-    QoS (``gaze_qos``: policies for rclpy's QoS overrides; None: none) and, unless given,
-    ``qos_depth`` 5000 for the publishers and ``publish_legacy`` on (the tests read them),
+    QoS (``gaze_qos``: policies for rclpy's QoS overrides; None: none), depth 5000 for the
+    publishers (their QoS overrides) and, unless given, ``publish_legacy`` on (the tests
+    read them),
     and ``fallback_model_path`` 'none': the tests of a 3D bundle test that bundle; the 2D
     fallback's own tests (test_node_fallback.py) pass it. A parameter given as None is
     left at the node's default.
@@ -64,7 +72,7 @@ class Harness:
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=(os.getpid() * 7 + k) % 90 + 1)
         qos = {} if gaze_qos is None else gaze_qos_overrides(self.namespace, **gaze_qos)
-        overrides = {**qos, 'qos_depth': DEPTH, 'publish_legacy': True,
+        overrides = {**qos, **output_depth_overrides(self.namespace), 'publish_legacy': True,
                      'fallback_model_path': 'none', **params}
         try:
             self.detector = factory(

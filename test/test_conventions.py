@@ -2,7 +2,8 @@
 
 Over real DDS (private contexts, loopback) where a node is involved: the private
 ``~/enable`` service, ``gaze_heatmap`` only while enabled, the gaze QoS through rclpy's
-standard overrides (the old parameters as deprecated aliases), missing samples judged at
+standard overrides (gaze and outputs), ``detections`` the default output (vision_msgs a
+dependency), missing samples judged at
 the tracker's nominal rate on the shipped sample bag; and from the sources: every imported
 ROS package declared in package.xml, the Neon bridge's install hint naming an installed
 command, and the robot install order in docs/robot.md.
@@ -19,13 +20,16 @@ import sys
 import xml.etree.ElementTree as ET
 
 from gaze_object_detector.bags.format import read_bag_recording
+from gaze_object_detector.core.errors import GazeDetectorError
 from gaze_object_detector.resources import default_bundle_path, default_sample_bags
 from gaze_object_detector.ros import conversions
 from gaze_object_detector.ros.detector_node import GazeObjectDetector
 from gaze_object_detector.ros.diagnostics import Timeline
 import numpy as np
-from rcl_interfaces.msg import Log
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+import pytest
+import rclpy
+from rclpy.parameter import Parameter
+from rclpy.qos import ReliabilityPolicy
 
 ROOT = Path(__file__).resolve().parents[1]
 PKG = ROOT / 'gaze_object_detector'
@@ -51,18 +55,23 @@ def test_enable_service_is_private_so_two_detectors_share_a_namespace(harness) -
 
 
 def test_detections_is_the_primary_output(harness) -> None:
-    """With default parameters and vision_msgs only ``detections``; without, the legacy."""
+    """With default parameters only ``detections``; without vision_msgs, one clear error.
+
+    vision_msgs is a dependency of the package: the default outputs are the same on every
+    machine; where it is missing the node starts only with ``publish_legacy`` on.
+    """
+    if not conversions.VISION_MSGS:
+        with pytest.raises(GazeDetectorError, match='vision_msgs is not installed.*'
+                           'publish_legacy:=true'):
+            harness(model_path=str(default_bundle_path()), publish_legacy=None)
+        return
     h = harness(model_path=str(default_bundle_path()), publish_legacy=None)
-    assert h.detector.publish_legacy is (not conversions.VISION_MSGS)
+    assert h.detector.publish_legacy is False
     legacy = ('object_detected', 'object_score', 'object_bbox', 'object_bbox_stamped')
-    present = 'detections' if conversions.VISION_MSGS else legacy[-1]
-    h.spin_until(lambda: h.io.count_publishers(f'{h.namespace}/{present}') == 1)
+    h.spin_until(lambda: h.io.count_publishers(f'{h.namespace}/detections') == 1)
     counts = {topic: h.io.count_publishers(f'{h.namespace}/{topic}')
               for topic in ('detections', *legacy)}
-    if conversions.VISION_MSGS:
-        assert counts == {'detections': 1, **dict.fromkeys(legacy, 0)}
-    else:
-        assert counts == {'detections': 0, **dict.fromkeys(legacy, 1)}
+    assert counts == {'detections': 1, **dict.fromkeys(legacy, 0)}
 
 
 def test_gaze_heatmap_exists_only_while_enabled(harness) -> None:
@@ -75,41 +84,39 @@ def test_gaze_heatmap_exists_only_while_enabled(harness) -> None:
     h.spin_until(lambda: h.io.count_publishers(topic) == 0)
 
 
-def _rosout(h) -> list[Log]:
-    logs: list[Log] = []
-    qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
-    h.io.create_subscription(Log, '/rosout', logs.append, qos)
-    return logs
-
-
-def test_gaze_qos_follows_the_standard_overrides_and_the_deprecated_aliases(harness) -> None:
-    """The gaze QoS: rclpy's ``qos_overrides``; ``reliable`` / ``qos_depth`` warn."""
+def test_qos_follows_the_standard_overrides(harness) -> None:
+    """Gaze and outputs: rclpy's ``qos_overrides`` (no parameters of the node's own)."""
     bundle = str(default_bundle_path())
 
     def gaze_qos(h) -> tuple:
         qos = h.detector._gaze_sub.qos_profile
         return qos.reliability, qos.depth
 
-    bare = harness(model_path=bundle, gaze_qos=None, qos_depth=10)
+    bare = harness(model_path=bundle, gaze_qos=None)
     assert gaze_qos(bare) == (ReliabilityPolicy.BEST_EFFORT, 10)   # sensor data, depth 10
-    standard = harness(model_path=bundle, qos_depth=10,
-                       gaze_qos={'reliability': 'reliable', 'depth': 77})
+    assert not any(bare.detector.has_parameter(n) for n in ('reliable', 'qos_depth'))
+    standard = harness(model_path=bundle, gaze_qos={'reliability': 'reliable', 'depth': 77})
     assert gaze_qos(standard) == (ReliabilityPolicy.RELIABLE, 77)
     name = f'qos_overrides.{standard.namespace}/gaze.subscription.reliability'
     assert standard.detector.get_parameter(name).value == 'reliable'
-    alias = harness(model_path=bundle, gaze_qos=None, reliable=True, qos_depth=7)
-    assert gaze_qos(alias) == (ReliabilityPolicy.RELIABLE, 7)
-    logs = _rosout(alias)
-    alias.spin_until(lambda: sum('deprecated' in log.msg for log in logs) >= 2)
-    for log in logs:
-        if 'deprecated' in log.msg:
-            assert log.level == Log.WARN
-            assert f'qos_overrides.{alias.namespace}/gaze.subscription.' in log.msg
-    assert not any('deprecated' in log.msg for log in _rosout(bare))
-    # An override wins over an alias.
-    both = harness(model_path=bundle, qos_depth=7, gaze_qos={'depth': 33})
-    assert gaze_qos(both)[1] == 33
+    # The outputs: reliable, depth 10 unless overridden (the harness makes them 5000 deep).
+    score = f'qos_overrides.{bare.namespace}/object_score.publisher.depth'
+    assert bare.detector.get_parameter(score).value == 5000
+    pub = next(p for p in bare.detector.publishers if p.topic_name.endswith('/object_score'))
+    assert pub.qos_profile.depth == 5000
+    assert pub.qos_profile.reliability == ReliabilityPolicy.RELIABLE
+    # A malformed output override: one error naming it and what is allowed.
+    bad = 'qos_overrides./object_score.publisher.reliability'
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=(os.getpid() * 7 + 97) % 90 + 1)
+    try:
+        with pytest.raises(GazeDetectorError, match=f'bad QoS override of object_score: '
+                           f'{bad}:=sometimes \\(reliable, best_effort or system_default'):
+            GazeObjectDetector(context=context, parameter_overrides=[
+                Parameter('model_path', value=bundle), Parameter('publish_legacy', value=True),
+                Parameter(bad, value='sometimes')])
+    finally:
+        rclpy.try_shutdown(context=context)
 
 
 def test_missing_samples_are_judged_at_the_nominal_rate() -> None:

@@ -11,6 +11,7 @@ import os
 from gaze_object_detector.bags import format as bag
 from gaze_object_detector.cli.main import main
 from gaze_object_detector.core.bundle import load_bundle, save_bundle
+from gaze_object_detector.core.detector import window_cells
 from gaze_object_detector.core.flag_filter import FlagFilter
 from gaze_object_detector.core.heatmap import FeatureConfig, SlidingHeatmap
 from gaze_object_detector.data.simulate.dataset import simulate_recordings
@@ -20,6 +21,7 @@ from gaze_object_detector.ros import demo
 import numpy as np
 import pytest
 from sklearn.metrics import balanced_accuracy_score, roc_auc_score
+from test_bundle import one_window
 
 DOMAIN_ID = 1 + (os.getpid() + 50) % 100
 FILTER = {'min_on_s': 0.1, 'min_off_s': 0.2}
@@ -146,7 +148,7 @@ def test_received_detections_are_the_bundles_predictions_at_their_stamps(result,
         raw = {}
         for t, (x, y, z) in zip(rec.gaze_t.tolist(), rec.gaze_xyz.tolist()):
             if heatmap.push(t, x, y, z) and t in wanted:
-                raw[t] = bundle.predict_one(heatmap.features())
+                raw[t] = one_window(bundle, *window_cells(heatmap, bundle))
         assert sorted(raw) == result.eval_stamp[sel].tolist()
         flags = FlagFilter.from_dict(FILTER).run(list(raw), [r[1] for r in raw.values()])
         changed += int(np.sum(flags != np.array([r[1] for r in raw.values()])))
@@ -307,3 +309,38 @@ def test_a_3d_bundle_on_a_bag_without_depth_answers_with_its_2d_sibling(tmp_path
                  '--fallback-bundle', str(path3), '--domain-id', str(DOMAIN_ID),
                  '--quiet']) == 1
     assert 'must be 2D' in capsys.readouterr().err
+
+
+@pytest.mark.parametrize('vision_msgs', [True, False], ids=['vision_msgs', 'without'])
+def test_a_clean_run_prints_no_warning(setup, vision_msgs):
+    """The main command on two bags: no ``WARN`` on stderr (QoS, a new bag's time).
+
+    The demo sets the node's QoS with rclpy's standard overrides and resets the node's
+    window between bags (``~/reset``), so the second bag's time starting over is no
+    "gaze time went backwards" warning. Run as a user runs it, in a process of its own;
+    without vision_msgs (a venv) as well, where the node publishes the legacy topics.
+    """
+    import subprocess
+    import sys
+
+    from gaze_object_detector.ros import conversions
+
+    if vision_msgs and not conversions.VISION_MSGS:
+        pytest.skip('vision_msgs is not importable here (scripts/build_test_interfaces.sh)')
+    model, bags, recs = setup
+    env = dict(os.environ)
+    if not vision_msgs:   # the stand-in's folders off the paths
+        for name in ('PYTHONPATH', 'LD_LIBRARY_PATH', 'AMENT_PREFIX_PATH'):
+            env[name] = os.pathsep.join(p for p in env.get(name, '').split(os.pathsep)
+                                        if p and 'vision_msgs' not in p)
+    proc = subprocess.run(
+        [sys.executable, '-m', 'gaze_object_detector.cli.main', 'demo', '--bag', str(bags),
+         '--model', str(model), '--fallback-bundle', 'none', '--rate', '5',
+         '--domain-id', str(DOMAIN_ID), '--quiet'],
+        env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert 'WARN' not in proc.stderr and 'warning' not in proc.stderr.lower(), proc.stderr
+    n = sum(len(r.gaze_t) for r in recs)
+    assert f'delivered: {n} of {n} gaze samples' in proc.stdout
+    assert proc.stderr.count('window reset on request') == len(recs) - 1
+    assert ('vision_msgs is not installed' in proc.stderr) is not vision_msgs

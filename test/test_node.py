@@ -30,7 +30,6 @@ from gaze_object_detector.data.simulate.simulation import simulate_recording
 from gaze_object_detector.learning.training import fit_bundle
 from gaze_object_detector.resources import default_bundle_path
 from gaze_object_detector.ros import conversions
-from gaze_object_detector.ros import detector_node as node_module
 from gaze_object_detector.ros.detector_node import GazeObjectDetector
 from geometry_msgs.msg import PointStamped
 from node_harness import FRAME, Harness
@@ -167,15 +166,10 @@ def _negative(data: dict) -> int:
 # ---------------------------------------------------------------- tests
 
 
-@pytest.mark.parametrize('features', ['dense', 'sparse'])
-def test_fixation_on_object_is_detected_with_its_box(harness_factory, bundle_path, held_out,
-                                                     features, monkeypatch):
-    # Small grids use a reused dense buffer, large ones the window's non-zero cells.
-    monkeypatch.setattr(node_module, 'DENSE_MAX_CELLS', 10**6 if features == 'dense' else 0)
+def test_fixation_on_object_is_detected_with_its_box(harness_factory, bundle_path, held_out):
     rec, j = held_out['rec'], _positive(held_out)
     lo, hi = _segment(held_out, j, 81)
     h = harness_factory(bundle_path)
-    assert h.detector.online.dense is (features == 'dense')
     h.publish(rec.gaze_t[lo:hi], rec.gaze_xyz[lo:hi])
     _assert_online_equals_offline(h, rec, lo, hi, held_out['bundle'])
     # The last window is the known one: detected, with a box around the fixation.
@@ -244,9 +238,9 @@ def test_parameters_are_validated_and_enable_service(harness_factory, bundle_pat
 
     for name, value in (('min_fill', 1.5), ('min_fill', -0.1), ('eval_rate_hz', -1.0),
                         ('eval_rate_hz', math.inf), ('reset_gap_s', math.nan),
-                        ('eval_rate_hz', 5), ('enabled', 'yes'), ('reliable', False),
+                        ('eval_rate_hz', 5), ('enabled', 'yes'),
                         ('model_path', '/tmp/other.npz'), ('image_width', 640),
-                        ('qos_depth', 1)):
+                        ('publish_legacy', False)):
         result = set_one(name, value)
         assert not result.successful, (name, value)
         assert result.reason, (name, value)
@@ -331,10 +325,9 @@ def test_every_parameter_extreme_keeps_the_node_answering_and_publishing(
 
 
 @pytest.mark.parametrize('overrides', [
-    {'image_width': 1, 'image_height': 65535, 'qos_depth': 1,
-     'allow_resolution_mismatch': True},
-    {'image_width': 65535, 'image_height': 1, 'qos_depth': 100000, 'reliable': False,
-     'publish_legacy': False, 'allow_resolution_mismatch': True}], ids=['low', 'high'])
+    {'image_width': 1, 'image_height': 65535, 'allow_resolution_mismatch': True},
+    {'image_width': 65535, 'image_height': 1, 'publish_legacy': False,
+     'allow_resolution_mismatch': True}], ids=['low', 'high'])
 def test_read_only_parameter_extremes_start_and_publish(harness_factory, bundle_path,
                                                         held_out, overrides):
     """The read-only parameters at their declared ends: the node starts and publishes."""
@@ -479,8 +472,7 @@ def test_bad_bundle_or_parameters_stop_startup(tmp_path, bundle_path):
         # error too, naming the parameter and what is allowed.
         for name, value, allowed in (('min_fill', 2.0, r'\[0, 1\]'),
                                      ('eval_rate_hz', 5, 'a float'),
-                                     ('eval_rate_hz', 1e-300, r'0.001, 10000\]'),
-                                     ('qos_depth', 0, 'an int')):
+                                     ('eval_rate_hz', 1e-300, r'0.001, 10000\]')):
             with pytest.raises(GazeDetectorError, match=f'parameter {name}.*{allowed}'):
                 GazeObjectDetector(context=context, parameter_overrides=[
                     Parameter('model_path', value=str(bundle_path)),

@@ -51,7 +51,7 @@ def test_tables_hold_every_declared_parameter(tables):
         for p in tables[key]:
             assert f'| `{p.name}` |' in bridges
     ranges = {p.name: p.limits for p in tables['detector']}
-    assert ranges['min_fill'] == '0..1' and ranges['qos_depth'] == '1..100000'
+    assert ranges['min_fill'] == '0..1' and ranges['reset_gap_s'] == '0..3600'
 
 
 def test_a_stale_table_fails_and_write_restores_it(tables, tree):

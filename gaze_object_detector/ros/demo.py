@@ -53,6 +53,8 @@ __all__ = ['DemoResult', 'default_domain_id', 'match_frames', 'pair_scores', 'pl
 
 #: Queue depth of the replay -> node link and of the node's outputs in the demo.
 DEMO_DEPTH = 20000
+#: The node's outputs the demo reads (deep publishers: nothing overwritten before read).
+OUTPUT_TOPICS = ('detections', 'object_score', 'gaze_heatmap', 'object_bbox_stamped')
 
 
 class _Listener:
@@ -156,9 +158,14 @@ def _node_parameters(model: Path | None, eval_rate_hz: float,
 
     params = [Parameter('model_path', value=str(model) if model else ''),
               Parameter('eval_rate_hz', value=float(eval_rate_hz)),
-              Parameter('reliable', value=True), Parameter('qos_depth', value=DEMO_DEPTH),
               Parameter('publish_legacy', value=True),  # object_score: the raw scores
               Parameter('publish_heatmap', value=not conversions.VISION_MSGS)]
+    # rclpy's standard QoS overrides: reliable, deep gaze in; deep outputs.
+    params += [Parameter(f'qos_overrides./{topic}.{entity}.{policy}', value=value)
+               for topic, entity, policies in (
+                   ('gaze', 'subscription', {'reliability': 'reliable', 'depth': DEMO_DEPTH}),
+                   *((t, 'publisher', {'depth': DEMO_DEPTH}) for t in OUTPUT_TOPICS))
+               for policy, value in policies.items()]
     sizes = {(i['width'], i['height']) for i in infos if i}
     if len(sizes) > 1:
         raise GazeDetectorError(f'demo: the bags have different scene resolutions {sizes}; '
@@ -223,6 +230,8 @@ def run_demo(bags: list[Path] | Path | None = None, model: Path | None = None,
         bag_s = 0.0
         bounds = [(0, 0)]
         for k, path in enumerate(paths):
+            if k:   # a new recording: its time starts over, so the node's window does
+                session.reset_window()
             bag_s += session.play(k, path, rate, len(paths), wall0, bag_s, progress)
             _drain(session.detector, session.listener, session.truth.gaze)
             bounds.append((len(session.listener.evals), len(session.listener.boxes)))
@@ -251,7 +260,7 @@ class _Session:
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
 
-        from gaze_object_detector.ros.detector_node import GazeObjectDetector
+        from gaze_object_detector.ros.detector_node import GazeObjectDetector, NODE_NAME
 
         self.timeout_s = timeout_s
         self.contexts = [Context(), Context()]
@@ -271,6 +280,9 @@ class _Session:
             side = rclpy.create_node('gaze_demo', context=self.contexts[1])
             self.nodes.append(side)
             self.listener = _Listener(side)
+            from std_srvs.srv import Trigger
+            self._reset = side.create_client(Trigger, f'/{NODE_NAME}/reset')
+            self._trigger = Trigger.Request
             # The replay publishers live on a node that no executor spins: a player closing
             # its publishers must not race an executor thread waiting on them.
             self.replayer = rclpy.create_node('gaze_demo_replay', context=self.contexts[1])
@@ -286,6 +298,15 @@ class _Session:
         except BaseException:
             self.close()
             raise
+
+    def reset_window(self) -> None:
+        """Call the node's ``~/reset`` (its window and last sample time start over)."""
+        wait_until(self._reset.service_is_ready, self.timeout_s,
+                   'demo: the node\'s ~/reset service was not discovered')
+        future = self._reset.call_async(self._trigger())
+        wait_until(future.done, self.timeout_s, 'demo: the node did not answer ~/reset')
+        if not future.result().success:
+            raise GazeDetectorError(f'demo: ~/reset failed: {future.result().message}')
 
     def play(self, k: int, path: Path, rate: float, n: int, wall0: int, bag_before: float,
              progress: bool) -> float:

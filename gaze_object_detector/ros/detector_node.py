@@ -4,9 +4,11 @@ It subscribes ``gaze`` (geometry_msgs/PointStamped: scene pixels x, y, depth z i
 NaN) and feeds every sample to an :class:`~gaze_object_detector.core.detector.OnlineDetector`
 (window, time checks, schedule in message time, model, box clamp). Per evaluation it
 publishes ``detections`` (vision_msgs/Detection2DArray stamped with the newest gaze sample
-and the input frame_id: empty, or one detection with the box in pixels and the score) when
-``vision_msgs`` imports; with ``publish_legacy`` (default: on only without vision_msgs) the
-simple topics (:class:`~gaze_object_detector.ros.conversions.LegacyOutputs`);
+and the input frame_id: empty, or one detection with the box in pixels and the score); with
+``publish_legacy`` also the simple topics
+(:class:`~gaze_object_detector.ros.conversions.LegacyOutputs`). vision_msgs is a dependency
+of the package (package.xml): without it the node starts only with ``publish_legacy`` on
+(then the simple topics are its output; one error line says so otherwise);
 ``gaze_heatmap`` (mono8) only while ``publish_heatmap``; ``/diagnostics`` from a 1 Hz
 steady-clock timer. :class:`DetectorLogic` is all of that; :class:`GazeObjectDetector`
 runs it as a plain node, ``lifecycle_detector`` as a managed node (one step a transition).
@@ -24,10 +26,9 @@ from typing import Any
 from gaze_object_detector.core.bundle import Bundle, load_bundle
 from gaze_object_detector.core.depth_fallback import DepthFallback, load_fallback
 from gaze_object_detector.core.detection import Outcome
-from gaze_object_detector.core.detector import (check_resolution, DEFAULT_RATE_HZ,
-                                                DENSE_MAX_CELLS, Detection, MAX_RATE_HZ,
-                                                MIN_RATE_HZ, NS_PER_S, OnlineDetector,
-                                                OPERATING, schedule_problem)
+from gaze_object_detector.core.detector import (check_resolution, DEFAULT_RATE_HZ, Detection,
+                                                MAX_RATE_HZ, MIN_RATE_HZ, NS_PER_S,
+                                                OnlineDetector, OPERATING, schedule_problem)
 from gaze_object_detector.core.errors import GazeDetectorError
 from gaze_object_detector.core.strings import frame_id_problem, MAX_FRAME_ID_CHARS
 from gaze_object_detector.resources import (bundle_for, DEFAULT_RESOLUTION, fallback_bundle_for,
@@ -35,7 +36,6 @@ from gaze_object_detector.resources import (bundle_for, DEFAULT_RESOLUTION, fall
 from gaze_object_detector.ros import conversions
 from gaze_object_detector.ros.conversions import LegacyMessages, stamp_ns
 from gaze_object_detector.ros.diagnostics import DetectorDiagnostics, NodeStats, Timeline
-from gaze_object_detector.ros.drain import DRAIN_MAX, QueuedMessages
 from gaze_object_detector.ros.harness import run_node
 from gaze_object_detector.ros.parameters import (declare_parameter, qos_override_problem,
                                                  validate_changes)
@@ -48,14 +48,15 @@ from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.qos_overriding_options import QoSOverridingOptions
 from sensor_msgs.msg import Image
-from std_srvs.srv import SetBool
+from std_srvs.srv import SetBool, Trigger
 
 NODE_NAME = 'gaze_object_detector'
-__all__ = ['DENSE_MAX_CELLS', 'DetectorLogic', 'GazeObjectDetector', 'main', 'NODE_NAME']
+__all__ = ['DetectorLogic', 'GazeObjectDetector', 'main', 'NODE_NAME']
 _SCHEDULE = ('eval_rate_hz', 'min_fill', 'reset_gap_s', 'expected_rate_hz')
 _RUNTIME = (*_SCHEDULE, 'publish_heatmap', 'enabled')
-#: The deprecated QoS parameters: (name, default, the standard override that replaces it).
-_QOS_ALIASES = (('reliable', False, 'reliability:=reliable'), ('qos_depth', 10, 'depth:=N'))
+#: History depth of the gaze subscription and the publishers before rclpy's QoS overrides
+#: (``qos_overrides.<topic>.subscription.depth`` / ``.publisher.depth``).
+QOS_DEPTH = 10
 
 
 class DetectorLogic:
@@ -103,17 +104,15 @@ class DetectorLogic:
             MAX_RATE_HZ)
         self.threshold = self._declare('threshold', -1.0, 'detected = score > threshold (in '
                                        "[0, 1]); -1 or NaN = the bundle's stored threshold")
-        self.reliable = self._declare(
-            'reliable', False, 'deprecated: reliable QoS on gaze; use '
-            'qos_overrides./<ns>/gaze.subscription.reliability:=reliable', read_only=True)
-        self.qos_depth = self._declare(
-            'qos_depth', 10, 'deprecated for gaze (use qos_overrides./<ns>/gaze.subscription.'
-            'depth): history depth of the gaze subscription and the publishers', True, 1,
-            100000)
         self.publish_legacy = self._declare(
-            'publish_legacy', not conversions.VISION_MSGS, 'also publish object_detected, '
-            'object_score, object_bbox and object_bbox_stamped (default: false when '
-            'vision_msgs is installed, else true)', read_only=True)
+            'publish_legacy', False, 'also publish object_detected, object_score, object_bbox '
+            'and object_bbox_stamped (std_msgs / geometry_msgs; without vision_msgs installed '
+            'the only outputs, and required)', read_only=True)
+        if not (conversions.VISION_MSGS or self.publish_legacy):
+            raise GazeDetectorError(
+                'vision_msgs is not installed, so detections (vision_msgs/Detection2DArray) '
+                'cannot be published: install ros-jazzy-vision-msgs, or set '
+                'publish_legacy:=true for the std_msgs / geometry_msgs topics')
         self.publish_heatmap = self._declare(
             'publish_heatmap', False, 'publish the window as a mono8 image on gaze_heatmap '
             '(the topic exists only while this is true)')
@@ -195,7 +194,7 @@ class DetectorLogic:
         return OnlineDetector(
             bundle, width=self.width, height=self.height, eval_rate_hz=self.eval_rate_hz,
             min_fill=self.min_fill, reset_gap_s=self.reset_gap_s,
-            dense_max_cells=DENSE_MAX_CELLS, expected_rate_hz=self.expected_rate_hz)
+            expected_rate_hz=self.expected_rate_hz)
 
     def _unload(self) -> None:
         """Free the bundle and the online detector (the parameters stay declared)."""
@@ -204,16 +203,35 @@ class DetectorLogic:
 
     # ------------------------------------------------------------------ interfaces
 
-    def _publisher(self, kind: Any, topic: str, depth: int) -> Any:
+    def _publisher(self, kind: Any, topic: str, qos: QoSProfile | int, **options: Any) -> Any:
         """Create one output publisher (the managed node makes lifecycle publishers)."""
-        return self.create_publisher(kind, topic, depth)
+        return self.create_publisher(kind, topic, qos, **options)
+
+    def _output(self, kind: Any, topic: str) -> Any:
+        """Create one output topic: reliable, depth 10, rclpy's QoS overrides on top.
+
+        Raises:
+            GazeDetectorError: a malformed QoS override of ``topic``, named with what is
+                allowed.
+        """
+        problem = qos_override_problem(self, topic=topic, entity='publisher')
+        if problem is not None:
+            raise GazeDetectorError(problem)
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=QOS_DEPTH,
+                         reliability=ReliabilityPolicy.RELIABLE)
+        try:
+            return self._publisher(
+                kind, topic, qos,
+                qos_overriding_options=QoSOverridingOptions.with_default_policies())
+        except RuntimeError as err:   # rclpy's own message
+            raise GazeDetectorError(str(qos_override_problem(
+                self, err, topic=topic, entity='publisher'))) from None
 
     def _destroy_publisher(self, publisher: Any) -> None:
         self.destroy_publisher(publisher)
 
     def _create_outputs(self) -> None:
         """Create the publishers, the ``~/enable`` service and the diagnostics timer."""
-        depth = self.qos_depth
         log = self.get_logger()
         self.stats = NodeStats()
         self._timeline = Timeline(self.expected_rate_hz)
@@ -223,14 +241,13 @@ class DetectorLogic:
         self._pubs: list[Any] = []
         if conversions.VISION_MSGS:
             self._detection_msgs = conversions.DetectionMessages()
-            self._pub_detections = self._publisher(conversions.Detection2DArray,
-                                                   'detections', depth)
+            self._pub_detections = self._output(conversions.Detection2DArray, 'detections')
             self._pubs.append(self._pub_detections)
-        else:
-            log.info('vision_msgs is not installed: detections (vision_msgs/Detection2DArray) '
-                     'is not published; install ros-jazzy-vision-msgs for it')
+        else:   # publish_legacy is on (_declare_settings)
+            log.info('vision_msgs is not installed: the outputs are the publish_legacy topics '
+                     '(install ros-jazzy-vision-msgs for detections)')
         self._legacy_out = conversions.LegacyOutputs(
-            self._legacy, lambda kind, topic: self._publisher(kind, topic, depth)) \
+            self._legacy, self._output) \
             if self.publish_legacy else None
         if self._legacy_out is not None:
             self._pubs += self._legacy_out.publishers
@@ -239,6 +256,7 @@ class DetectorLogic:
         self._pub_diag = self._publisher(conversions.DiagnosticArray, '/diagnostics', 10)
         self._pubs.append(self._pub_diag)
         self._enable_srv = self.create_service(SetBool, '~/enable', self._on_enable)
+        self._reset_srv = self.create_service(Trigger, '~/reset', self._on_reset)
         self._diagnostics = DetectorDiagnostics(
             f'{self.get_fully_qualified_name()}: gaze object detector',
             self.stats, self.online.counts)
@@ -250,7 +268,7 @@ class DetectorLogic:
     def _heatmap_publisher(self, on: bool) -> None:
         """Create ``gaze_heatmap`` when turned on, destroy it when turned off."""
         if on and self._pub_image is None:
-            self._pub_image = self._publisher(Image, 'gaze_heatmap', self.qos_depth)
+            self._pub_image = self._output(Image, 'gaze_heatmap')
         elif not on and self._pub_image is not None:
             self._destroy_publisher(self._pub_image)
             self._pub_image = None
@@ -263,22 +281,11 @@ class DetectorLogic:
         self._pubs = []
         self._pub_detections = None
         self.destroy_service(self._enable_srv)
+        self.destroy_service(self._reset_srv)
         self.destroy_timer(self._diag_timer)
 
-    def _gaze_qos(self) -> QoSProfile:
-        """Return the gaze subscription's default QoS (rclpy's qos_overrides apply on top)."""
-        log = self.get_logger()
-        for name, default, standard in _QOS_ALIASES:
-            if getattr(self, name) != default:
-                log.warning(f'parameter {name} is deprecated: use -p qos_overrides.'
-                            f"{self.resolve_topic_name('gaze')}.subscription.{standard} (the "
-                            'standard rclpy QoS override)')
-        return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=self.qos_depth,
-                          reliability=ReliabilityPolicy.RELIABLE if self.reliable else
-                          ReliabilityPolicy.BEST_EFFORT)
-
     def _subscribe(self) -> None:
-        """Subscribe ``gaze`` (QoS from the overrides, the deprecated aliases, best effort).
+        """Subscribe ``gaze``: best effort, depth 10, rclpy's QoS overrides on top.
 
         Raises:
             GazeDetectorError: a standard QoS override of ``gaze`` that rclpy rejects, named
@@ -290,7 +297,9 @@ class DetectorLogic:
         events = SubscriptionEventCallbacks(message_lost=self._on_lost)
         try:
             self._gaze_sub = self.create_subscription(
-                PointStamped, 'gaze', self._on_gaze_queue, self._gaze_qos(),
+                PointStamped, 'gaze', self._on_gaze,
+                QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=QOS_DEPTH,
+                           reliability=ReliabilityPolicy.BEST_EFFORT),
                 event_callbacks=events,
                 qos_overriding_options=QoSOverridingOptions.with_default_policies())
         except RuntimeError as err:   # rclpy's own message, or RCLError 'invalid allocator'
@@ -298,8 +307,6 @@ class DetectorLogic:
         lost_event = QoSSubscriptionEventType.RCL_SUBSCRIPTION_MESSAGE_LOST
         self.lost_event_registered = any(
             handler.event_type == lost_event for handler in self._gaze_sub.event_handlers)
-        self._queued = QueuedMessages(self._gaze_sub, PointStamped, lambda why: self.get_logger(
-            ).warning(f'gaze fast path off, plain rclpy from now on ({why})'))
         qos = self._gaze_sub.qos_profile
         self.get_logger().info(
             f'model {self.model_path} ({self.model_summary}); gaze QoS '
@@ -320,17 +327,31 @@ class DetectorLogic:
         return validate_changes({name: getattr(self, name) for name in _SCHEDULE}, params)
 
     def _apply_parameters(self, params: list[Parameter]) -> None:
-        for param in params:
-            if param.name in _RUNTIME + OPERATING:
-                setattr(self, param.name, param.value)
+        mine = [param for param in params if param.name in _RUNTIME + OPERATING]
+        for param in mine:
+            setattr(self, param.name, param.value)
         online = self.online
-        if online is None:   # managed node, not configured: taken at configure
-            return
+        if online is None or not mine:   # not configured (taken at configure), or rclpy's
+            return                       # QoS override parameters, declared by a publisher
         online.configure(**{name: getattr(self, name) for name in _SCHEDULE})
         online.enabled = self.enabled
         online.set_operating(self.threshold, self.min_on_s, self.min_off_s)
         self._heatmap_publisher(self.publish_heatmap)
         self._timeline.rate_hz = self.expected_rate_hz
+
+    def _on_reset(self, request: Trigger.Request, response: Trigger.Response
+                  ) -> Trigger.Response:
+        """Empty the window and forget the last sample's time (a new recording starts)."""
+        online = self.online
+        response.success = online is not None
+        if online is not None:
+            fallback = self.fallback   # a window reset keeps the depth watch
+            for detector in ((fallback.primary, fallback.fallback) if fallback is not None
+                             else (online,)):
+                detector.reset()
+            self.get_logger().info(f'window reset on request ({online.counts.resets} so far)')
+        response.message = 'window reset' if online is not None else 'no model loaded'
+        return response
 
     def _on_enable(self, request: SetBool.Request, response: SetBool.Response
                    ) -> SetBool.Response:
@@ -341,15 +362,6 @@ class DetectorLogic:
         return response
 
     # ------------------------------------------------------------------ input
-
-    def _on_gaze_queue(self, msg: PointStamped) -> None:
-        """Handle ``msg`` and the gaze messages queued behind it (ros/drain.py)."""
-        self._on_gaze(msg)
-        for _ in range(DRAIN_MAX):
-            queued = self._queued.take()
-            if queued is None:
-                return
-            self._on_gaze(queued)
 
     def _on_gaze(self, msg: PointStamped) -> None:
         start = time.perf_counter()
@@ -501,10 +513,10 @@ class GazeObjectDetector(DetectorLogic, Node):
         try:
             self._declare_settings()
             self._load()
+            self._create_outputs()
         except GazeDetectorError:
             self.destroy_node()
             raise
-        self._create_outputs()
         self._subscribe()
 
 

@@ -35,6 +35,7 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.exceptions import InvalidHandle
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile
 
 __all__ = ['LifecycleGazeObjectDetector', 'main', 'MODEL_CHOICE']
 
@@ -83,9 +84,9 @@ class LifecycleGazeObjectDetector(DetectorLogic, LifecycleNode):
     def _outputs_flow(self) -> bool:
         return self._active
 
-    def _publisher(self, kind: Any, topic: str, depth: int) -> Any:
+    def _publisher(self, kind: Any, topic: str, qos: QoSProfile | int, **options: Any) -> Any:
         """Lifecycle publishers: they publish only while the node is active."""
-        pub = self.create_lifecycle_publisher(kind, topic, depth)
+        pub = self.create_lifecycle_publisher(kind, topic, qos, **options)
         if self._active:
             pub.on_activate(None)
         return pub
@@ -97,12 +98,13 @@ class LifecycleGazeObjectDetector(DetectorLogic, LifecycleNode):
         """Load and check the bundle, create the publishers (failure: the reason logged)."""
         try:
             self._load()
+            self._create_outputs()   # a bad QoS override of an output: failure
         except GazeDetectorError as err:
             self.configure_error = str(err)
             self.get_logger().error(f'configure failed: {err}')
+            self._unload()
             return TransitionCallbackReturn.FAILURE
         self.configure_error = None
-        self._create_outputs()
         self._configured = True
         return TransitionCallbackReturn.SUCCESS
 

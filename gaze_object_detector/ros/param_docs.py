@@ -65,9 +65,6 @@ def _range(d: ParameterDescriptor) -> str:
 #: rclpy's standard QoS override parameters (``qos_overrides./gaze.subscription.*``): rclpy
 #: declares and documents them; docs/node.md says how to set them.
 QOS_OVERRIDES = 'qos_overrides.'
-#: Parameters whose default depends on the machine (``publish_legacy``: on only without
-#: vision_msgs): config/detector.yaml lists them commented out, and their value is not checked.
-MACHINE_DEFAULTS = frozenset({'publish_legacy'})
 
 
 def describe(factory: Callable[[rclpy.Context], Node]) -> list[Param]:
@@ -177,10 +174,6 @@ def yaml_problems(path: Path, params: list[Param], node: str) -> list[str]:
             problems.append(f'{path.name}: declared parameter {name} is missing')
             continue
         value = keys[name] if name in keys else commented[name]
-        if name in MACHINE_DEFAULTS:
-            if name in keys:
-                problems.append(f'{path.name}: {name} depends on the machine; comment it out')
-            continue
         if type(value) is not type(default) or value != default:
             problems.append(f'{path.name}: {name}: {value!r} but the default is {default!r}')
     return problems

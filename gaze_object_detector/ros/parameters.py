@@ -73,15 +73,17 @@ QOS_OVERRIDE_VALUES = {'reliability': 'reliable, best_effort or system_default',
                        'depth': 'an integer in [0, 2**31 - 1] (0 = the default)'}
 
 
-def qos_override_problem(node: Node, err: BaseException | None = None) -> str | None:
-    """Name the ``gaze`` QoS override parameters that are malformed, with what is allowed.
+def qos_override_problem(node: Node, err: BaseException | None = None, topic: str = 'gaze',
+                         entity: str = 'subscription') -> str | None:
+    """Name the QoS override parameters of one topic that are malformed, with what is allowed.
 
-    Before the subscription exists (``err`` None) the overrides are read from what the node
-    was given (rclpy's ``_parameter_overrides``: a bad depth would otherwise make rcl print
-    its error state before failing); after rclpy rejected one (``err``), from the declared
-    parameters. None when nothing is wrong (and no ``err``).
+    ``topic`` and ``entity`` (``subscription`` or ``publisher``) say whose overrides. Before
+    the entity exists (``err`` None) the overrides are read from what the node was given
+    (rclpy's ``_parameter_overrides``: a bad depth would otherwise make rcl print its error
+    state before failing); after rclpy rejected one (``err``), from the declared parameters.
+    None when nothing is wrong (and no ``err``).
     """
-    prefix = f"qos_overrides.{node.resolve_topic_name('gaze')}.subscription"
+    prefix = f'qos_overrides.{node.resolve_topic_name(topic)}.{entity}'
     if err is None:
         overrides = getattr(node, '_parameter_overrides', {})
         given = {name[len(prefix) + 1:]: param.value for name, param in overrides.items()
@@ -95,7 +97,7 @@ def qos_override_problem(node: Node, err: BaseException | None = None) -> str | 
     if not bad and err is None:
         return None
     reason = '; '.join(bad) or f'{type(err).__name__}: {err}'
-    return f'bad QoS override of gaze: {reason}'
+    return f'bad QoS override of {topic}: {reason}'
 
 
 def _qos_value_ok(policy: str, value: object) -> bool:
