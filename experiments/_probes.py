@@ -9,9 +9,24 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
+from gaze_object_detector.core.events import EventConfig
+from gaze_object_detector.core.heatmap import FeatureConfig
 from gaze_object_detector.learning.cv import folds
+from gaze_object_detector.learning.methods import make_classifier
 from gaze_object_detector.learning.methods.moments import PARAMS
 import numpy as np
+
+
+def shipped_config(dims: int, width: int, height: int) -> FeatureConfig:
+    """Return the shipped bundles' window configuration: G 20 (3D) or 30 (2D), T 100, events."""
+    return FeatureConfig(dims=dims, grid=20 if dims == 3 else 30, window=100, width=width,
+                         height=height, events=EventConfig.for_camera(width, height))
+
+
+def window_summary(config: FeatureConfig) -> Any:
+    """Return the shipped classifier's window summary step (``events_moments``, tuned)."""
+    return make_classifier('events_moments', 'tuned', config.n_features,
+                           shape=config.shape).named_steps['moments']
 
 
 def summary_classifier(random_state: int = 0) -> Any:

@@ -22,12 +22,9 @@ from collections.abc import Callable
 import time
 from typing import Any
 
-from _probes import auc_cells, scenario_aucs
-from gaze_object_detector.core.events import EventConfig
-from gaze_object_detector.core.heatmap import FeatureConfig
+from _probes import auc_cells, scenario_aucs, shipped_config, window_summary
 from gaze_object_detector.core.labels import labelled_windows
 from gaze_object_detector.data.simulate.dataset import simulate_recordings
-from gaze_object_detector.learning.methods import make_classifier
 from gaze_object_detector.learning.sparse import to_scipy
 from sklearn.ensemble import (ExtraTreesClassifier, HistGradientBoostingClassifier,
                               RandomForestClassifier)
@@ -59,10 +56,8 @@ def main() -> None:
             for sc, seed in (('walk', 0), ('tabletop', 1))}
     w, h = data['walk'][0].width, data['walk'][0].height
     for dims in a.dims:
-        config = FeatureConfig(dims=dims, grid=20 if dims == 3 else 30, window=100, width=w,
-                               height=h, events=EventConfig.for_camera(w, h))
-        summary = make_classifier('events_moments', 'tuned', config.n_features,
-                                  shape=config.shape).named_steps['moments']
+        config = shipped_config(dims, w, h)
+        summary = window_summary(config)
         win = {sc: labelled_windows(recs, config, 'drop').take(slice(None, None, 3))
                for sc, recs in data.items()}
         X = {sc: summary.transform(to_scipy(v.X)) for sc, v in win.items()}

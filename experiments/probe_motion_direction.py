@@ -20,9 +20,7 @@ from __future__ import annotations
 
 import argparse
 
-from _probes import auc_cells, scenario_aucs, summary_classifier
-from gaze_object_detector.core.events import EventConfig
-from gaze_object_detector.core.heatmap import FeatureConfig
+from _probes import auc_cells, scenario_aucs, shipped_config, summary_classifier
 from gaze_object_detector.core.labels import labelled_windows
 from gaze_object_detector.core.predict.moments import moments_of
 from gaze_object_detector.data.recording import Recording
@@ -67,8 +65,7 @@ def main() -> None:
             for sc, seed in (('walk', 0), ('tabletop', 1))}
     w, h = data['walk'][0].width, data['walk'][0].height
     for dims in (2, 3):
-        cfg = FeatureConfig(dims=dims, grid=20 if dims == 3 else 30, window=100, width=w,
-                            height=h, events=EventConfig.for_camera(w, h))
+        cfg = shipped_config(dims, w, h)
         sets: dict[str, dict[str, np.ndarray]] = {}
         for sc, recs in data.items():
             parts = []

@@ -20,13 +20,11 @@ from __future__ import annotations
 
 import argparse
 
-from _probes import auc_cells, scenario_aucs, summary_classifier
-from gaze_object_detector.core.events import EventConfig
-from gaze_object_detector.core.heatmap import FeatureConfig
+from _probes import (auc_cells, scenario_aucs, shipped_config, summary_classifier,
+                     window_summary)
 from gaze_object_detector.core.labels import labelled_windows
 from gaze_object_detector.data.recording import Recording
 from gaze_object_detector.data.simulate.dataset import simulate_recordings
-from gaze_object_detector.learning.methods import make_classifier
 from gaze_object_detector.learning.sparse import to_scipy
 import numpy as np
 
@@ -61,10 +59,8 @@ def main() -> None:
             for sc, seed in (('walk', 0), ('tabletop', 1))}
     w, h = data['walk'][0].width, data['walk'][0].height
     for dims in a.dims:
-        cfg = FeatureConfig(dims=dims, grid=20 if dims == 3 else 30, window=100, width=w,
-                            height=h, events=EventConfig.for_camera(w, h))
-        summary = make_classifier('events_moments', 'tuned', cfg.n_features,
-                                  shape=cfg.shape).named_steps['moments']
+        cfg = shipped_config(dims, w, h)
+        summary = window_summary(cfg)
         sets, labels = {}, {}
         for sc, recs in data.items():
             win = labelled_windows(recs, cfg, 'drop').take(slice(None, None, 3))

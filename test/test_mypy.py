@@ -1,32 +1,25 @@
-"""Static type check of the pure (ROS-free) modules with mypy; core/ under its strict flags.
+"""Static type check of the whole package with mypy; core/ under its strict flags.
 
 The flags live in setup.cfg ([mypy] sections). mypy is a test tool (requirements-test.txt):
 where it is missing the check is skipped, except in CI (``CI=true``), where it must run.
 """
 
 import configparser
-import importlib.util
-import os
 from pathlib import Path
 import re
 import subprocess
 import sys
 import tempfile
 
+import gaze_object_detector
 from gaze_object_detector.learning import registry
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PURE = ['core', 'data', 'learning', 'bags']
+#: Every layer of the package is typed: the ROS-free ones and ros/, render/, bench/, cli/.
+TYPED = ['core', 'data', 'learning', 'bags', 'render', 'ros', 'bench', 'cli', 'resources.py',
+         '_fs.py', '__init__.py']
 CORE = 'mypy-gaze_object_detector.core.*'
-
-
-def _need_mypy():
-    if importlib.util.find_spec('mypy') is None:
-        if os.environ.get('CI', '').lower() == 'true':
-            pytest.fail('mypy is not installed, and CI must run the type check '
-                        '(bash scripts/setup.sh --test installs it)')
-        pytest.skip('mypy is not installed (bash scripts/setup.sh --test installs it)')
 
 
 def _mypy(*args):
@@ -36,18 +29,26 @@ def _mypy(*args):
 
 
 @pytest.mark.linter
-def test_mypy_pure_modules():
-    """Type-check every ROS-free layer with the flags of setup.cfg (core/ strict)."""
-    _need_mypy()
-    files = [str(ROOT / 'gaze_object_detector' / m) for m in PURE]
+def test_mypy_package(require_tool):
+    """Type-check every layer with the flags of setup.cfg (core/ strict)."""
+    require_tool('mypy', 'the type check')
+    files = [str(ROOT / 'gaze_object_detector' / m) for m in TYPED]
     proc = _mypy('--no-error-summary', *files)
     assert proc.returncode == 0, proc.stdout + proc.stderr
 
 
+def test_every_module_is_typed():
+    """TYPED covers the package: a new top-level module or layer is type-checked too."""
+    package = Path(gaze_object_detector.__file__).parent
+    present = {p.name for p in package.iterdir()
+               if (p.is_dir() and (p / '__init__.py').exists()) or p.suffix == '.py'}
+    assert present == set(TYPED), f'not type-checked: {sorted(present - set(TYPED))}'
+
+
 @pytest.mark.linter
-def test_core_section_turns_on_every_strict_flag():
+def test_core_section_turns_on_every_strict_flag(require_tool):
     """setup.cfg's core section spells out every flag this mypy's --strict enables."""
-    _need_mypy()
+    require_tool('mypy', 'the type check')
     text = re.sub(r'-\s+', '-', ' '.join(_mypy('--help').stdout.split()))
     found = re.search(r'--strict Strict mode; enables the following flags: '
                       r'((?:--[\w-]+, )*--[\w-]+)', text)
@@ -68,9 +69,9 @@ def test_core_section_turns_on_every_strict_flag():
 
 
 @pytest.mark.linter
-def test_method_modules_meet_their_protocol_statically(tmp_path):
+def test_method_modules_meet_their_protocol_statically(tmp_path, require_tool):
     """Every module of the method registry, assigned to a ``MethodModule``, type-checks."""
-    _need_mypy()
+    require_tool('mypy', 'the type check')
     lines = ['from gaze_object_detector.learning.registry import MethodModule']
     for name, (_roles, module) in registry.METHODS.items():
         lines += [f'from gaze_object_detector.learning.methods import {module} as m_{name}',

@@ -7,8 +7,6 @@ hooks), each with its reason. Where vulture is missing the check is skipped, exc
 (``CI=true``), where it must run.
 """
 
-import importlib.util
-import os
 from pathlib import Path
 import subprocess
 import sys
@@ -21,13 +19,9 @@ PATHS = ['gaze_object_detector', 'scripts', 'experiments', 'launch', 'test', 'se
 
 
 @pytest.mark.linter
-def test_vulture_finds_no_dead_code():
+def test_vulture_finds_no_dead_code(require_tool):
     """Every function, class, variable and attribute is used somewhere, or allow-listed."""
-    if importlib.util.find_spec('vulture') is None:
-        if os.environ.get('CI', '').lower() == 'true':
-            pytest.fail('vulture is not installed, and CI must run the dead-code check '
-                        '(bash scripts/setup.sh --test installs it)')
-        pytest.skip('vulture is not installed (bash scripts/setup.sh --test installs it)')
+    require_tool('vulture', 'the dead-code check')
     proc = subprocess.run([sys.executable, '-m', 'vulture', *PATHS], capture_output=True,
                           text=True, cwd=ROOT)
     assert proc.returncode == 0 and not proc.stdout, \

@@ -27,6 +27,7 @@ from rosbags.interfaces import Qos, QosDurability, QosHistory, QosReliability
 
 if TYPE_CHECKING:
     from rclpy.node import Node
+    from rclpy.publisher import Publisher
 
 #: Replay speed factors: ``math.inf`` (as fast as possible) or a finite one in this range.
 MIN_RATE, MAX_RATE = 1e-3, 1e6
@@ -153,7 +154,7 @@ class BagPlayer:
         if depth is None and not math.isfinite(self.rate):
             # No sleeping: a history that holds the bag, so nothing is overwritten unsent.
             depth = max([c.msgcount for c in self.connections] + [10])
-        self.publishers: dict[str, Any] = {}
+        self.publishers: dict[str, Publisher] = {}
         for topic in wanted:
             conns = [c for c in self.connections if c.topic == topic]
             offers = [q for c in conns for q in getattr(c.ext, 'offered_qos_profiles', [])]

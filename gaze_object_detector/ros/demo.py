@@ -46,7 +46,13 @@ from gaze_object_detector.ros.harness import default_domain_id, localhost_by_def
 import numpy as np
 
 if TYPE_CHECKING:
+    from gaze_object_detector.ros.detector_node import GazeObjectDetector
+    from geometry_msgs.msg import PolygonStamped
+    from rclpy.executors import Executor
     from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    from sensor_msgs.msg import Image
+    from std_msgs.msg import Float32
 
 __all__ = ['DemoResult', 'default_domain_id', 'match_frames', 'pair_scores', 'plot_result',
            'run_demo', 'write_json']
@@ -77,8 +83,7 @@ class _Listener:
         self.boxes: list[tuple[int, tuple[float, float, float, float]]] = []
         self.scores: list[float] = []  # object_score, in order
         self.hypotheses: list[tuple[int, float]] = []  # (stamp, score) of each Detection2D
-        node.create_subscription(Float32, 'object_score',
-                                 lambda msg: self.scores.append(float(msg.data)), qos)
+        node.create_subscription(Float32, 'object_score', self._on_score, qos)
         if conversions.VISION_MSGS:
             self.topics: tuple[str, ...] = ('/detections', '/object_score')
             node.create_subscription(conversions.Detection2DArray, 'detections',
@@ -88,6 +93,9 @@ class _Listener:
             node.create_subscription(Image, 'gaze_heatmap', self._on_image, qos)
             node.create_subscription(PolygonStamped, 'object_bbox_stamped', self._on_box, qos)
 
+    def _on_score(self, msg: Float32) -> None:
+        self.scores.append(float(msg.data))
+
     def _on_detections(self, msg: Any) -> None:
         wall = time.perf_counter_ns()
         t, _, detected, score, box = conversions.detection_from_array(msg)
@@ -96,24 +104,28 @@ class _Listener:
             self.hypotheses.append((t, score))
         self.evals.append((wall, t))
 
-    def _on_image(self, msg: Any) -> None:
+    def _on_image(self, msg: Image) -> None:
         wall = time.perf_counter_ns()
         self.evals.append((wall, msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec))
 
-    def _on_box(self, msg: Any) -> None:
+    def _on_box(self, msg: PolygonStamped) -> None:
         p = msg.polygon.points
         t = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
         self.boxes.append((t, (p[0].x, p[0].y, p[2].x, p[2].y)))
 
 
-def _drain(node: Node, listener: _Listener, published: int, stall_s: float = 5.0) -> None:
+def _drain(node: GazeObjectDetector, listener: _Listener, published: int,
+           stall_s: float = 5.0) -> None:
     """Wait until the node got every gaze sample and its outputs all arrived (or stall)."""
+    online = node.online
+    if online is None:
+        raise GazeDetectorError('demo: the detector node has no bundle loaded')
     last, last_change = None, time.monotonic()
     while True:
-        n_eval = node.online.counts.evaluations
+        counts = online.counts
+        n_eval = counts.evaluations
         state = (node.stats.received, n_eval, len(listener.evals), len(listener.boxes),
                  len(listener.scores))
-        counts = node.online.counts
         if state[0] >= published and state[2] == n_eval and state[4] >= n_eval and \
                 len(listener.boxes) >= counts.detections - counts.bad_boxes:
             return
@@ -153,7 +165,8 @@ class _Truth:
 
 
 def _node_parameters(model: Path | None, eval_rate_hz: float,
-                     infos: list[dict[str, Any] | None], more: dict[str, Any]) -> list[Any]:
+                     infos: list[dict[str, Any] | None], more: dict[str, Any]
+                     ) -> list[Parameter]:
     from rclpy.parameter import Parameter
 
     params = [Parameter('model_path', value=str(model) if model else ''),
@@ -161,11 +174,12 @@ def _node_parameters(model: Path | None, eval_rate_hz: float,
               Parameter('publish_legacy', value=True),  # object_score: the raw scores
               Parameter('publish_heatmap', value=not conversions.VISION_MSGS)]
     # rclpy's standard QoS overrides: reliable, deep gaze in; deep outputs.
+    deep: dict[str, str | int] = {'depth': DEMO_DEPTH}
+    overrides: list[tuple[str, str, dict[str, str | int]]] = [
+        ('gaze', 'subscription', {'reliability': 'reliable', 'depth': DEMO_DEPTH}),
+        *((t, 'publisher', deep) for t in OUTPUT_TOPICS)]
     params += [Parameter(f'qos_overrides./{topic}.{entity}.{policy}', value=value)
-               for topic, entity, policies in (
-                   ('gaze', 'subscription', {'reliability': 'reliable', 'depth': DEMO_DEPTH}),
-                   *((t, 'publisher', {'depth': DEMO_DEPTH}) for t in OUTPUT_TOPICS))
-               for policy, value in policies.items()]
+               for topic, entity, policies in overrides for policy, value in policies.items()]
     sizes = {(i['width'], i['height']) for i in infos if i}
     if len(sizes) > 1:
         raise GazeDetectorError(f'demo: the bags have different scene resolutions {sizes}; '
@@ -255,7 +269,7 @@ class _Session:
     replay node share a second context.
     """
 
-    def __init__(self, domain: int, params: list[Any], timeout_s: float) -> None:
+    def __init__(self, domain: int, params: list[Parameter], timeout_s: float) -> None:
         import rclpy
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
@@ -268,9 +282,9 @@ class _Session:
             rclpy.init(context=context, domain_id=domain)
         self._switch = sys.getswitchinterval()
         sys.setswitchinterval(0.0005)  # three threads share the GIL: keep hand-overs short
-        self.executors: list[Any] = []
+        self.executors: list[Executor] = []
         self.threads: list[threading.Thread] = []
-        self.nodes: list[Any] = []
+        self.nodes: list[Node] = []
         self.replayer: Any = None
         self.truth = _Truth()
         try:

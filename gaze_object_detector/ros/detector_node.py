@@ -21,20 +21,21 @@ from __future__ import annotations
 
 import sys
 import time
-from typing import Any
+from typing import Any, cast, TYPE_CHECKING
 
 from gaze_object_detector.core.bundle import Bundle, load_bundle
 from gaze_object_detector.core.depth_fallback import DepthFallback, load_fallback
-from gaze_object_detector.core.detection import Outcome
-from gaze_object_detector.core.detector import (check_resolution, DEFAULT_RATE_HZ, Detection,
+from gaze_object_detector.core.detection import Detection, Outcome
+from gaze_object_detector.core.detector import (check_resolution, DEFAULT_RATE_HZ,
                                                 MAX_RATE_HZ, MIN_RATE_HZ, NS_PER_S,
                                                 OnlineDetector, OPERATING, schedule_problem)
 from gaze_object_detector.core.errors import GazeDetectorError
+from gaze_object_detector.core.heatmap import FeatureConfig, SlidingHeatmap
 from gaze_object_detector.core.strings import frame_id_problem, MAX_FRAME_ID_CHARS
 from gaze_object_detector.resources import (bundle_for, DEFAULT_RESOLUTION, fallback_bundle_for,
                                             NO_FALLBACK, TRACKER_DIMS)
 from gaze_object_detector.ros import conversions
-from gaze_object_detector.ros.conversions import LegacyMessages, stamp_ns
+from gaze_object_detector.ros.conversions import LegacyMessages, stamp_ns, Time
 from gaze_object_detector.ros.diagnostics import DetectorDiagnostics, NodeStats, Timeline
 from gaze_object_detector.ros.harness import run_node
 from gaze_object_detector.ros.parameters import (declare_parameter, qos_override_problem,
@@ -42,11 +43,13 @@ from gaze_object_detector.ros.parameters import (declare_parameter, qos_override
 from geometry_msgs.msg import PointStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
-from rclpy.event_handler import QoSSubscriptionEventType, SubscriptionEventCallbacks
+from rclpy.event_handler import (EventHandler, QoSSubscriptionEventType,
+                                 SubscriptionEventCallbacks)
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.qos_overriding_options import QoSOverridingOptions
+from rclpy.subscription import Subscription
 from sensor_msgs.msg import Image
 from std_srvs.srv import SetBool, Trigger
 
@@ -58,8 +61,13 @@ _RUNTIME = (*_SCHEDULE, 'publish_heatmap', 'enabled')
 #: (``qos_overrides.<topic>.subscription.depth`` / ``.publisher.depth``).
 QOS_DEPTH = 10
 
+if TYPE_CHECKING:   # the mixin is always combined with a Node (Node or LifecycleNode)
+    _NodeBase = Node
+else:
+    _NodeBase = object
 
-class DetectorLogic:
+
+class DetectorLogic(_NodeBase):
     """The parameters, interfaces and callbacks of the detector (mixed into a Node).
 
     The steps, in order: :meth:`_declare_settings` (parameters that need no bundle),
@@ -70,6 +78,10 @@ class DetectorLogic:
 
     bundle: Bundle | None
     online: OnlineDetector | DepthFallback | None
+    config: FeatureConfig
+    #: The window in use at load time (the 3D one where a fallback watches the depth).
+    heatmap: SlidingHeatmap | None
+    _gaze_sub: Subscription | None = None
     #: The 3D bundle's detector with its 2D sibling's (None: a 2D bundle, or no fallback).
     fallback: DepthFallback | None = None
 
@@ -168,13 +180,14 @@ class DetectorLogic:
                                       'flag must hold True to turn the flag on', False, 0, 3600)
         self.min_off_s = self._declare('min_off_s', flt['min_off_s'], 'flag filter: s the raw '
                                        'flag must hold False to turn it off', False, 0, 3600)
-        online: OnlineDetector | DepthFallback = self._detector(bundle)
+        primary = self._detector(bundle)
+        online: OnlineDetector | DepthFallback = primary
         fallback_path = None if bundle.config.dims == 2 else fallback_bundle_for(
             self._fallback_path, bundle.config.width, bundle.config.height,
             self._models_dir or None)
         fallback = load_fallback(bundle, fallback_path)
         if fallback is not None:
-            online = DepthFallback(online, self._detector(fallback))
+            online = DepthFallback(primary, self._detector(fallback))
             self.fallback_path = str(fallback_path)
         online.set_operating(self.threshold, self.min_on_s, self.min_off_s)
         online.enabled = self.enabled
@@ -195,6 +208,12 @@ class DetectorLogic:
             bundle, width=self.width, height=self.height, eval_rate_hz=self.eval_rate_hz,
             min_fill=self.min_fill, reset_gap_s=self.reset_gap_s,
             expected_rate_hz=self.expected_rate_hz)
+
+    def _loaded(self) -> OnlineDetector | DepthFallback:
+        """Return the online detector (between :meth:`_load` and :meth:`_unload`)."""
+        if self.online is None:
+            raise RuntimeError('the detector has no bundle loaded')
+        return self.online
 
     def _unload(self) -> None:
         """Free the bundle and the online detector (the parameters stay declared)."""
@@ -259,7 +278,7 @@ class DetectorLogic:
         self._reset_srv = self.create_service(Trigger, '~/reset', self._on_reset)
         self._diagnostics = DetectorDiagnostics(
             f'{self.get_fully_qualified_name()}: gaze object detector',
-            self.stats, self.online.counts)
+            self.stats, self._loaded().counts)
         self._last_input_wall: float | None = None
         self.lost_event_registered = False   # until _subscribe (the managed node: activate)
         self._diag_timer = self.create_timer(
@@ -305,8 +324,10 @@ class DetectorLogic:
         except RuntimeError as err:   # rclpy's own message, or RCLError 'invalid allocator'
             raise GazeDetectorError(str(qos_override_problem(self, err))) from None
         lost_event = QoSSubscriptionEventType.RCL_SUBSCRIPTION_MESSAGE_LOST
-        self.lost_event_registered = any(
-            handler.event_type == lost_event for handler in self._gaze_sub.event_handlers)
+        # rclpy annotates event_handlers as one EventHandler; it is the list of them.
+        handlers = cast('list[EventHandler]', self._gaze_sub.event_handlers)
+        self.lost_event_registered = any(handler.event_type == lost_event
+                                         for handler in handlers)
         qos = self._gaze_sub.qos_profile
         self.get_logger().info(
             f'model {self.model_path} ({self.model_summary}); gaze QoS '
@@ -318,7 +339,8 @@ class DetectorLogic:
                 f'{self.fallback.watch.reason}')
 
     def _unsubscribe(self) -> None:
-        self.destroy_subscription(self._gaze_sub)
+        if self._gaze_sub is not None:
+            self.destroy_subscription(self._gaze_sub)
         self._gaze_sub = None
 
     # ------------------------------------------------------------------ parameters
@@ -345,9 +367,9 @@ class DetectorLogic:
         online = self.online
         response.success = online is not None
         if online is not None:
-            fallback = self.fallback   # a window reset keeps the depth watch
-            for detector in ((fallback.primary, fallback.fallback) if fallback is not None
-                             else (online,)):
+            # a window reset keeps the depth watch
+            for detector in ((online.primary, online.fallback)
+                             if isinstance(online, DepthFallback) else (online,)):
                 detector.reset()
             self.get_logger().info(f'window reset on request ({online.counts.resets} so far)')
         response.message = 'window reset' if online is not None else 'no model loaded'
@@ -451,7 +473,7 @@ class DetectorLogic:
 
     # ------------------------------------------------------------------ output
 
-    def _publish(self, detection: Detection, stamp: Any, frame_id: str) -> None:
+    def _publish(self, detection: Detection, stamp: Time, frame_id: str) -> None:
         """Publish one evaluation: ``detections`` and, if enabled, the legacy topics."""
         if self._pub_detections is not None:
             self._pub_detections.publish(self._detection_msgs.fill(detection, stamp, frame_id))
@@ -462,7 +484,7 @@ class DetectorLogic:
             self._legacy_out.publish(detection, stamp, frame_id)
         image = self._pub_image
         if image is not None:
-            heatmap = self.online.heatmap   # the window in use (3D, or the 2D fallback's)
+            heatmap = self._loaded().heatmap   # the window in use (3D, or the 2D fallback's)
             image.publish(self._legacy.fill_image(heatmap.image().tobytes(), stamp, frame_id,
                                                   heatmap.config.grid))
 

@@ -13,6 +13,7 @@ from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from gaze_object_detector.core.detection import DetectorCounts
+from gaze_object_detector.ros.conversions import Time
 
 
 @dataclasses.dataclass
@@ -126,7 +127,7 @@ class DetectorDiagnostics:
         return status
 
     @staticmethod
-    def array(status: DiagnosticStatus, stamp: Any) -> DiagnosticArray:
+    def array(status: DiagnosticStatus, stamp: Time) -> DiagnosticArray:
         """Wrap ``status`` in a DiagnosticArray stamped ``stamp``."""
         array = DiagnosticArray(status=[status])
         array.header.stamp = stamp

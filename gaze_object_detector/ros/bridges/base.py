@@ -21,8 +21,8 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from gaze_object_detector.core.detector import NS_PER_S
 from gaze_object_detector.core.errors import GazeDetectorError
-from gaze_object_detector.ros.bridges.clock import ClockOffsetEstimator
 from gaze_object_detector.render import codec
+from gaze_object_detector.ros.bridges.clock import ClockOffsetEstimator
 from gaze_object_detector.ros.parameters import declare_parameter
 from gaze_object_detector.ros.scene_video import ScenePublisher
 from geometry_msgs.msg import PointStamped
