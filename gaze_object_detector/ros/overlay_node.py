@@ -14,26 +14,32 @@ the newest score is shown; ``detections`` carries the score of each box itself.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 import math
 import queue
 import sys
 import threading
 import time
-from typing import Any
+from typing import Any, Union
 
 from gaze_object_detector.core.errors import GazeDetectorError
 from gaze_object_detector.render import codec
 from gaze_object_detector.render.overlay import draw_overlay
-from gaze_object_detector.render.pairing import OverlayPairing
+from gaze_object_detector.render.pairing import OverlayContent, OverlayPairing
 from gaze_object_detector.ros import conversions, scene_video
 from gaze_object_detector.ros.harness import run_node
 from gaze_object_detector.ros.parameters import declare_parameter
 from geometry_msgs.msg import PointStamped, PolygonStamped
+import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import qos_profile_sensor_data
+from rclpy.qos import qos_profile_sensor_data, QoSProfile
 from sensor_msgs.msg import CompressedImage, Image
 from std_msgs.msg import Float32
+
+#: A scene frame as it arrives, and the function that decodes it to RGB.
+SceneMsg = Union[Image, CompressedImage]
+Frame = tuple[SceneMsg, Callable[[Any], np.ndarray]]
 
 NODE_NAME = 'scene_overlay'
 
@@ -98,10 +104,8 @@ class SceneOverlay(Node):
                                           'scene_overlay/compressed', 1, 100)
 
     @staticmethod
-    def gaze_queue(sensor: Any) -> Any:
+    def gaze_queue(sensor: QoSProfile) -> QoSProfile:
         """Return the gaze subscription's QoS: sensor data (best effort), a deep queue."""
-        from rclpy.qos import QoSProfile
-
         return QoSProfile(history=sensor.history, depth=1000, reliability=sensor.reliability)
 
     # ------------------------------------------------------------------ inputs
@@ -133,7 +137,7 @@ class SceneOverlay(Node):
     def _on_compressed(self, msg: CompressedImage) -> None:
         self._add_frame(msg, scene_video.rgb_from_compressed)
 
-    def _add_frame(self, msg: Any, decode: Any) -> None:
+    def _add_frame(self, msg: SceneMsg, decode: Callable[[Any], np.ndarray]) -> None:
         t = conversions.stamp_ns(msg.header.stamp)
         if t is None:
             self._bad(f'stamp nanosec {msg.header.stamp.nanosec} is out of range')
@@ -166,7 +170,7 @@ class SceneOverlay(Node):
             except Exception as err:  # noqa: B902 - one bad frame never ends the drawing
                 self._bad(f'{type(err).__name__}: {err}')
 
-    def _draw(self, t: int, frame: tuple[Any, Any], content: Any) -> None:
+    def _draw(self, t: int, frame: Frame, content: OverlayContent) -> None:
         msg, decode = frame
         rgb = decode(msg)
         frame_id = msg.header.frame_id
