@@ -14,7 +14,7 @@ import numpy as np
 try:
     from PIL import Image
 except ImportError:   # the detector never needs it; the overlay and scene video do
-    Image = None
+    Image = None  # type: ignore[assignment]  # require_pillow() before first use
 
 #: ``sensor_msgs/Image`` encodings read and written: bytes per pixel.
 ENCODINGS = {'bgr8': 3, 'rgb8': 3, 'mono8': 1}
@@ -57,15 +57,6 @@ def to_rgb(data: bytes | bytearray | memoryview, width: int, height: int, step: 
     if encoding == 'bgr8':
         pixels = pixels[:, :, ::-1]
     return np.ascontiguousarray(pixels)
-
-
-def from_rgb(rgb: np.ndarray, encoding: str = 'bgr8') -> bytes:
-    """Write an RGB array as raw pixels in ``encoding`` (bgr8 or rgb8), rows without padding."""
-    if encoding == 'bgr8':
-        return np.ascontiguousarray(rgb[:, :, ::-1]).tobytes()
-    if encoding == 'rgb8':
-        return np.ascontiguousarray(rgb).tobytes()
-    raise ImageError(f'cannot write image encoding {encoding!r} (use bgr8 or rgb8)')
 
 
 #: Most pixels of a compressed image that is decoded (``core.ranges.SCENE_PIXELS``); a

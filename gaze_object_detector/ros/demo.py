@@ -46,13 +46,21 @@ from gaze_object_detector.ros.harness import default_domain_id, localhost_by_def
 import numpy as np
 
 if TYPE_CHECKING:
+    from gaze_object_detector.ros.detector_node import GazeObjectDetector
+    from geometry_msgs.msg import PolygonStamped
+    from rclpy.executors import Executor
     from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    from sensor_msgs.msg import Image
+    from std_msgs.msg import Float32
 
 __all__ = ['DemoResult', 'default_domain_id', 'match_frames', 'pair_scores', 'plot_result',
            'run_demo', 'write_json']
 
 #: Queue depth of the replay -> node link and of the node's outputs in the demo.
 DEMO_DEPTH = 20000
+#: The node's outputs the demo reads (deep publishers: nothing overwritten before read).
+OUTPUT_TOPICS = ('detections', 'object_score', 'gaze_heatmap', 'object_bbox_stamped')
 
 
 class _Listener:
@@ -75,8 +83,7 @@ class _Listener:
         self.boxes: list[tuple[int, tuple[float, float, float, float]]] = []
         self.scores: list[float] = []  # object_score, in order
         self.hypotheses: list[tuple[int, float]] = []  # (stamp, score) of each Detection2D
-        node.create_subscription(Float32, 'object_score',
-                                 lambda msg: self.scores.append(float(msg.data)), qos)
+        node.create_subscription(Float32, 'object_score', self._on_score, qos)
         if conversions.VISION_MSGS:
             self.topics: tuple[str, ...] = ('/detections', '/object_score')
             node.create_subscription(conversions.Detection2DArray, 'detections',
@@ -86,6 +93,9 @@ class _Listener:
             node.create_subscription(Image, 'gaze_heatmap', self._on_image, qos)
             node.create_subscription(PolygonStamped, 'object_bbox_stamped', self._on_box, qos)
 
+    def _on_score(self, msg: Float32) -> None:
+        self.scores.append(float(msg.data))
+
     def _on_detections(self, msg: Any) -> None:
         wall = time.perf_counter_ns()
         t, _, detected, score, box = conversions.detection_from_array(msg)
@@ -94,24 +104,28 @@ class _Listener:
             self.hypotheses.append((t, score))
         self.evals.append((wall, t))
 
-    def _on_image(self, msg: Any) -> None:
+    def _on_image(self, msg: Image) -> None:
         wall = time.perf_counter_ns()
         self.evals.append((wall, msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec))
 
-    def _on_box(self, msg: Any) -> None:
+    def _on_box(self, msg: PolygonStamped) -> None:
         p = msg.polygon.points
         t = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
         self.boxes.append((t, (p[0].x, p[0].y, p[2].x, p[2].y)))
 
 
-def _drain(node: Node, listener: _Listener, published: int, stall_s: float = 5.0) -> None:
+def _drain(node: GazeObjectDetector, listener: _Listener, published: int,
+           stall_s: float = 5.0) -> None:
     """Wait until the node got every gaze sample and its outputs all arrived (or stall)."""
+    online = node.online
+    if online is None:
+        raise GazeDetectorError('demo: the detector node has no bundle loaded')
     last, last_change = None, time.monotonic()
     while True:
-        n_eval = node.online.counts.evaluations
+        counts = online.counts
+        n_eval = counts.evaluations
         state = (node.stats.received, n_eval, len(listener.evals), len(listener.boxes),
                  len(listener.scores))
-        counts = node.online.counts
         if state[0] >= published and state[2] == n_eval and state[4] >= n_eval and \
                 len(listener.boxes) >= counts.detections - counts.bad_boxes:
             return
@@ -151,14 +165,21 @@ class _Truth:
 
 
 def _node_parameters(model: Path | None, eval_rate_hz: float,
-                     infos: list[dict[str, Any] | None], more: dict[str, Any]) -> list[Any]:
+                     infos: list[dict[str, Any] | None], more: dict[str, Any]
+                     ) -> list[Parameter]:
     from rclpy.parameter import Parameter
 
     params = [Parameter('model_path', value=str(model) if model else ''),
               Parameter('eval_rate_hz', value=float(eval_rate_hz)),
-              Parameter('reliable', value=True), Parameter('qos_depth', value=DEMO_DEPTH),
               Parameter('publish_legacy', value=True),  # object_score: the raw scores
               Parameter('publish_heatmap', value=not conversions.VISION_MSGS)]
+    # rclpy's standard QoS overrides: reliable, deep gaze in; deep outputs.
+    deep: dict[str, str | int] = {'depth': DEMO_DEPTH}
+    overrides: list[tuple[str, str, dict[str, str | int]]] = [
+        ('gaze', 'subscription', {'reliability': 'reliable', 'depth': DEMO_DEPTH}),
+        *((t, 'publisher', deep) for t in OUTPUT_TOPICS)]
+    params += [Parameter(f'qos_overrides./{topic}.{entity}.{policy}', value=value)
+               for topic, entity, policies in overrides for policy, value in policies.items()]
     sizes = {(i['width'], i['height']) for i in infos if i}
     if len(sizes) > 1:
         raise GazeDetectorError(f'demo: the bags have different scene resolutions {sizes}; '
@@ -223,6 +244,8 @@ def run_demo(bags: list[Path] | Path | None = None, model: Path | None = None,
         bag_s = 0.0
         bounds = [(0, 0)]
         for k, path in enumerate(paths):
+            if k:   # a new recording: its time starts over, so the node's window does
+                session.reset_window()
             bag_s += session.play(k, path, rate, len(paths), wall0, bag_s, progress)
             _drain(session.detector, session.listener, session.truth.gaze)
             bounds.append((len(session.listener.evals), len(session.listener.boxes)))
@@ -246,12 +269,12 @@ class _Session:
     replay node share a second context.
     """
 
-    def __init__(self, domain: int, params: list[Any], timeout_s: float) -> None:
+    def __init__(self, domain: int, params: list[Parameter], timeout_s: float) -> None:
         import rclpy
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
 
-        from gaze_object_detector.ros.detector_node import GazeObjectDetector
+        from gaze_object_detector.ros.detector_node import GazeObjectDetector, NODE_NAME
 
         self.timeout_s = timeout_s
         self.contexts = [Context(), Context()]
@@ -259,9 +282,9 @@ class _Session:
             rclpy.init(context=context, domain_id=domain)
         self._switch = sys.getswitchinterval()
         sys.setswitchinterval(0.0005)  # three threads share the GIL: keep hand-overs short
-        self.executors: list[Any] = []
+        self.executors: list[Executor] = []
         self.threads: list[threading.Thread] = []
-        self.nodes: list[Any] = []
+        self.nodes: list[Node] = []
         self.replayer: Any = None
         self.truth = _Truth()
         try:
@@ -271,6 +294,9 @@ class _Session:
             side = rclpy.create_node('gaze_demo', context=self.contexts[1])
             self.nodes.append(side)
             self.listener = _Listener(side)
+            from std_srvs.srv import Trigger
+            self._reset = side.create_client(Trigger, f'/{NODE_NAME}/reset')
+            self._trigger = Trigger.Request
             # The replay publishers live on a node that no executor spins: a player closing
             # its publishers must not race an executor thread waiting on them.
             self.replayer = rclpy.create_node('gaze_demo_replay', context=self.contexts[1])
@@ -286,6 +312,15 @@ class _Session:
         except BaseException:
             self.close()
             raise
+
+    def reset_window(self) -> None:
+        """Call the node's ``~/reset`` (its window and last sample time start over)."""
+        wait_until(self._reset.service_is_ready, self.timeout_s,
+                   'demo: the node\'s ~/reset service was not discovered')
+        future = self._reset.call_async(self._trigger())
+        wait_until(future.done, self.timeout_s, 'demo: the node did not answer ~/reset')
+        if not future.result().success:
+            raise GazeDetectorError(f'demo: ~/reset failed: {future.result().message}')
 
     def play(self, k: int, path: Path, rate: float, n: int, wall0: int, bag_before: float,
              progress: bool) -> float:

@@ -14,26 +14,32 @@ the newest score is shown; ``detections`` carries the score of each box itself.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 import math
 import queue
 import sys
 import threading
 import time
-from typing import Any
+from typing import Any, Union
 
 from gaze_object_detector.core.errors import GazeDetectorError
 from gaze_object_detector.render import codec
 from gaze_object_detector.render.overlay import draw_overlay
-from gaze_object_detector.render.pairing import OverlayPairing
+from gaze_object_detector.render.pairing import OverlayContent, OverlayPairing
 from gaze_object_detector.ros import conversions, scene_video
 from gaze_object_detector.ros.harness import run_node
 from gaze_object_detector.ros.parameters import declare_parameter
 from geometry_msgs.msg import PointStamped, PolygonStamped
+import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import qos_profile_sensor_data
+from rclpy.qos import qos_profile_sensor_data, QoSProfile
 from sensor_msgs.msg import CompressedImage, Image
 from std_msgs.msg import Float32
+
+#: A scene frame as it arrives, and the function that decodes it to RGB.
+SceneMsg = Union[Image, CompressedImage]
+Frame = tuple[SceneMsg, Callable[[Any], np.ndarray]]
 
 NODE_NAME = 'scene_overlay'
 
@@ -56,7 +62,7 @@ class SceneOverlay(Node):
             raise
         self.pairing = OverlayPairing(self.trail_s, self.max_wait_s, self.detection_max_age_s,
                                       wait_for_detections=False)
-        self.frames_in = self.frames_out = self.bad_frames = 0
+        self.bad_frames = 0
         self._score = math.nan
         self._pub = self.create_publisher(Image, 'scene_overlay', 5)
         self._pub_jpeg = self.create_publisher(CompressedImage, 'scene_overlay/compressed', 5) \
@@ -75,7 +81,6 @@ class SceneOverlay(Node):
         # Decoding and drawing run in a worker thread: the executor takes one message per
         # subscription per round, so slow callbacks would hold the gaze back.
         self._work: queue.Queue = queue.Queue(maxsize=10)   # at most 10 frames behind
-        self.frames_skipped = 0
         self._worker = threading.Thread(target=self._draw_loop, daemon=True)
         self._worker.start()
         self.create_timer(0.01, self._flush, clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -99,10 +104,8 @@ class SceneOverlay(Node):
                                           'scene_overlay/compressed', 1, 100)
 
     @staticmethod
-    def gaze_queue(sensor: Any) -> Any:
+    def gaze_queue(sensor: QoSProfile) -> QoSProfile:
         """Return the gaze subscription's QoS: sensor data (best effort), a deep queue."""
-        from rclpy.qos import QoSProfile
-
         return QoSProfile(history=sensor.history, depth=1000, reliability=sensor.reliability)
 
     # ------------------------------------------------------------------ inputs
@@ -134,12 +137,11 @@ class SceneOverlay(Node):
     def _on_compressed(self, msg: CompressedImage) -> None:
         self._add_frame(msg, scene_video.rgb_from_compressed)
 
-    def _add_frame(self, msg: Any, decode: Any) -> None:
+    def _add_frame(self, msg: SceneMsg, decode: Callable[[Any], np.ndarray]) -> None:
         t = conversions.stamp_ns(msg.header.stamp)
         if t is None:
             self._bad(f'stamp nanosec {msg.header.stamp.nanosec} is out of range')
             return
-        self.frames_in += 1
         self.pairing.add_frame(t, (msg, decode), time.monotonic())
 
     def _bad(self, why: str) -> None:
@@ -154,7 +156,7 @@ class SceneOverlay(Node):
             try:
                 self._work.put_nowait(item)
             except queue.Full:   # drawing is behind: skip this frame
-                self.frames_skipped += 1
+                pass
 
     def _draw_loop(self) -> None:
         while True:
@@ -168,7 +170,7 @@ class SceneOverlay(Node):
             except Exception as err:  # noqa: B902 - one bad frame never ends the drawing
                 self._bad(f'{type(err).__name__}: {err}')
 
-    def _draw(self, t: int, frame: tuple[Any, Any], content: Any) -> None:
+    def _draw(self, t: int, frame: Frame, content: OverlayContent) -> None:
         msg, decode = frame
         rgb = decode(msg)
         frame_id = msg.header.frame_id
@@ -177,7 +179,6 @@ class SceneOverlay(Node):
         if self._pub_jpeg is not None:
             self._pub_jpeg.publish(scene_video.compressed_message(
                 codec.encode_jpeg(drawn, self.jpeg_quality), t, frame_id))
-        self.frames_out += 1
 
     def destroy_node(self) -> None:
         """Stop the drawing thread, then destroy the node."""

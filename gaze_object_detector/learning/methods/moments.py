@@ -29,19 +29,11 @@ _BEST = {'classifier': {'n_estimators': 20, 'min_samples_leaf': 20, 'max_depth':
 PARAMS: dict[str, dict[str, dict[str, Any]]] = {'paper': _BEST, 'tuned': _BEST}
 #: The ``events`` and ``events_moments`` presets: ``paper`` every event feature, ``tuned``
 #: without the saccade-size features (amplitude, peak and mean velocity, dispersion, path),
-#: which read a scan of long jumps as the jump onto an object (docs/evaluation.md, "7.").
+#: which read a scan of long jumps as the jump onto an object (docs/results.md, section 7).
 SACCADE_SIZE = ['sacc_amp_mean', 'v_peak', 'v_mean', 'dispersion', 'path']
 EVENT_PARAMS: dict[str, dict[str, dict[str, Any]]] = {
     preset: {role: {**_BEST[role], 'exclude': SACCADE_SIZE if preset == 'tuned' else []}
              for role in ROLES} for preset in ('paper', 'tuned')}
-
-
-def summary_classifier(random_state: int = 0) -> Any:
-    """Return an unfitted forest with the shipped classifier's parameters (for summaries)."""
-    from sklearn.ensemble import RandomForestClassifier
-
-    params = {k: v for k, v in _BEST['classifier'].items() if k != 'depth'}
-    return RandomForestClassifier(random_state=random_state, **params)
 
 
 def cube(n_features: int) -> tuple[int, ...]:

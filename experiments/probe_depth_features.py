@@ -1,9 +1,9 @@
 #!/usr/bin/env python3
 """Which depth features and training depth hold up on realistic depth: forests on summaries.
 
-    .venv/bin/python scripts/probe_depth_features.py [--camera neon] [--recordings 4]
+    .venv/bin/python experiments/probe_depth_features.py [--camera neon] [--recordings 4]
         [--minutes 2] [--train-models vergence vergence,constant ...]
-    .venv/bin/python scripts/probe_depth_features.py --robust-events [--camera neon]
+    .venv/bin/python experiments/probe_depth_features.py --robust-events [--camera neon]
 
 Simulated data of one camera: training walk (seed 0) + tabletop (seed 1), testing walk
 (seed 900) + tabletop (seed 901), ``--recordings`` of ``--minutes`` each (test: half as
@@ -31,13 +31,14 @@ from __future__ import annotations
 import argparse
 import dataclasses
 
+from _probes import summary_classifier
 from gaze_object_detector.core.event_depth import ROBUST_NAMES
 from gaze_object_detector.core.events import event_names, EventConfig
 from gaze_object_detector.core.heatmap import FeatureConfig
 from gaze_object_detector.core.labels import labelled_windows, LabelledWindows
 from gaze_object_detector.core.predict.moments import moment_names, moments_of
 from gaze_object_detector.data.simulate.dataset import simulate_recordings
-from gaze_object_detector.learning.methods.moments import SACCADE_SIZE, summary_classifier
+from gaze_object_detector.learning.methods.moments import SACCADE_SIZE
 from gaze_object_detector.learning.training import redraw_depth
 import numpy as np
 from sklearn.metrics import balanced_accuracy_score, roc_auc_score

@@ -1,6 +1,6 @@
 """Does the direction of gaze motion add to the window summary? Frame AUCs with and without.
 
-    .venv/bin/python scripts/probe_motion_direction.py [--recordings 8] [--minutes 2]
+    .venv/bin/python experiments/probe_motion_direction.py [--recordings 8] [--minutes 2]
 
 A walker who keeps looking at a thing being passed follows it outwards from the scene
 centre (the focus of expansion); looking ahead, gaze stays near the centre. The window
@@ -20,14 +20,11 @@ from __future__ import annotations
 
 import argparse
 
-from gaze_object_detector.core.events import EventConfig
-from gaze_object_detector.core.heatmap import FeatureConfig
+from _probes import auc_cells, scenario_aucs, shipped_config, summary_classifier
 from gaze_object_detector.core.labels import labelled_windows
 from gaze_object_detector.core.predict.moments import moments_of
 from gaze_object_detector.data.recording import Recording
 from gaze_object_detector.data.simulate.dataset import simulate_recordings
-from gaze_object_detector.learning.cv import auc_cells, scenario_aucs
-from gaze_object_detector.learning.methods.moments import summary_classifier
 import numpy as np
 from sklearn.metrics import roc_auc_score
 
@@ -68,8 +65,7 @@ def main() -> None:
             for sc, seed in (('walk', 0), ('tabletop', 1))}
     w, h = data['walk'][0].width, data['walk'][0].height
     for dims in (2, 3):
-        cfg = FeatureConfig(dims=dims, grid=20 if dims == 3 else 30, window=100, width=w,
-                            height=h, events=EventConfig.for_camera(w, h))
+        cfg = shipped_config(dims, w, h)
         sets: dict[str, dict[str, np.ndarray]] = {}
         for sc, recs in data.items():
             parts = []

@@ -1,6 +1,6 @@
 """Is the shipped classifier short of capacity? Other learners on the same window summary.
 
-    .venv/bin/python scripts/probe_capacity.py [--recordings 15] [--minutes 5] [--dims 3 2]
+    .venv/bin/python experiments/probe_capacity.py [--recordings 15] [--minutes 5] [--dims 3 2]
 
 The shipped classifier (``events_moments``, ``tuned``) is a 20-tree forest, depth <= 10,
 min. leaf 20, on the window summary (heatmap moments and the eye-movement event features
@@ -10,7 +10,7 @@ extremely randomised trees and scikit-learn's histogram gradient boosting, with 
 defaults or the settings named in :data:`LEARNERS`, nothing tuned on the test folds.
 Simulated Pupil Invisible data, walk (seed 0) and tabletop (seed 1), the shipped sizes by
 default (15 x 5 min, 5 subjects), T = 100, 3D G = 20, 2D G = 30, protocol phases dropped,
-every 3rd window, frame label (``scripts/eval_events.py``'s set-up). Prints the frame ROC
+every 3rd window, frame label (``experiments/eval_events.py``'s set-up). Prints the frame ROC
 AUC within each scenario (5 folds, recordings held out, mean) and across (trained on one,
 tested on the other), and the fit time (noisy here; only the order of magnitude counts).
 """
@@ -22,12 +22,9 @@ from collections.abc import Callable
 import time
 from typing import Any
 
-from gaze_object_detector.core.events import EventConfig
-from gaze_object_detector.core.heatmap import FeatureConfig
+from _probes import auc_cells, scenario_aucs, shipped_config, window_summary
 from gaze_object_detector.core.labels import labelled_windows
 from gaze_object_detector.data.simulate.dataset import simulate_recordings
-from gaze_object_detector.learning.cv import auc_cells, scenario_aucs
-from gaze_object_detector.learning.methods import make_classifier
 from gaze_object_detector.learning.sparse import to_scipy
 from sklearn.ensemble import (ExtraTreesClassifier, HistGradientBoostingClassifier,
                               RandomForestClassifier)
@@ -59,10 +56,8 @@ def main() -> None:
             for sc, seed in (('walk', 0), ('tabletop', 1))}
     w, h = data['walk'][0].width, data['walk'][0].height
     for dims in a.dims:
-        config = FeatureConfig(dims=dims, grid=20 if dims == 3 else 30, window=100, width=w,
-                               height=h, events=EventConfig.for_camera(w, h))
-        summary = make_classifier('events_moments', 'tuned', config.n_features,
-                                  shape=config.shape).named_steps['moments']
+        config = shipped_config(dims, w, h)
+        summary = window_summary(config)
         win = {sc: labelled_windows(recs, config, 'drop').take(slice(None, None, 3))
                for sc, recs in data.items()}
         X = {sc: summary.transform(to_scipy(v.X)) for sc, v in win.items()}
