@@ -49,13 +49,13 @@ RECIPE = ['--classifier', 'events_moments', '--regressor', 'moments', '--preset'
 #: The 3D bundles' training depth besides their camera's own (``train --depth-model``; the
 #: datasets are simulated with the ``clean`` depth, redrawn once per model): a constant
 #: depth (a monocular mapper) and heavy-tailed sd(log) 0.3 noise, so the 3D bundles do not
-#: invert on worse depth than their camera's (docs/evaluation.md, section 9).
+#: invert on worse depth than their camera's (docs/results.md, section 9).
 DEPTH_EXTRA = ['constant', 'lognormal:0.3']
 #: The Invisible gives no depth: its 3D bundle is trained as if a vergence source were added.
 NO_DEPTH_STANDIN = 'vergence'
 #: Further ``train`` options per heatmap dimension: the 2D classifiers see no window
 #: position (``--position-free``), so they learn no prior of where the simulator puts
-#: objects (docs/evaluation.md, section 9: the fixation map flat).
+#: objects (docs/results.md, section 9: the fixation map flat).
 DIMS_OPTIONS = {3: [], 2: ['--position-free']}
 
 

@@ -115,7 +115,7 @@ def _real_fixation_probe(tmp_path, datasets):
         assert re.search(rf'\| `gaze_2d.npz`, {group} \| [1-9][0-9]* \| [0-9]+% \| [0-9]+% \|',
                          out), out
     # The real Neon recording: its eye-state depth, the 3D bundle with the node's fallback.
-    out = _run([sys.executable, SCRIPTS / 'real_fixation_probe.py', '--neon',
+    out = _run([sys.executable, EXPERIMENTS / 'real_fixation_probe.py', '--neon',
                 REPO / 'test' / 'data' / 'neon_demo_recording'])
     assert 'neon_demo_recording: 1788 gaze samples, 292 scene frames' in out, out
     depth = float(re.search(r'median eye-state depth within fixations: ([0-9.]+) m', out)[1])
@@ -160,7 +160,7 @@ def _probe_depth_features(tmp_path, datasets):
     for name in ('depth moments', 'robust depth', 'no depth feature'):
         assert re.search(rf'train vergence,constant +{name} +w/clean 0\.\d{{3}} .* '
                          r't/constant 0\.\d{3}$', out, re.M), (name, out)
-    out = _run([sys.executable, SCRIPTS / 'probe_depth_features.py', '--recordings', '2',
+    out = _run([sys.executable, EXPERIMENTS / 'probe_depth_features.py', '--recordings', '2',
                 '--minutes', '0.5', '--robust-events'])
     for name in ('(a) current', '(b) robust added', '(c) robust for sd/range'):
         assert re.search(rf'^{re.escape(name)} +tabletop +constant +AUC 0\.\d{{3}} bal '
@@ -202,7 +202,7 @@ def _calibrate_depth_watch(tmp_path, datasets):
 
 
 def _event_depth_cost(tmp_path, datasets):
-    out = _run([sys.executable, SCRIPTS / 'event_depth_cost.py', '--rounds', '1',
+    out = _run([sys.executable, EXPERIMENTS / 'event_depth_cost.py', '--rounds', '1',
                 '--minutes', '0.1'])
     for name in ('events raw', 'events robust'):
         assert re.search(rf'^{name} +\d+\.\d\d us per sample$', out, re.M), out

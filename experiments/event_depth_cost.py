@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Per-sample CPU cost of the event columns' robust depth statistics against the raw ones.
 
-    .venv/bin/python scripts/event_depth_cost.py [--rounds 9] [--minutes 1]
+    .venv/bin/python experiments/event_depth_cost.py [--rounds 9] [--minutes 1]
         [--bundles OLD.npz NEW.npz]
 
 A simulated Neon walk (seed 5, ``vergence`` depth) goes sample by sample through
