@@ -372,9 +372,9 @@ def test_replay_command_exits_cleanly_on_ctrl_c(tmp_path):
 
 def test_shipped_sample_bags_are_what_the_readme_command_makes(tmp_path):
     shipped = Path(__file__).resolve().parents[1] / 'bags'
-    assert '--recordings 2 --minutes 1 --seed 2026' in (shipped / 'README.md').read_text()
-    assert main(['simulate', '--out', str(tmp_path / 'ds'), '--recordings', '2',
-                 '--minutes', '1', '--seed', '2026']) == 0
+    command = '--recordings 2 --minutes 1 --seed 2026 --camera neon'
+    assert command in (shipped / 'README.md').read_text()
+    assert main(['simulate', '--out', str(tmp_path / 'ds'), *command.split()]) == 0
     assert main(['convert', str(tmp_path / 'ds'), '--out', str(tmp_path / 'bags'),
                  '--storage', 'mcap', '--quiet']) == 0
     assert [p.name for p in bag.find_bags(shipped)] == ['rec00', 'rec01']
