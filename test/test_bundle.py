@@ -61,6 +61,7 @@ def one_window(bundle, idx, val, threshold=None, box=True):
                                               decide)
     return score, raw[0], np.full(4, np.nan) if out is None else out
 
+
 def test_round_trip_predicts_the_same(saved, recs) -> None:
     bundle, path = saved
     loaded = bd.load_bundle(path)

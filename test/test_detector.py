@@ -58,8 +58,11 @@ def cells_bundle():
 
 @pytest.fixture(params=['shipped', 'shipped_2d', 'events', 'cells'])
 def any_bundle(request, bundle, events_bundle, cells_bundle):
-    """The shipped 3D and 2D bundles (moments forests: the window summary's path), one whose
-    windows carry the event features, and one on the cells (the sparse cells' path)."""
+    """Return a shipped bundle, or one of events + moments, or one on the cells.
+
+    The shipped 3D and 2D bundles and the events one are moments forests (the window
+    summary's path); the cells one takes the sparse cells' path.
+    """
     return {'shipped': bundle, 'shipped_2d': load_bundle(default_bundle_path(2)),
             'events': events_bundle, 'cells': cells_bundle}[request.param]
 

@@ -82,7 +82,8 @@ def _node_stages(tmp_path, datasets):
     for stage in ('heatmap push', 'events push', 'summary + classifier', 'regressor',
                   'total'):
         assert f'  {stage} ' in out, out
-    assert 'OnlineDetector.push as a whole (a run of its own): ' in out, out
+    assert out.count('OnlineDetector.push as a whole (a run of its own): ') == 2, out
+    assert 'gaze_2d.npz, a simulated walk' in out and 'gaze_3d.npz, the bench fixation' in out
 
 
 def _probe_motion_direction(tmp_path, datasets):

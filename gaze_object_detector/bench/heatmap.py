@@ -26,8 +26,8 @@ def bench_heatmap(n_samples: int = 20000, seed: int = 0) -> str:
     from gaze_object_detector.core.heatmap import cell_indices, featurize_arrays
 
     t, xyz = random_stream(n_samples, seed)
-    lines = ['| config | push (us) | push + features (us) | rebuild (us) | '
-             'rebuild / (push + features) | batch windows/s |',
+    lines = ['| config | push (us) | push + cells (us) | rebuild (us) | '
+             'rebuild / (push + cells) | batch windows/s |',
              '|---|---:|---:|---:|---:|---:|']
     for dims, grid, window in ((2, 10, 100), (2, 10, 500), (3, 10, 100), (3, 10, 500),
                                (3, 50, 100), (3, 50, 500)):
@@ -45,7 +45,7 @@ def bench_heatmap(n_samples: int = 20000, seed: int = 0) -> str:
         start = time.perf_counter()
         for i in range(window + m, window + 2 * m):
             hm.push(*samples[i])
-            hm.features()
+            hm.shares()
         online = (time.perf_counter() - start) / m * 1e6
         reps = min(m, 500)
         start = time.perf_counter()
@@ -62,9 +62,10 @@ def bench_heatmap(n_samples: int = 20000, seed: int = 0) -> str:
                      f'{rebuild / online:.1f}x | {batch:,.0f} |')
     lines.append('')
     lines.append('push = one in-place update (increment one cell, decrement the evicted '
-                 'one); push + features = that plus the dense normalised vector the node '
-                 'evaluates; rebuild = the window recomputed from its samples with NumPy '
-                 '(cell indices, bincount, normalise), the cheapest non-incremental way.')
+                 "one); push + cells = that plus the window's non-zero cells and shares as "
+                 'the node hands them to a moments bundle (every shipped one: shares()); '
+                 'rebuild = the window recomputed from its samples with NumPy (cell '
+                 'indices, bincount, normalise), the cheapest non-incremental way.')
     lines.append(_push_alone(t, xyz, n_samples))
     return '\n'.join(lines)
 

@@ -15,8 +15,9 @@ measured in the same run, one after the other, with the same topics, QoS and dri
 
 Without ``vision_msgs`` in this process (it is not a wheel; the test suite builds a
 stand-in, scripts/build_test_interfaces.sh) the node runs with ``publish_legacy`` on (its
-one output then: four messages per evaluation): the bench says so and times ``object_bbox_stamped``, which
-only detected windows get, against an echo that answers with a PolygonStamped.
+one output then: four messages per evaluation): the bench says so and times
+``object_bbox_stamped``, which only detected windows get, against an echo that answers with
+a PolygonStamped.
 
 Latency is end to end: from just before the driver publishes a gaze sample to the receipt
 of the answer that carries that sample's stamp. The gaze stream is a looped fixation the

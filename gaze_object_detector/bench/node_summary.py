@@ -11,6 +11,7 @@ import numpy as np
 if TYPE_CHECKING:
     from gaze_object_detector.bench.rates import RateResult
 
+
 def _median(values: list[float]) -> float:
     return float(np.median(values)) if values else math.nan
 

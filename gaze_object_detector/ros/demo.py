@@ -302,7 +302,7 @@ class _Session:
     def reset_window(self) -> None:
         """Call the node's ``~/reset`` (its window and last sample time start over)."""
         wait_until(self._reset.service_is_ready, self.timeout_s,
-                   'demo: the node\'s ~/reset service was not discovered')
+                   "demo: the node's ~/reset service was not discovered")
         future = self._reset.call_async(self._trigger())
         wait_until(future.done, self.timeout_s, 'demo: the node did not answer ~/reset')
         if not future.result().success:

@@ -8,7 +8,7 @@ and the input frame_id: empty, or one detection with the box in pixels and the s
 ``publish_legacy`` also the simple topics
 (:class:`~gaze_object_detector.ros.conversions.LegacyOutputs`). vision_msgs is a dependency
 of the package (package.xml): without it the node starts only with ``publish_legacy`` on
-(then the simple topics are its output; one error line says so otherwise);
+(then the simple topics are its output; one error says so otherwise);
 ``gaze_heatmap`` (mono8) only while ``publish_heatmap``; ``/diagnostics`` from a 1 Hz
 steady-clock timer. :class:`DetectorLogic` is all of that; :class:`GazeObjectDetector`
 runs it as a plain node, ``lifecycle_detector`` as a managed node (one step a transition).
@@ -108,11 +108,6 @@ class DetectorLogic:
             'publish_legacy', False, 'also publish object_detected, object_score, object_bbox '
             'and object_bbox_stamped (std_msgs / geometry_msgs; without vision_msgs installed '
             'the only outputs, and required)', read_only=True)
-        if not (conversions.VISION_MSGS or self.publish_legacy):
-            raise GazeDetectorError(
-                'vision_msgs is not installed, so detections (vision_msgs/Detection2DArray) '
-                'cannot be published: install ros-jazzy-vision-msgs, or set '
-                'publish_legacy:=true for the std_msgs / geometry_msgs topics')
         self.publish_heatmap = self._declare(
             'publish_heatmap', False, 'publish the window as a mono8 image on gaze_heatmap '
             '(the topic exists only while this is true)')
@@ -231,7 +226,17 @@ class DetectorLogic:
         self.destroy_publisher(publisher)
 
     def _create_outputs(self) -> None:
-        """Create the publishers, the ``~/enable`` service and the diagnostics timer."""
+        """Create the publishers, the services and the diagnostics timer.
+
+        Raises:
+            GazeDetectorError: vision_msgs is missing and ``publish_legacy`` off (the node
+                would publish nothing), or a malformed QoS override of an output.
+        """
+        if not (conversions.VISION_MSGS or self.publish_legacy):
+            raise GazeDetectorError(
+                'vision_msgs is not installed, so detections (vision_msgs/Detection2DArray) '
+                'cannot be published: install ros-jazzy-vision-msgs, or set '
+                'publish_legacy:=true for the std_msgs / geometry_msgs topics')
         log = self.get_logger()
         self.stats = NodeStats()
         self._timeline = Timeline(self.expected_rate_hz)
@@ -243,7 +248,7 @@ class DetectorLogic:
             self._detection_msgs = conversions.DetectionMessages()
             self._pub_detections = self._output(conversions.Detection2DArray, 'detections')
             self._pubs.append(self._pub_detections)
-        else:   # publish_legacy is on (_declare_settings)
+        else:   # publish_legacy is on (checked above)
             log.info('vision_msgs is not installed: the outputs are the publish_legacy topics '
                      '(install ros-jazzy-vision-msgs for detections)')
         self._legacy_out = conversions.LegacyOutputs(

@@ -177,7 +177,7 @@ class LeanForest(LeanModel):
     def window_features(self, idx: NDArray[np.integer] | list[int],
                         val: NDArray[np.floating] | list[float],
                         events: list[float] | None) -> list[int]:
-        """The :func:`order_keys` of one window's summary, for :meth:`predict_keys`.
+        """Return the :func:`order_keys` of one window's summary, for :meth:`predict_keys`.
 
         ``idx`` sorted, ``val`` their non-zero shares (float32, or as floats in a list);
         ``events`` dense, the ``n_events`` event columns (None or empty without). The same
