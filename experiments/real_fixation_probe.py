@@ -1,7 +1,7 @@
 """What the bundles answer on real gaze: the fixations of the real Invisible and Neon recordings.
 
-    .venv/bin/python experiments/real_fixation_probe.py [--export test/data/pupil_invisible_example] \
-        [--bundles models/gaze_2d.npz]
+    .venv/bin/python experiments/real_fixation_probe.py \
+        [--export test/data/pupil_invisible_example] [--bundles models/gaze_2d.npz]
     .venv/bin/python experiments/real_fixation_probe.py --neon test/data/neon_demo_recording \
         [--bundles models/neon_3d.npz models/neon_2d.npz]
 

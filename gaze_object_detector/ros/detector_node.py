@@ -330,7 +330,7 @@ class DetectorLogic(_NodeBase):
             raise GazeDetectorError(str(qos_override_problem(self, err))) from None
         lost_event = QoSSubscriptionEventType.RCL_SUBSCRIPTION_MESSAGE_LOST
         # rclpy annotates event_handlers as one EventHandler; it is the list of them.
-        handlers = cast('list[EventHandler]', self._gaze_sub.event_handlers)
+        handlers = cast(list[EventHandler], self._gaze_sub.event_handlers)
         self.lost_event_registered = any(handler.event_type == lost_event
                                          for handler in handlers)
         qos = self._gaze_sub.qos_profile

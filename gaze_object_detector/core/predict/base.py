@@ -2,8 +2,8 @@
 
 A lean predictor (one module per model family, listed in :data:`..KINDS`) has a ``KIND``
 name, is built by ``from_arrays(arrays, meta, n_features)`` from a bundle's arrays and
-``meta = {'classifier': bool, 'params': {...}}``, gives them back with ``to_arrays()``, and
-predicts one window (``predict_sparse(idx, val)``) or many (``predict_batch(X)``, X dense or
+``meta = {'classifier': bool, 'params': {...}}`` (keeping them as ``arrays``), and predicts
+one window (``predict_sparse(idx, val)``) or many (``predict_batch(X)``, X dense or
 :class:`~gaze_object_detector.core.sparse.Csr`). A classifier returns ``(score,
 detected)``, a regressor the output vector(s). NumPy only.
 """
@@ -60,10 +60,6 @@ class LeanModel:
                     n_features: int) -> LeanModel:
         """Build from a bundle's arrays; raises ``ValueError``/``KeyError`` if they do not fit."""
         return cls(arrays, meta, n_features)
-
-    def to_arrays(self) -> dict[str, NDArray[np.generic]]:
-        """Return the arrays a bundle stores for this model."""
-        return dict(self.arrays)
 
     def predict_sparse(self, idx: NDArray[np.intp], val: FloatArray) -> OneOut:
         """One window given by its non-zero cells."""
