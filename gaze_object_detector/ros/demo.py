@@ -347,6 +347,10 @@ class _Session:
                                          wall0, bag_before + done),
                           end='', file=sys.stderr, flush=True)
             stats = player.play(on_publish=hook)
+            # Every sample in the node's reader before the publisher goes: a node behind
+            # the replay must not lose the tail of the bag when the player closes.
+            if not stats.interrupted:
+                player.wait_for_acks(self.timeout_s)
         if stats.interrupted:
             raise KeyboardInterrupt
         return stats.bag_span_s

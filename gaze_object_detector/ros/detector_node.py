@@ -37,6 +37,7 @@ from gaze_object_detector.resources import (bundle_for, DEFAULT_RESOLUTION, fall
 from gaze_object_detector.ros import conversions
 from gaze_object_detector.ros.conversions import LegacyMessages, stamp_ns, Time
 from gaze_object_detector.ros.diagnostics import DetectorDiagnostics, NodeStats, Timeline
+from gaze_object_detector.ros.drain import DRAIN_MAX, QueuedMessages
 from gaze_object_detector.ros.harness import run_node
 from gaze_object_detector.ros.parameters import (declare_parameter, qos_override_problem,
                                                  validate_changes)
@@ -321,13 +322,15 @@ class DetectorLogic(_NodeBase):
         events = SubscriptionEventCallbacks(message_lost=self._on_lost)
         try:
             self._gaze_sub = self.create_subscription(
-                PointStamped, 'gaze', self._on_gaze,
+                PointStamped, 'gaze', self._on_gaze_queue,
                 QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=QOS_DEPTH,
                            reliability=ReliabilityPolicy.BEST_EFFORT),
                 event_callbacks=events,
                 qos_overriding_options=QoSOverridingOptions.with_default_policies())
         except RuntimeError as err:   # rclpy's own message, or RCLError 'invalid allocator'
             raise GazeDetectorError(str(qos_override_problem(self, err))) from None
+        self._queued = QueuedMessages(self._gaze_sub, PointStamped, lambda why: self.get_logger(
+        ).warning(f'gaze fast path off, plain rclpy from now on ({why})'))
         lost_event = QoSSubscriptionEventType.RCL_SUBSCRIPTION_MESSAGE_LOST
         # rclpy annotates event_handlers as one EventHandler; it is the list of them.
         handlers = cast(list[EventHandler], self._gaze_sub.event_handlers)
@@ -389,6 +392,15 @@ class DetectorLogic(_NodeBase):
         return response
 
     # ------------------------------------------------------------------ input
+
+    def _on_gaze_queue(self, msg: PointStamped) -> None:
+        """Handle ``msg`` and the gaze messages queued behind it (ros/drain.py)."""
+        self._on_gaze(msg)
+        for _ in range(DRAIN_MAX):
+            queued = self._queued.take()
+            if queued is None:
+                return
+            self._on_gaze(queued)
 
     def _on_gaze(self, msg: PointStamped) -> None:
         start = time.perf_counter()
