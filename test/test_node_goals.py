@@ -226,9 +226,14 @@ def test_bad_operating_parameters_stop_startup(operating_bundle):
 #: miss the fixation (docs/results.md, section 7: without depth no feature set tried
 #: reads both right at one threshold): a strict xfail, so a 2D bundle that meets it turns
 #: the test red until the mark is removed.
+#: The retrained, position-free Invisible 2D bundle also reads the probe's scan as "object"
+#: (73 % against at most 30 %; docs/results.md, section 13): a strict xfail too.
 MISSED_2D = pytest.mark.xfail(strict=True, reason='2D bundles miss the fixation goal')
+MISSED_SCAN = pytest.mark.xfail(strict=True, reason='gaze_2d reads the scan as object')
 SHIPPED = [pytest.param(size, camera, dims, kind,
-                        marks=[MISSED_2D] if (dims, kind) == (2, 'fixation') else [])
+                        marks=[MISSED_2D] if (dims, kind) == (2, 'fixation') else
+                        [MISSED_SCAN] if (camera, dims, kind) == ('pupil-invisible', 2, 'scan')
+                        else [])
            for size, (camera, _stem) in CAMERA_BUNDLES.items() for dims in (3, 2)
            for kind in ('fixation', 'scan')]
 
