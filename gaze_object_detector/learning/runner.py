@@ -223,7 +223,11 @@ def parallel(function: Callable[..., R], calls: Sequence[tuple[Any, ...]], jobs:
     try:
         # The workers start here, with SIGINT blocked: a signal mask is inherited through
         # fork and exec, so a Ctrl-C while a worker's interpreter starts (before any handler
-        # can exist) no longer kills it with a 'Fatal Python error' traceback.
+        # can exist) no longer kills it with a 'Fatal Python error' traceback. loky starts
+        # multiprocessing's resource tracker before its first worker, and Python 3.11's
+        # launch of it ends with SIGINT *unblocked* (SIG_UNBLOCK, not the previous mask):
+        # started here, before the block, it is running then and the block holds.
+        _start_resource_tracker()
         mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
         try:
             results = runner(delayed(_in_worker)(function, *args) for args in calls)
@@ -234,6 +238,13 @@ def parallel(function: Callable[..., R], calls: Sequence[tuple[Any, ...]], jobs:
     finally:
         if not finished:
             _stop_workers()
+
+
+def _start_resource_tracker() -> None:
+    """Start multiprocessing's resource tracker now (its own launch blocks SIGINT for it)."""
+    from multiprocessing import resource_tracker
+
+    resource_tracker.ensure_running()
 
 
 def _in_worker(function: Callable[..., R], *args: Any) -> R:

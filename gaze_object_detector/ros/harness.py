@@ -50,34 +50,99 @@ def run_node(factory: Callable[[], object], name: str, args: list[str] | None = 
     shutdown is 0, at any moment: during start-up too, and a second SIGINT while shutting
     down (a terminal's Ctrl-C reaches every node of ``ros2 launch``, and launch forwards
     another) is ignored, so destroying the node is never interrupted.
+
+    A SIGINT before spinning is only noted (:class:`_Sigint`): rclpy's own handler shuts
+    the context down at once, so creating the node or the executor may fail then, and an
+    interrupt raised inside the executor's constructor left it without the attributes its
+    ``__del__`` reads (an "Exception ignored" traceback). A noted one is acted on once both
+    exist; an error of a start-up cut short by it is that Ctrl-C, 0.
     """
     import rclpy
     from rclpy.exceptions import ParameterException
     from rclpy.executors import ExternalShutdownException
 
     logger = rclpy.logging.get_logger(name)
-    node = None
+    node = executor = None
+    sigint = _Sigint()   # before rclpy.init: rclpy's handler calls this one after its own
     try:
         try:
             rclpy.init(args=args)
         except RuntimeError as err:   # rclpy's RCLError: the ROS arguments did not parse
+            if sigint.noted:
+                return 0
             logger.fatal(f'cannot start: bad ROS arguments {ros_arguments(args)}: '
                          f'{rcl_message(err)}')
             return 1
         node = factory()
-        rclpy.spin(node)  # type: ignore[arg-type]
+        executor = _new_executor()
+        sigint.arm()   # a Ctrl-C noted so far is raised here; from now on the first one is
+        rclpy.spin(node, executor)  # type: ignore[arg-type]
     except (GazeDetectorError, ParameterException) as err:
+        if sigint.noted:   # the context was shut down under the start-up
+            return 0
         logger.fatal(f'cannot start: {one_line(str(err))}')
         return 1
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:  # noqa: B902 - rclpy's errors of a context a Ctrl-C shut down
+        if not sigint.noted:
+            raise
     finally:
+        sigint.disarm()
         ignore_interrupts()
+        if executor is not None:
+            executor.shutdown(timeout_sec=1.0)  # type: ignore[attr-defined]
         if node is not None:
             node.destroy_node()  # type: ignore[attr-defined]
         rclpy.try_shutdown()
         ignore_interrupts()   # try_shutdown gave SIGINT back to Python: the process ends now
     return 0
+
+
+def _new_executor() -> object:
+    """Return rclpy's single-threaded executor, made so its ``__del__`` always works."""
+    from rclpy.executors import SingleThreadedExecutor
+
+    class Executor(SingleThreadedExecutor):
+        _sigint_gc = None   # set in __init__; still None if that raised (a shut-down context)
+
+    return Executor()
+
+
+class _Sigint:
+    """Python's SIGINT handler of :func:`run_node`: noted while starting, raised once after.
+
+    Installed before ``rclpy.init``: rclpy's C handler (which shuts the context down and
+    wakes the executor) chains to it. Unarmed it only notes; :meth:`arm` raises a noted
+    interrupt, or lets the next one raise; only the first raises (the second of a launch's
+    two is ignored). Off the main thread Python cannot install it: nothing changes there.
+    """
+
+    def __init__(self) -> None:
+        """Install the handler (main thread only)."""
+        import signal
+
+        self.noted = False
+        self._armed = False
+        if threading.current_thread() is threading.main_thread():
+            signal.signal(signal.SIGINT, self._handle)
+
+    def _handle(self, signum: int, frame: object) -> None:
+        self.noted = True
+        if self._armed:
+            self._armed = False
+            raise KeyboardInterrupt
+
+    def arm(self) -> None:
+        """From now on the first SIGINT raises ``KeyboardInterrupt``; a noted one now."""
+        self._armed = True
+        if self.noted:
+            self._armed = False
+            raise KeyboardInterrupt
+
+    def disarm(self) -> None:
+        """No SIGINT raises any more (shutting down)."""
+        self._armed = False
 
 
 def ignore_interrupts() -> None:
