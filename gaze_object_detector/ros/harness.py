@@ -51,11 +51,12 @@ def run_node(factory: Callable[[], object], name: str, args: list[str] | None = 
     down (a terminal's Ctrl-C reaches every node of ``ros2 launch``, and launch forwards
     another) is ignored, so destroying the node is never interrupted.
 
-    A SIGINT before spinning is only noted (:class:`_Sigint`): rclpy's own handler shuts
-    the context down at once, so creating the node or the executor may fail then, and an
-    interrupt raised inside the executor's constructor left it without the attributes its
-    ``__del__`` reads (an "Exception ignored" traceback). A noted one is acted on once both
-    exist; an error of a start-up cut short by it is that Ctrl-C, 0.
+    Python's SIGINT handler only notes (:class:`_Sigint`); it never raises. rclpy's C handler,
+    installed by ``rclpy.init``, shuts the context down first and wakes the executor, so a
+    Ctrl-C while spinning ends the spin, and one while the node or the executor is being
+    created makes that fail (an interrupt raised inside rclpy's executor constructor left
+    it without the attribute its ``__del__`` reads: an "Exception ignored" traceback).
+    Either is that Ctrl-C: 0. One before rclpy's handler existed is acted on before spinning.
     """
     import rclpy
     from rclpy.exceptions import ParameterException
@@ -68,27 +69,24 @@ def run_node(factory: Callable[[], object], name: str, args: list[str] | None = 
         try:
             rclpy.init(args=args)
         except RuntimeError as err:   # rclpy's RCLError: the ROS arguments did not parse
-            if sigint.noted:
-                return 0
             logger.fatal(f'cannot start: bad ROS arguments {ros_arguments(args)}: '
                          f'{rcl_message(err)}')
             return 1
         node = factory()
         executor = _new_executor()
-        sigint.arm()   # a Ctrl-C noted so far is raised here; from now on the first one is
-        rclpy.spin(node, executor)  # type: ignore[arg-type]
+        if not sigint.noted:   # from here rclpy's handler ends the spin
+            rclpy.spin(node, executor)  # type: ignore[arg-type]
     except (GazeDetectorError, ParameterException) as err:
-        if sigint.noted:   # the context was shut down under the start-up
+        if sigint.noted or not rclpy.ok():   # the context was shut down under the start-up
             return 0
         logger.fatal(f'cannot start: {one_line(str(err))}')
         return 1
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception:  # noqa: B902 - rclpy's errors of a context a Ctrl-C shut down
-        if not sigint.noted:
+        if not (sigint.noted or not rclpy.ok()):
             raise
     finally:
-        sigint.disarm()
         ignore_interrupts()
         if executor is not None:
             executor.shutdown(timeout_sec=1.0)  # type: ignore[attr-defined]
@@ -110,12 +108,12 @@ def _new_executor() -> object:
 
 
 class _Sigint:
-    """Python's SIGINT handler of :func:`run_node`: noted while starting, raised once after.
+    """Python's SIGINT handler of :func:`run_node`: it notes the signal, never raises.
 
     Installed before ``rclpy.init``: rclpy's C handler (which shuts the context down and
-    wakes the executor) chains to it. Unarmed it only notes; :meth:`arm` raises a noted
-    interrupt, or lets the next one raise; only the first raises (the second of a launch's
-    two is ignored). Off the main thread Python cannot install it: nothing changes there.
+    wakes the executor) chains to it. So no ``KeyboardInterrupt`` can cut a constructor or
+    the node's destruction short, and a second SIGINT while shutting down does nothing.
+    Off the main thread Python cannot install it: nothing changes there.
     """
 
     def __init__(self) -> None:
@@ -123,26 +121,11 @@ class _Sigint:
         import signal
 
         self.noted = False
-        self._armed = False
         if threading.current_thread() is threading.main_thread():
             signal.signal(signal.SIGINT, self._handle)
 
     def _handle(self, signum: int, frame: object) -> None:
         self.noted = True
-        if self._armed:
-            self._armed = False
-            raise KeyboardInterrupt
-
-    def arm(self) -> None:
-        """From now on the first SIGINT raises ``KeyboardInterrupt``; a noted one now."""
-        self._armed = True
-        if self.noted:
-            self._armed = False
-            raise KeyboardInterrupt
-
-    def disarm(self) -> None:
-        """No SIGINT raises any more (shutting down)."""
-        self._armed = False
 
 
 def ignore_interrupts() -> None:
