@@ -50,13 +50,21 @@ def run_node(factory: Callable[[], object], name: str, args: list[str] | None = 
     shutdown is 0, at any moment: during start-up too, and a second SIGINT while shutting
     down (a terminal's Ctrl-C reaches every node of ``ros2 launch``, and launch forwards
     another) is ignored, so destroying the node is never interrupted.
+
+    Python's SIGINT handler only notes (:class:`_Sigint`); it never raises. rclpy's C handler,
+    installed by ``rclpy.init``, shuts the context down first and wakes the executor, so a
+    Ctrl-C while spinning ends the spin, and one while the node or the executor is being
+    created makes that fail (an interrupt raised inside rclpy's executor constructor left
+    it without the attribute its ``__del__`` reads: an "Exception ignored" traceback).
+    Either is that Ctrl-C: 0. One before rclpy's handler existed is acted on before spinning.
     """
     import rclpy
     from rclpy.exceptions import ParameterException
     from rclpy.executors import ExternalShutdownException
 
     logger = rclpy.logging.get_logger(name)
-    node = None
+    node = executor = None
+    sigint = _Sigint()   # before rclpy.init: rclpy's handler calls this one after its own
     try:
         try:
             rclpy.init(args=args)
@@ -65,19 +73,59 @@ def run_node(factory: Callable[[], object], name: str, args: list[str] | None = 
                          f'{rcl_message(err)}')
             return 1
         node = factory()
-        rclpy.spin(node)  # type: ignore[arg-type]
+        executor = _new_executor()
+        if not sigint.noted:   # from here rclpy's handler ends the spin
+            rclpy.spin(node, executor)  # type: ignore[arg-type]
     except (GazeDetectorError, ParameterException) as err:
+        if sigint.noted or not rclpy.ok():   # the context was shut down under the start-up
+            return 0
         logger.fatal(f'cannot start: {one_line(str(err))}')
         return 1
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:  # noqa: B902 - rclpy's errors of a context a Ctrl-C shut down
+        if not (sigint.noted or not rclpy.ok()):
+            raise
     finally:
         ignore_interrupts()
+        if executor is not None:
+            executor.shutdown(timeout_sec=1.0)  # type: ignore[attr-defined]
         if node is not None:
             node.destroy_node()  # type: ignore[attr-defined]
         rclpy.try_shutdown()
         ignore_interrupts()   # try_shutdown gave SIGINT back to Python: the process ends now
     return 0
+
+
+def _new_executor() -> object:
+    """Return rclpy's single-threaded executor, made so its ``__del__`` always works."""
+    from rclpy.executors import SingleThreadedExecutor
+
+    class Executor(SingleThreadedExecutor):
+        _sigint_gc = None   # set in __init__; still None if that raised (a shut-down context)
+
+    return Executor()
+
+
+class _Sigint:
+    """Python's SIGINT handler of :func:`run_node`: it notes the signal, never raises.
+
+    Installed before ``rclpy.init``: rclpy's C handler (which shuts the context down and
+    wakes the executor) chains to it. So no ``KeyboardInterrupt`` can cut a constructor or
+    the node's destruction short, and a second SIGINT while shutting down does nothing.
+    Off the main thread Python cannot install it: nothing changes there.
+    """
+
+    def __init__(self) -> None:
+        """Install the handler (main thread only)."""
+        import signal
+
+        self.noted = False
+        if threading.current_thread() is threading.main_thread():
+            signal.signal(signal.SIGINT, self._handle)
+
+    def _handle(self, signum: int, frame: object) -> None:
+        self.noted = True
 
 
 def ignore_interrupts() -> None:
