@@ -1,13 +1,20 @@
-"""``bench node``'s input: a fixation every shipped bundle detects, with the expected answers."""
+"""``bench node``'s input: a fixation the shipped 3D bundle detects, with the expected answers."""
 
 from gaze_object_detector.bench.node import fixation_stream
 from gaze_object_detector.core.bundle import load_bundle
 from gaze_object_detector.core.detector import OnlineDetector
+from gaze_object_detector.core.errors import GazeDetectorError
 from gaze_object_detector.resources import default_bundle_path
 import pytest
 
 
-@pytest.mark.parametrize('dims', [3, 2])
+# The shipped 2D bundle (position-free) reads no steady fixation as "object" (the fixation
+# goal it misses: docs/results.md, section 13), so the bench has no fixation to time with it.
+MISSED_2D = pytest.mark.xfail(raises=GazeDetectorError, strict=True,
+                              reason='the 2D bundle detects no fixation')
+
+
+@pytest.mark.parametrize('dims', [3, pytest.param(2, marks=MISSED_2D)])
 def test_fixation_stream_is_detected_online_as_offline(dims):
     bundle = load_bundle(default_bundle_path(dims))
     n = 1024

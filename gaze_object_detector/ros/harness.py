@@ -102,7 +102,9 @@ def _new_executor() -> object:
     from rclpy.executors import SingleThreadedExecutor
 
     class Executor(SingleThreadedExecutor):
-        _sigint_gc = None   # set in __init__; still None if that raised (a shut-down context)
+        # Set in __init__; still None if that raised (a shut-down context). rclpy types it as
+        # its guard condition, never None.
+        _sigint_gc = None  # type: ignore[assignment]
 
     return Executor()
 
