@@ -9,30 +9,18 @@ from gaze_object_detector.core.bundle import load_bundle
 from gaze_object_detector.core.errors import FeatureConfigError
 from gaze_object_detector.core.event_depth import BAND_LOG, ROBUST_NAMES, RobustDepth
 from gaze_object_detector.core.event_windows import stream_events
-from gaze_object_detector.core.events import event_names, EventConfig, SlidingEvents
+from gaze_object_detector.core.events import event_names, EventConfig
 from gaze_object_detector.core.heatmap import cell_indices, FeatureConfig, featurize_arrays
 from gaze_object_detector.data.simulate.simulation import simulate_recording
 from gaze_object_detector.resources import share_path
 from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
+from test_events import _online   # the online feature rows of test_events
 
 CFG = EventConfig.for_camera(1088, 1080)
 ROBUST = dataclasses.replace(CFG, depth_stats='robust')
 N_RAW = len(event_names(3))
-
-
-def _online(config: EventConfig, t, xyz, valid, window=100, window_s=None) -> np.ndarray:
-    ev = SlidingEvents(config, window, window_s, True)
-    rows = []
-    for ti, (x, y, z), ok in zip(np.asarray(t).tolist(), np.asarray(xyz).tolist(),
-                                 np.asarray(valid).tolist()):
-        if ok:
-            ev.push(ti, x, y, z)
-            rows.append(ev.features())
-        else:
-            ev.push_invalid()
-    return np.array(rows).reshape(-1, ev.n_features)
 
 
 def test_names_and_config():
@@ -95,7 +83,7 @@ def test_online_equals_offline_on_random_streams(seed, n, nan_share, window, win
     xyz = np.c_[xy, rng.choice([0.0, 0.7, 1.2]) + rng.uniform(0, 12, n) * (rng.random(n) < 0.5)]
     xyz[rng.random(n) < nan_share, rng.integers(0, 3)] = math.nan
     valid = np.isfinite(xyz).all(axis=1)
-    online = _online(ROBUST, t, xyz, valid, window, window_s)
+    online = _online(ROBUST, t, xyz, valid, window, window_s, depth=True)
     t_valid = t[valid]
     end = np.arange(1, len(t_valid) + 1)
     start = (np.maximum(end - window, 0) if window_s is None else
@@ -113,7 +101,7 @@ def test_featurize_appends_the_robust_columns():
                                                    config)
     assert X.shape == (len(t_last), config.n_cells + N_RAW + 4)
     valid = cell_indices(rec.gaze_xyz, config) >= 0
-    online = _online(ROBUST, rec.gaze_t, rec.gaze_xyz, valid)
+    online = _online(ROBUST, rec.gaze_t, rec.gaze_xyz, valid, depth=True)
     rows = np.searchsorted(rec.gaze_t[valid], t_last, side='right') - 1
     dense = X.toarray()[:, config.n_cells:]
     assert np.array_equal(dense, online[rows].astype(np.float32))
